@@ -1,0 +1,115 @@
+"""The rendered frame and its image files (EXR, PNG), written through OpenImageIO.
+
+Every image returned or written has row 0 at the top of the view.  Files are
+written to a temporary name in the target folder and renamed into place, so a
+failed run never leaves a partial image.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+
+FORMATS = (".exr", ".png")
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One rendered image, row 0 at the top.
+
+    intensity : (H, W) float   I, not clamped; 0 on the background
+    alpha : (H, W) float32     1 where a polygon covers the pixel, else 0
+    depth : (H, W) float32     window depth in [0, 1]; 1 on the background
+    """
+
+    intensity: np.ndarray
+    alpha: np.ndarray
+    depth: np.ndarray
+
+    @property
+    def covered(self) -> np.ndarray:
+        return self.alpha > 0.5
+
+    def rgbaz(self) -> np.ndarray:
+        """(H, W, 5) float32: the contract's R, G, B, A, Z channels."""
+        i = self.intensity.astype(np.float32)
+        return np.stack([i, i, i, self.alpha.astype(np.float32), self.depth.astype(np.float32)], axis=-1)
+
+
+def png_bytes(frame: Frame) -> np.ndarray:
+    """(H, W, 4) uint8: clamp(v, 0, 1) * 255 rounded half to even (np.rint)."""
+    rgba = frame.rgbaz()[..., :4].astype(np.float64)
+    return np.rint(np.clip(rgba, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
+def check_output_path(path: str | Path) -> Path:
+    """Refuse an output path with an unknown extension or a missing folder, before rendering."""
+    path = Path(path)
+    if path.suffix.lower() not in FORMATS:
+        raise InputError(f"{path}: output must end in .exr or .png")
+    if not path.parent.is_dir():
+        raise InputError(f"{path}: output folder {path.parent} does not exist")
+    return path
+
+
+def write_image(frame: Frame, path: str | Path) -> Path:
+    """Write a frame as EXR (float32 R, G, B, A, Z) or PNG (8-bit RGBA), atomically."""
+    import OpenImageIO as oiio
+
+    path = check_output_path(path)
+    if path.suffix.lower() == ".exr":
+        pixels, channels, fmt = frame.rgbaz(), ("R", "G", "B", "A", "Z"), oiio.FLOAT
+    else:
+        pixels, channels, fmt = png_bytes(frame), ("R", "G", "B", "A"), oiio.UINT8
+    height, width, nchannels = pixels.shape
+    spec = oiio.ImageSpec(width, height, nchannels, fmt)
+    spec.channelnames = channels
+    spec.alpha_channel = 3
+    if nchannels == 5:
+        spec.z_channel = 4
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
+    try:
+        out = oiio.ImageOutput.create(tmp)
+        if out is None or not out.open(tmp, spec):
+            raise InputError(f"{path}: cannot write image: {oiio.geterror() or (out and out.geterror())}")
+        ok = out.write_image(pixels)
+        error = out.geterror()
+        out.close()
+        if not ok:
+            raise InputError(f"{path}: cannot write image: {error}")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def read_image(path: str | Path) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Read an image as float32 (H, W, C) with its channel names."""
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        raise InputError(f"{path}: cannot read image: {oiio.geterror()}")
+    try:
+        spec = inp.spec()
+        pixels = inp.read_image(0, 0, 0, spec.nchannels, oiio.FLOAT)
+        if pixels is None:
+            raise InputError(f"{path}: cannot read image: {inp.geterror()}")
+        return np.asarray(pixels, dtype=np.float32).reshape(spec.height, spec.width, spec.nchannels), tuple(spec.channelnames)
+    finally:
+        inp.close()

@@ -1,0 +1,150 @@
+"""The CPU reference pipeline: the stages a GPU runs, in order, in numpy and numba.
+
+    scene -> vertex inputs -> vertex stage -> clip -> divide + viewport
+          -> rasterize (cull, scanline fill, depth test) -> fragment stage -> frame
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import raster
+from .clip import clip, clip_planes
+from .geometry import Primitives, VertexInputs, vertex_inputs
+from .lighting import LightingUniforms
+from .mesh import Mesh, fan_triangles, load_mesh
+from .output import Frame
+from .programs import Program, Uniforms, link, program
+from .scene import Scene
+from .transforms import Transforms, scene_transforms, viewport
+
+PRIMITIVES = ("triangles", "polygons")
+PRECISIONS = ("float64", "float32")
+EVALUATIONS = ("direct", "incremental")
+
+
+@dataclass(frozen=True)
+class CpuOptions:
+    """The reference's speed/accuracy switches.
+
+    primitive : "triangles" (fan split, as the GPU draws) | "polygons" (the seed's n-gon fill)
+    precision : "float64" | "float32" (every stage computes in this type)
+    evaluation : "direct" (plane equations, or eq. 2.2 per pixel for polygons)
+                 | "incremental" (the seed's x += 1/slope, I += dI)
+    """
+
+    primitive: str = "triangles"
+    precision: str = "float64"
+    evaluation: str = "direct"
+
+    def __post_init__(self) -> None:
+        for name, allowed in (("primitive", PRIMITIVES), ("precision", PRECISIONS), ("evaluation", EVALUATIONS)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
+
+    @property
+    def raster_mode(self) -> int:
+        if self.evaluation == "incremental":
+            return raster.INCREMENTAL
+        return raster.PLANE if self.primitive == "triangles" else raster.SCANLINE
+
+
+@dataclass(frozen=True)
+class PreparedScene:
+    """What both renderers are fed: the same mesh, matrices and uniforms.
+
+    scene : Scene
+    mesh : Mesh
+    transforms : Transforms
+    lighting : LightingUniforms
+    """
+
+    scene: Scene
+    mesh: Mesh
+    transforms: Transforms
+    lighting: LightingUniforms
+
+
+def prepare(scene: Scene, mesh: Mesh | None = None) -> PreparedScene:
+    """Load the scene's mesh (unless given) and compute its matrices and uniforms."""
+    mesh = mesh if mesh is not None else load_mesh(scene.model.mesh)
+    transforms = scene_transforms(scene, mesh.positions)
+    return PreparedScene(scene, mesh, transforms, LightingUniforms.from_scene(scene, transforms.eye))
+
+
+def uniforms(prepared: PreparedScene, dtype) -> Uniforms:
+    """The program uniforms in the given precision."""
+    t = prepared.transforms
+    light = prepared.lighting
+    cast = lambda a: np.asarray(a, dtype=dtype)  # noqa: E731
+    return Uniforms(
+        u_model=cast(t.model),
+        u_normal_matrix=cast(t.normal),
+        u_view_projection=cast(t.view_projection),
+        lighting=light,
+    )
+
+
+def qualifiers(prog: Program, interpolation: str) -> np.ndarray:
+    """(K,) int64 qualifier per varying component, in declaration order."""
+    smooth = raster.SMOOTH if interpolation == "perspective" else raster.NOPERSPECTIVE
+    per_varying = [np.full(v.size, raster.FLAT if v.flat else smooth) for v in link(prog)]
+    return np.concatenate(per_varying).astype(np.int64)
+
+
+def render(prepared: PreparedScene, options: CpuOptions = CpuOptions(), inputs: VertexInputs | None = None) -> Frame:
+    """Render a prepared scene on the CPU.
+
+    ``inputs`` may be passed to reuse the vertex buffer across frames (benchmarks).
+    """
+    scene = prepared.scene
+    dtype = np.dtype(options.precision)
+    ft = dtype.type
+    W, H = scene.image.width, scene.image.height
+    prog = program(scene.shading.model)
+    qual = qualifiers(prog, scene.shading.interpolation)
+
+    # 1. Vertex inputs: per-corner attributes and the primitives over them.
+    if inputs is None:
+        inputs = vertex_inputs(prepared.mesh, prog.attributes, options.primitive)
+    attrs = {k: v.astype(dtype) for k, v in inputs.attributes.items()}
+
+    # 2. Vertex stage: gl_Position and the varyings, packed (C, K) in declaration order.
+    u = uniforms(prepared, dtype)
+    gl_Position, outputs = prog.vertex(attrs, u)
+    var = np.concatenate([outputs[v.name].reshape(len(gl_Position), v.size) for v in prog.vertex_outputs], axis=1)
+
+    # 3. Clip against near, far and the guard band; fan-split again what clipping produced.
+    gl_Position, var, prims = clip(gl_Position, var, qual, inputs.primitives, clip_planes(W, H, dtype))
+    if options.primitive == "triangles" and np.any(np.diff(prims.offsets) != 3):
+        prims = Primitives.triangles(prims.indices[fan_triangles(prims.indices, prims.offsets)])
+
+    # 4. Perspective divide and viewport; the rasterizer gets (x, y, z, 1/w).
+    inv_w = ft(1) / gl_Position[:, 3]
+    win = np.empty((len(gl_Position), 4), dtype)
+    win[:, :3] = viewport(gl_Position[:, :3] * inv_w[:, None], W, H)
+    win[:, 3] = inv_w
+
+    # 5. Rasterize: back-face cull, scanline fill, LESS depth test against far = 1.
+    depth = np.ones((H, W), dtype)
+    prim_id = np.full((H, W), -1, np.int32)
+    out = np.zeros((H, W, len(qual)), dtype)
+    raster.rasterize(
+        np.ascontiguousarray(win), np.ascontiguousarray(var), qual, prims.indices, prims.offsets,
+        options.raster_mode, scene.shading.cull, depth, prim_id, out, ft,
+    )
+
+    # 6. Fragment stage on the visible pixels.
+    covered = prim_id >= 0
+    image = np.zeros((H, W), dtype)
+    fragments, start = {}, 0
+    visible = out[covered]
+    for v in prog.fragment_inputs:
+        fragments[v.name] = visible[:, start:start + v.size]
+        start += v.size
+    image[covered] = prog.fragment(fragments, u)
+
+    # 7. Frame with row 0 at the top (GL's window rows run bottom-up).
+    return Frame(intensity=image[::-1], alpha=covered[::-1].astype(np.float32), depth=depth[::-1].astype(np.float32))

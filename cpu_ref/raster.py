@@ -1,0 +1,330 @@
+"""Scanline rasterizer with a z-buffer, in the seed's structure, with GL's rules.
+
+What it does
+------------
+Fills polygons given in window coordinates (GL convention: x right, y up,
+depth in [0, 1]) the way the seed does: for each polygon an edge table with
+its edges bucketed by the scanline where they start, an active edge table
+sorted by x at every scanline, and spans filled between successive pairs of
+crossings.  Coverage follows the rules llvmpipe and the Khronos CTS reference
+renderer use, so that it matches the GPU's:
+
+- Sample points: pixel (i, j) is sampled at its centre (i + 0.5, j + 0.5).
+- Sub-pixel precision: vertices are snapped to 8 fractional bits (1/256 pixel,
+  round half to even) and coverage is decided in exact integer arithmetic on
+  the snapped positions, so no rounding can open a gap or double-hit a pixel.
+- Fill rule: a centre exactly on an edge belongs to the polygon on the edge's
+  right (left edges inclusive, right edges exclusive); on a horizontal edge it
+  belongs to the polygon above (bottom edges inclusive, y up).  In scanline
+  terms an edge from y0 < y1 is active on rows with y0 <= yc < y1, and pixel i
+  is inside a span [xl, xr) when xl <= i + 0.5 < xr.  Two triangles sharing an
+  edge therefore cover each pixel on it exactly once.
+- Depth: window z is screen-linear (no 1/w), tested LESS against the buffer.
+- Varyings: each vertex carries the linear interpolants Q = (z, 1/w, q_k),
+  q_k = a_k/w for perspective-correct ("smooth") varyings and q_k = a_k for
+  screen-linear ("noperspective") ones; Q is linear in window space, and a
+  perspective-correct value is recovered per pixel as q_k / (1/w).  "flat"
+  varyings take the polygon's last (provoking) vertex, as GL does.
+  Interpolation uses the unsnapped float positions, as llvmpipe's plane
+  equations do.
+
+Three ways to evaluate Q at a pixel (the speed/accuracy switches):
+
+- ``PLANE``: plane equations per pixel from barycentric coordinates
+  (triangles only; what GL does).
+- ``SCANLINE``: the seed's equations 2.2/2.5, evaluated directly: Q at each
+  active edge lerped in y from the edge's endpoints, then lerped in x along
+  the span.  For pentagons this is not the fan of triangles' result.
+- ``INCREMENTAL``: the same, done incrementally as in the seed's code,
+  x += 1/slope and Q += dQ/dy per scanline, Q += dQ/dx per pixel.  Rounding
+  accumulates along edges and spans; coverage stays exact.
+
+What it does not do: clipping (polygons must be clipped so that w > 0 and
+within the guard band, see ``clip.py``), back-face culling beyond the signed
+area test below, blending, or any per-fragment shading.  It writes the
+winning fragment's depth, primitive index and interpolated varyings; the
+fragment stage runs afterwards on the visible pixels only, which gives the
+same image as shading every fragment since nothing is blended.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+SUBPIXEL_BITS = 8
+ONE = 1 << SUBPIXEL_BITS  # one pixel in fixed point
+HALF = ONE >> 1  # the pixel centre offset in fixed point
+
+# Evaluation modes for the varyings.
+PLANE, SCANLINE, INCREMENTAL = 0, 1, 2
+# Varying qualifiers (GLSL interpolation qualifiers).
+SMOOTH, NOPERSPECTIVE, FLAT = 0, 1, 2
+
+
+@numba.njit(cache=True)
+def _ceil_div(a, b):
+    """ceil(a / b) for integers, b > 0."""
+    return -((-a) // b)
+
+
+@numba.njit(cache=True)
+def _first_row(Y):
+    """The first row j whose centre 256 j + 128 is >= Y (fixed point)."""
+    return _ceil_div(Y - HALF, ONE)
+
+
+@numba.njit(cache=True)
+def _crossing_pixel(Xa, Ya, Xb, Yb, Yc):
+    """First pixel i whose centre is at or right of the edge at scanline Yc.
+
+    The edge runs from (Xa, Ya) up to (Xb, Yb), Ya < Yb, in fixed point; the
+    crossing x = Xa + (Yc - Ya)(Xb - Xa)/(Yb - Ya) is kept as a fraction, so
+    the comparison with the centre 256 i + 128 is exact.
+    """
+    dy = Yb - Ya
+    num = Xa * dy + (Yc - Ya) * (Xb - Xa) - HALF * dy
+    return _ceil_div(num, ONE * dy)
+
+
+@numba.njit(cache=True)
+def _write_fragment(i, j, Q, prim, provoking, qual, var, depth, prim_id, out):
+    """Depth test (LESS), then store the fragment's depth, primitive and varyings."""
+    if not Q[0] < depth[j, i]:
+        return
+    depth[j, i] = Q[0]
+    prim_id[j, i] = prim
+    for k in range(qual.shape[0]):
+        if qual[k] == SMOOTH:
+            out[j, i, k] = Q[2 + k] / Q[1]
+        elif qual[k] == NOPERSPECTIVE:
+            out[j, i, k] = Q[2 + k]
+        else:
+            out[j, i, k] = var[provoking, k]
+
+
+@numba.njit(cache=True)
+def _interpolants(c, win, qual, var, Q):
+    """Q = (z, 1/w, q_k) of corner c: the quantities that are linear in window space."""
+    Q[0] = win[c, 2]
+    Q[1] = win[c, 3]
+    for k in range(qual.shape[0]):
+        Q[2 + k] = var[c, k] * win[c, 3] if qual[k] == SMOOTH else var[c, k]
+
+
+@numba.njit(cache=True)
+def rasterize(win, var, qual, indices, offsets, mode, cull, depth, prim_id, out, ft):
+    """Rasterize polygons into the depth, primitive-index and varying buffers.
+
+    Parameters
+    ----------
+    win : (C, 4) float     window x, y (pixels, y up), z in [0, 1], and 1/w_clip per corner
+    var : (C, K) float     varyings per corner
+    qual : (K,) int64      SMOOTH, NOPERSPECTIVE or FLAT per varying component
+    indices : (M,) int64   corners of the polygons, polygon p is indices[offsets[p]:offsets[p+1]]
+    offsets : (P + 1,) int64
+    mode : int             PLANE (triangles only), SCANLINE or INCREMENTAL
+    cull : bool            discard polygons wound clockwise in the window (back faces)
+    depth : (H, W) float   cleared to 1 (far); updated in place
+    prim_id : (H, W) int32 cleared to -1; index of the polygon that won each pixel
+    out : (H, W, K) float  varyings of the winning fragment
+    ft : np.float32 or np.float64, the arithmetic precision (all float arrays share it)
+    """
+    H, W = depth.shape
+    K = qual.shape[0]
+    for p in range(offsets.shape[0] - 1):
+        start, n = offsets[p], offsets[p + 1] - offsets[p]
+        corners = indices[start:start + n]
+        # Snap to the sub-pixel grid (round half to even, as lrint does).
+        X = np.empty(n, np.int64)
+        Y = np.empty(n, np.int64)
+        for v in range(n):
+            X[v] = round(win[corners[v], 0] * ft(ONE))
+            Y[v] = round(win[corners[v], 1] * ft(ONE))
+        # Twice the signed area, exact: > 0 is counter-clockwise (front facing).
+        area2 = np.int64(0)
+        for v in range(n):
+            w = (v + 1) % n
+            area2 += X[v] * Y[w] - X[w] * Y[v]
+        if area2 == 0 or (cull and area2 < 0):
+            continue
+        if mode == PLANE:
+            _fill_plane(p, corners, X, Y, win, var, qual, depth, prim_id, out, ft)
+        else:
+            _fill_scanline(p, corners, X, Y, win, var, qual, mode, depth, prim_id, out, ft)
+    return K
+
+
+@numba.njit(cache=True)
+def _row_range(Y, H):
+    """Rows [j0, j1) whose centres lie in [min Y, max Y), clamped to the image."""
+    j0 = max(_first_row(Y.min()), 0)
+    j1 = min(_first_row(Y.max()), H)
+    return j0, j1
+
+
+@numba.njit(cache=True)
+def _fill_plane(p, corners, X, Y, win, var, qual, depth, prim_id, out, ft):
+    """Fill one triangle; varyings from plane equations (barycentrics) per pixel."""
+    H, W = depth.shape
+    K = qual.shape[0]
+    c0, c1, c2 = corners[0], corners[1], corners[2]
+    x0, y0 = win[c0, 0], win[c0, 1]
+    e1x, e1y = win[c1, 0] - x0, win[c1, 1] - y0
+    e2x, e2y = win[c2, 0] - x0, win[c2, 1] - y0
+    area = e1x * e2y - e2x * e1y  # unsnapped, as llvmpipe's plane setup
+    inv_area = ft(1) / area if area != 0 else ft(0)
+    Q0 = np.empty(K + 2, ft)
+    Q1 = np.empty(K + 2, ft)
+    Q2 = np.empty(K + 2, ft)
+    _interpolants(c0, win, qual, var, Q0)
+    _interpolants(c1, win, qual, var, Q1)
+    _interpolants(c2, win, qual, var, Q2)
+    Q = np.empty(K + 2, ft)
+    j0, j1 = _row_range(Y, H)
+    for j in range(j0, j1):
+        i0, i1 = _span(X, Y, j, W)
+        py = ft(j) + ft(0.5) - y0
+        for i in range(i0, i1):
+            px = ft(i) + ft(0.5) - x0
+            b1 = (px * e2y - e2x * py) * inv_area
+            b2 = (e1x * py - px * e1y) * inv_area
+            b0 = ft(1) - b1 - b2
+            for k in range(K + 2):
+                Q[k] = b0 * Q0[k] + b1 * Q1[k] + b2 * Q2[k]
+            _write_fragment(i, j, Q, p, c2, qual, var, depth, prim_id, out)
+
+
+@numba.njit(cache=True)
+def _span(X, Y, j, W):
+    """Pixels [i0, i1) of a convex polygon on row j: between its two active edges."""
+    Yc = np.int64(j) * ONE + HALF
+    n = X.shape[0]
+    lo, hi = np.int64(1) << 62, -(np.int64(1) << 62)
+    for v in range(n):
+        w = (v + 1) % n
+        if Y[v] == Y[w]:
+            continue
+        a, b = (v, w) if Y[v] < Y[w] else (w, v)
+        if Y[a] <= Yc < Y[b]:
+            i = _crossing_pixel(X[a], Y[a], X[b], Y[b], Yc)
+            lo, hi = min(lo, i), max(hi, i)
+    return max(lo, 0), min(hi, W)
+
+
+@numba.njit(cache=True)
+def _fill_scanline(p, corners, X, Y, win, var, qual, mode, depth, prim_id, out, ft):
+    """Fill one polygon with the seed's edge table / active edge table."""
+    H, W = depth.shape
+    K = qual.shape[0]
+    n = corners.shape[0]
+    provoking = corners[n - 1]
+    # Edge table: non-horizontal edges, lower endpoint first, sorted by first row.
+    lower = np.empty(n, np.int64)
+    upper = np.empty(n, np.int64)
+    first = np.empty(n, np.int64)
+    end = np.empty(n, np.int64)
+    n_edges = 0
+    for v in range(n):
+        w = (v + 1) % n
+        if Y[v] == Y[w]:
+            continue  # horizontal: covered by the half-open row rule
+        a, b = (v, w) if Y[v] < Y[w] else (w, v)
+        lower[n_edges], upper[n_edges] = a, b
+        first[n_edges], end[n_edges] = _first_row(Y[a]), _first_row(Y[b])
+        n_edges += 1
+    order = np.argsort(first[:n_edges], kind="mergesort")
+    # Per-edge state at the current row: float crossing x and interpolants Q.
+    Qa = np.empty((n_edges, K + 2), ft)
+    Qb = np.empty((n_edges, K + 2), ft)
+    for e in range(n_edges):
+        _interpolants(corners[lower[e]], win, qual, var, Qa[e])
+        _interpolants(corners[upper[e]], win, qual, var, Qb[e])
+    edge_x = np.empty(n_edges, ft)
+    edge_Q = np.empty((n_edges, K + 2), ft)
+    active = np.empty(n_edges, np.int64)
+    cross = np.empty(n_edges, np.int64)
+    n_active = 0
+    next_edge = 0
+    Q = np.empty(K + 2, ft)
+    dQ = np.empty(K + 2, ft)
+    j0, j1 = _row_range(Y, H)
+    for j in range(j0, j1):
+        Yc = np.int64(j) * ONE + HALF
+        ys = ft(j) + ft(0.5)
+        # Drop finished edges; step the rest to this row (incremental mode).
+        kept = 0
+        for a in range(n_active):
+            e = active[a]
+            if end[e] > j:
+                active[kept] = e
+                kept += 1
+                if mode == INCREMENTAL:
+                    _step_edge(e, corners, lower, upper, win, Qa, Qb, edge_x, edge_Q, ft)
+        n_active = kept
+        # Add the edges that start here (or below the image, on its first row).
+        while next_edge < n_edges and max(first[order[next_edge]], j0) <= j:
+            e = order[next_edge]
+            next_edge += 1
+            if end[e] > j:
+                active[n_active] = e
+                n_active += 1
+                _edge_at(e, ys, corners, lower, upper, win, Qa, Qb, edge_x, edge_Q)
+        if mode == SCANLINE:
+            for a in range(n_active):
+                e = active[a]
+                _edge_at(e, ys, corners, lower, upper, win, Qa, Qb, edge_x, edge_Q)
+        # Exact crossings, then sort the active edges by them (insertion sort).
+        for a in range(n_active):
+            e = active[a]
+            cross[e] = _crossing_pixel(X[lower[e]], Y[lower[e]], X[upper[e]], Y[upper[e]], Yc)
+        for a in range(1, n_active):
+            e = active[a]
+            b = a - 1
+            while b >= 0 and (cross[active[b]] > cross[e] or (cross[active[b]] == cross[e] and edge_x[active[b]] > edge_x[e])):
+                active[b + 1] = active[b]
+                b -= 1
+            active[b + 1] = e
+        # Spans between successive pairs of crossings.
+        for a in range(0, n_active - 1, 2):
+            el, er = active[a], active[a + 1]
+            i0, i1 = max(cross[el], 0), min(cross[er], W)
+            if i0 >= i1:
+                continue
+            xl, xr = edge_x[el], edge_x[er]
+            inv_dx = ft(1) / (xr - xl) if xr != xl else ft(0)
+            if mode == INCREMENTAL:
+                t = (ft(i0) + ft(0.5) - xl) * inv_dx
+                for k in range(K + 2):
+                    dQ[k] = (edge_Q[er, k] - edge_Q[el, k]) * inv_dx
+                    Q[k] = edge_Q[el, k] + t * (edge_Q[er, k] - edge_Q[el, k])
+            for i in range(i0, i1):
+                if mode == INCREMENTAL:
+                    if i > i0:
+                        for k in range(K + 2):
+                            Q[k] += dQ[k]  # the seed's I += deltaI (eq. 2.3)
+                else:
+                    t = (ft(i) + ft(0.5) - xl) * inv_dx  # eq. 2.2, directly
+                    for k in range(K + 2):
+                        Q[k] = edge_Q[el, k] + t * (edge_Q[er, k] - edge_Q[el, k])
+                _write_fragment(i, j, Q, p, provoking, qual, var, depth, prim_id, out)
+
+
+@numba.njit(cache=True)
+def _edge_at(e, ys, corners, lower, upper, win, Qa, Qb, edge_x, edge_Q):
+    """Crossing x and Q of edge e at scanline ys, lerped from its endpoints (eq. 2.2)."""
+    ca, cb = corners[lower[e]], corners[upper[e]]
+    t = (ys - win[ca, 1]) / (win[cb, 1] - win[ca, 1])
+    edge_x[e] = win[ca, 0] + t * (win[cb, 0] - win[ca, 0])
+    for k in range(Qa.shape[1]):
+        edge_Q[e, k] = Qa[e, k] + t * (Qb[e, k] - Qa[e, k])
+
+
+@numba.njit(cache=True)
+def _step_edge(e, corners, lower, upper, win, Qa, Qb, edge_x, edge_Q, ft):
+    """Advance edge e by one scanline: x += 1/slope, Q += dQ/dy."""
+    ca, cb = corners[lower[e]], corners[upper[e]]
+    inv_dy = ft(1) / (win[cb, 1] - win[ca, 1])
+    edge_x[e] += (win[cb, 0] - win[ca, 0]) * inv_dy
+    for k in range(Qa.shape[1]):
+        edge_Q[e, k] += (Qb[e, k] - Qa[e, k]) * inv_dy

@@ -1,0 +1,332 @@
+"""The scene model shared by both renderers, and its TOML loader.
+
+A scene file names only what differs from the defaults, which are the seed's
+(Cornell MEng '96, "Phong Shading and Gouraud Shading"): camera at VRP
+(0, 0, 1) with COP 5 behind it, so the eye is at (0, 0, 6); Ka 0.2, Kd 0.5,
+Ks 0.5; one point light at (0, 0, 20).  Every field's default lives in its
+dataclass; the loader only overrides what the file gives.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .errors import InputError
+
+Vec3 = tuple[float, float, float]
+
+SHADING_MODELS = ("phong", "gouraud", "flat")
+INTERPOLATIONS = ("perspective", "screen")
+SPECULARS = ("phong", "blinn")
+MAX_IMAGE_SIZE = 8192  # a 1024x1024 frame holds ~50 MB of float64 varyings; 8192 squared ~3 GB
+
+
+@dataclass(frozen=True)
+class Image:
+    width: int = 512
+    height: int = 512
+
+
+@dataclass(frozen=True)
+class Camera:
+    vrp: Vec3 = (0.0, 0.0, 1.0)  # view reference point (world)
+    vpn: Vec3 = (0.0, 0.0, -1.0)  # view plane normal = viewing direction
+    vup: Vec3 = (0.0, 1.0, 0.0)  # up hint; need not be perpendicular to vpn
+    cop: float = 5.0  # eye = vrp - cop * normalize(vpn)
+    fov: float = 30.0  # vertical field of view, degrees
+    near: float | None = None  # None: fitted to the scene's bounds
+    far: float | None = None
+
+
+@dataclass(frozen=True)
+class Model:
+    mesh: str = "dodecahedron"  # built-in name or .obj path (absolute once loaded)
+    rotate: Vec3 = (0.0, 0.0, 0.0)  # degrees about X, then Y, then Z
+    translate: Vec3 = (0.0, 0.0, 0.0)  # applied after the rotation
+
+
+@dataclass(frozen=True)
+class Material:
+    ka: float = 0.2
+    kd: float = 0.5
+    ks: float = 0.5
+    n: float = 100.0  # specular exponent
+
+
+@dataclass(frozen=True)
+class PointLight:
+    position: Vec3 = (0.0, 0.0, 20.0)  # world
+    ip: float = 1.0
+
+
+@dataclass(frozen=True)
+class Lights:
+    ia: float = 1.0  # ambient intensity
+    points: tuple[PointLight, ...] = (PointLight(),)
+
+
+@dataclass(frozen=True)
+class Shading:
+    model: str = "phong"  # "phong" | "gouraud" | "flat"
+    interpolation: str = "perspective"  # "perspective" (smooth) | "screen" (noperspective)
+    specular: str = "phong"  # "phong": (R.V)^n | "blinn": (N.H)^n
+    cull: bool = True  # back faces removed
+
+
+@dataclass(frozen=True)
+class Scene:
+    image: Image = field(default_factory=Image)
+    camera: Camera = field(default_factory=Camera)
+    model: Model = field(default_factory=Model)
+    material: Material = field(default_factory=Material)
+    lights: Lights = field(default_factory=Lights)
+    shading: Shading = field(default_factory=Shading)
+    source: str = "<defaults>"  # where the scene came from, for messages
+
+    def with_overrides(self, **sections: dict[str, Any]) -> "Scene":
+        """A copy with fields of the named sections replaced, e.g. ``shading={"model": "flat"}``."""
+        changes = {
+            name: dataclasses.replace(getattr(self, name), **values)
+            for name, values in sections.items()
+            if values
+        }
+        return dataclasses.replace(self, **changes)
+
+
+# ---------------------------------------------------------------------------
+# Loading and validation
+# ---------------------------------------------------------------------------
+
+
+class _Where:
+    """Formats ``file: [section] key: ...`` messages."""
+
+    def __init__(self, source: str, section: str) -> None:
+        self.source, self.section = source, section
+
+    def error(self, key: str | None, what: str) -> InputError:
+        at = f"[{self.section}]" if self.section else "top level"
+        at += f" {key}" if key else ""
+        return InputError(f"{self.source}: {at}: {what}")
+
+
+def _check_keys(table: dict, allowed: tuple[str, ...], where: _Where) -> None:
+    for key in table:
+        if key not in allowed:
+            near = difflib.get_close_matches(key, allowed, n=1)
+            hint = f"; did you mean '{near[0]}'?" if near else f"; expected one of {', '.join(allowed)}"
+            raise where.error(None, f"unknown key '{key}'{hint}")
+
+
+def _number(value: Any, key: str, where: _Where) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise where.error(key, f"expected a number, got {_describe(value)}")
+    if not math.isfinite(value):
+        raise where.error(key, f"expected a finite number, got {value}")
+    return float(value)
+
+
+def _integer(value: Any, key: str, where: _Where) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise where.error(key, f"expected an integer, got {_describe(value)}")
+    return value
+
+
+def _vec3(value: Any, key: str, where: _Where) -> Vec3:
+    if not isinstance(value, list) or len(value) != 3:
+        raise where.error(key, f"expected an array of 3 numbers, got {_describe(value)}")
+    x, y, z = (_number(v, key, where) for v in value)
+    return (x, y, z)
+
+
+def _choice(value: Any, key: str, choices: tuple[str, ...], where: _Where) -> str:
+    if not isinstance(value, str) or value not in choices:
+        raise where.error(key, f"expected one of {', '.join(repr(c) for c in choices)}, got {_describe(value)}")
+    return value
+
+
+def _describe(value: Any) -> str:
+    if isinstance(value, bool):
+        return f"boolean {str(value).lower()}"
+    if isinstance(value, str):
+        return f"string {value!r}"
+    if isinstance(value, list):
+        return f"array of {len(value)}"
+    if isinstance(value, dict):
+        return "table"
+    return f"{type(value).__name__} {value!r}"
+
+
+def _require(ok: bool, key: str, what: str, where: _Where) -> None:
+    if not ok:
+        raise where.error(key, what)
+
+
+def _section(doc: dict, name: str, source: str) -> tuple[dict, _Where]:
+    where = _Where(source, name)
+    table = doc.get(name, {})
+    if not isinstance(table, dict):
+        raise InputError(f"{source}: [{name}]: expected a table, got {_describe(table)}")
+    return table, where
+
+
+def _fields(cls) -> tuple[str, ...]:
+    return tuple(f.name for f in dataclasses.fields(cls))
+
+
+def _image(doc: dict, source: str) -> Image:
+    t, where = _section(doc, "image", source)
+    _check_keys(t, _fields(Image), where)
+    values = {k: _integer(v, k, where) for k, v in t.items()}
+    for k, v in values.items():
+        _require(0 < v <= MAX_IMAGE_SIZE, k, f"expected 1 to {MAX_IMAGE_SIZE} pixels, got {v}", where)
+    return Image(**values)
+
+
+def _camera(doc: dict, source: str) -> Camera:
+    t, where = _section(doc, "camera", source)
+    _check_keys(t, _fields(Camera), where)
+    values: dict[str, Any] = {}
+    for k, v in t.items():
+        values[k] = _vec3(v, k, where) if k in ("vrp", "vpn", "vup") else _number(v, k, where)
+    cam = Camera(**values)
+    _require(_length(cam.vpn) > 0, "vpn", "must not be the zero vector", where)
+    _require(_length(cam.vup) > 0, "vup", "must not be the zero vector", where)
+    _require(not _parallel(cam.vpn, cam.vup), "vup", f"is parallel to vpn {list(cam.vpn)}; give an up direction across the view", where)
+    _require(cam.cop >= 0, "cop", f"expected a distance >= 0, got {cam.cop}", where)
+    _require(0 < cam.fov < 180, "fov", f"expected degrees in (0, 180), got {cam.fov}", where)
+    if cam.near is not None:
+        _require(cam.near > 0, "near", f"expected a distance > 0, got {cam.near}", where)
+    if cam.far is not None:
+        lower = cam.near if cam.near is not None else 0.0
+        _require(cam.far > lower, "far", f"expected a distance > near ({lower}), got {cam.far}", where)
+    return cam
+
+
+def _model(doc: dict, source: str, base_dir: Path | None) -> Model:
+    t, where = _section(doc, "model", source)
+    _check_keys(t, _fields(Model), where)
+    values: dict[str, Any] = {}
+    for k, v in t.items():
+        if k == "mesh":
+            _require(isinstance(v, str) and v != "", k, f"expected a built-in name or an .obj path, got {_describe(v)}", where)
+            values[k] = _resolve_mesh(v, base_dir)
+        else:
+            values[k] = _vec3(v, k, where)
+    return Model(**values)
+
+
+def _resolve_mesh(mesh: str, base_dir: Path | None) -> str:
+    """OBJ paths are relative to the scene file; built-in names stay as they are."""
+    if not mesh.lower().endswith(".obj") or base_dir is None:
+        return mesh
+    return str((base_dir / mesh).resolve())
+
+
+def _material(doc: dict, source: str) -> Material:
+    t, where = _section(doc, "material", source)
+    _check_keys(t, _fields(Material), where)
+    values = {k: _number(v, k, where) for k, v in t.items()}
+    for k in ("ka", "kd", "ks"):
+        if k in values:
+            _require(values[k] >= 0, k, f"expected a coefficient >= 0, got {values[k]}", where)
+    if "n" in values:
+        # pow(x, n) is undefined in GLSL for x = 0, n <= 0.
+        _require(values["n"] > 0, "n", f"expected an exponent > 0, got {values['n']}", where)
+    return Material(**values)
+
+
+def _lights(doc: dict, source: str) -> Lights:
+    t, where = _section(doc, "lights", source)
+    _check_keys(t, _fields(Lights), where)
+    values: dict[str, Any] = {}
+    if "ia" in t:
+        values["ia"] = _number(t["ia"], "ia", where)
+        _require(values["ia"] >= 0, "ia", f"expected an intensity >= 0, got {values['ia']}", where)
+    if "points" in t:
+        points = t["points"]
+        _require(isinstance(points, list), "points", f"expected an array of tables, got {_describe(points)}", where)
+        values["points"] = tuple(_point_light(p, i, source) for i, p in enumerate(points))
+    return Lights(**values)
+
+
+def _point_light(table: Any, index: int, source: str) -> PointLight:
+    where = _Where(source, f"lights.points[{index}]")
+    if not isinstance(table, dict):
+        raise where.error(None, f"expected a table {{ position = [x, y, z], ip = 1.0 }}, got {_describe(table)}")
+    _check_keys(table, _fields(PointLight), where)
+    if "position" not in table:
+        raise where.error("position", "missing; a point light needs position = [x, y, z]")
+    light = PointLight(position=_vec3(table["position"], "position", where), ip=_number(table.get("ip", 1.0), "ip", where))
+    _require(light.ip >= 0, "ip", f"expected an intensity >= 0, got {light.ip}", where)
+    return light
+
+
+def _shading(doc: dict, source: str) -> Shading:
+    t, where = _section(doc, "shading", source)
+    _check_keys(t, _fields(Shading), where)
+    values: dict[str, Any] = {}
+    choices = {"model": SHADING_MODELS, "interpolation": INTERPOLATIONS, "specular": SPECULARS}
+    for k, v in t.items():
+        if k == "cull":
+            _require(isinstance(v, bool), k, f"expected true or false, got {_describe(v)}", where)
+            values[k] = v
+        else:
+            values[k] = _choice(v, k, choices[k], where)
+    return Shading(**values)
+
+
+def _length(v: Vec3) -> float:
+    return math.sqrt(sum(c * c for c in v))
+
+
+def _parallel(a: Vec3, b: Vec3) -> bool:
+    cx = a[1] * b[2] - a[2] * b[1]
+    cy = a[2] * b[0] - a[0] * b[2]
+    cz = a[0] * b[1] - a[1] * b[0]
+    # Relative test: |a x b| tiny against |a||b| means no usable right vector.
+    return math.sqrt(cx * cx + cy * cy + cz * cz) <= 1e-9 * _length(a) * _length(b)
+
+
+SECTIONS = ("image", "camera", "model", "material", "lights", "shading")
+
+
+def parse_scene(doc: dict, source: str = "<scene>", base_dir: Path | None = None) -> Scene:
+    """Validate a parsed TOML document and build the Scene it describes."""
+    _check_keys(doc, SECTIONS, _Where(source, ""))
+    return Scene(
+        image=_image(doc, source),
+        camera=_camera(doc, source),
+        model=_model(doc, source, base_dir),
+        material=_material(doc, source),
+        lights=_lights(doc, source),
+        shading=_shading(doc, source),
+        source=source,
+    )
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Read and validate a scene file.
+
+    Raises
+    ------
+    InputError
+        One line naming the file, the section and key, and what was expected.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise InputError(f"{path}: cannot read scene file: {reason}") from None
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: TOML syntax error: {exc}") from None
+    return parse_scene(doc, str(path), path.parent)

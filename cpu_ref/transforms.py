@@ -1,0 +1,172 @@
+"""Model, view and projection matrices: the one set both renderers use.
+
+All matrices are float64 (4, 4) and act on column vectors, p' = M @ p, as in
+GLSL.  The GPU path uploads exactly these numbers, so the two renderers start
+from the same transform.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .scene import Camera, Model, Scene
+
+# Fitted near/far planes keep this fraction of the bounding sphere's radius as
+# slack, so that geometry on the bounds is never clipped by rounding.
+FIT_SLACK = 0.01
+# When the eye is inside the bounding sphere the near plane cannot enclose the
+# scene; it is then put at this fraction of the far distance (the usual
+# depth-precision compromise), and nearer geometry is clipped as GL would.
+NEAR_FRACTION_OF_FAR = 1e-3
+
+
+@dataclass(frozen=True)
+class CameraBasis:
+    """The camera's frame in world coordinates.
+
+    eye : (3,) float64      centre of projection, vrp - cop * f
+    f, r, u : (3,) float64  forward (= normalize(vpn)), right, up; r = f x vup, u = r x f
+    """
+
+    eye: np.ndarray
+    f: np.ndarray
+    r: np.ndarray
+    u: np.ndarray
+
+
+@dataclass(frozen=True)
+class Transforms:
+    """Everything needed to take object-space vertices to the window.
+
+    model : (4, 4)       object -> world, T @ Rz @ Ry @ Rx
+    normal : (3, 3)      object normals -> world normals, inverse transpose of model[:3, :3]
+    view : (4, 4)        world -> eye (camera looks down -z, OpenGL convention)
+    projection : (4, 4)  eye -> clip, symmetric perspective frustum
+    eye : (3,)           eye position in world space, for V in the lighting equation
+    near, far : float    the planes actually used (given or fitted)
+    width, height : int  viewport in pixels
+    """
+
+    model: np.ndarray
+    normal: np.ndarray
+    view: np.ndarray
+    projection: np.ndarray
+    eye: np.ndarray
+    near: float
+    far: float
+    width: int
+    height: int
+
+    @property
+    def view_projection(self) -> np.ndarray:
+        return self.projection @ self.view
+
+
+def _normalize(v) -> np.ndarray:
+    v = np.asarray(v, dtype=np.float64)
+    return v / np.linalg.norm(v)
+
+
+def camera_basis(camera: Camera) -> CameraBasis:
+    """The contract's basis: f = normalize(vpn), r = normalize(f x vup), u = r x f."""
+    f = _normalize(camera.vpn)
+    r = _normalize(np.cross(f, np.asarray(camera.vup, dtype=np.float64)))
+    u = np.cross(r, f)
+    eye = np.asarray(camera.vrp, dtype=np.float64) - camera.cop * f
+    return CameraBasis(eye=eye, f=f, r=r, u=u)
+
+
+def rotation(axis: int, degrees: float) -> np.ndarray:
+    """(3, 3) right-handed rotation about axis 0, 1 or 2 (counter-clockwise seen from +axis)."""
+    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    m = np.eye(3)
+    m[i, i], m[i, j], m[j, i], m[j, j] = c, -s, s, c
+    return m
+
+
+def model_matrix(model: Model) -> np.ndarray:
+    """p' = T Rz Ry Rx p: rotate about X, then Y, then Z, then translate."""
+    rx, ry, rz = model.rotate
+    m = np.eye(4)
+    m[:3, :3] = rotation(2, rz) @ rotation(1, ry) @ rotation(0, rx)
+    m[:3, 3] = model.translate
+    return m
+
+
+def view_matrix(basis: CameraBasis) -> np.ndarray:
+    """World -> eye space: rows r, u, -f, the eye at the origin."""
+    m = np.eye(4)
+    m[0, :3], m[1, :3], m[2, :3] = basis.r, basis.u, -basis.f
+    m[:3, 3] = -m[:3, :3] @ basis.eye
+    return m
+
+
+def perspective(fov_degrees: float, aspect: float, near: float, far: float) -> np.ndarray:
+    """The gluPerspective matrix: vertical field of view, depth mapped to NDC [-1, 1]."""
+    t = 1.0 / np.tan(np.radians(fov_degrees) / 2.0)
+    m = np.zeros((4, 4))
+    m[0, 0] = t / aspect
+    m[1, 1] = t
+    m[2, 2] = (far + near) / (near - far)
+    m[2, 3] = 2.0 * far * near / (near - far)
+    m[3, 2] = -1.0
+    return m
+
+
+def fit_depth_range(world_positions: np.ndarray, basis: CameraBasis) -> tuple[float, float]:
+    """Near and far planes that enclose the bounding sphere of the given points.
+
+    world_positions : (V, 3) float64
+    """
+    lo, hi = world_positions.min(axis=0), world_positions.max(axis=0)
+    centre = (lo + hi) / 2.0
+    radius = max(float(np.linalg.norm(world_positions - centre, axis=1).max()), 1e-6)
+    distance = float(np.dot(centre - basis.eye, basis.f))
+    far = distance + radius * (1.0 + FIT_SLACK)
+    if far <= 0.0:  # everything behind the eye: any valid range renders nothing
+        return 0.1, 1.0
+    near = max(distance - radius * (1.0 + FIT_SLACK), far * NEAR_FRACTION_OF_FAR)
+    return near, far
+
+
+def scene_transforms(scene: Scene, object_positions: np.ndarray) -> Transforms:
+    """All matrices for a scene whose mesh has the given object-space vertices.
+
+    object_positions : (V, 3) float64, used only to fit near/far when not given
+    """
+    basis = camera_basis(scene.camera)
+    model = model_matrix(scene.model)
+    cam = scene.camera
+    near, far = cam.near, cam.far
+    if near is None or far is None:
+        world = object_positions @ model[:3, :3].T + model[:3, 3]
+        fit_near, fit_far = fit_depth_range(world, basis)
+        # A given plane wins; the fitted other one is moved if it would cross it.
+        if near is None:
+            near = fit_near if far is None or fit_near < far else far * NEAR_FRACTION_OF_FAR
+        if far is None:
+            far = fit_far if fit_far > near else near * 2.0
+    width, height = scene.image.width, scene.image.height
+    return Transforms(
+        model=model,
+        normal=np.linalg.inv(model[:3, :3]).T,
+        view=view_matrix(basis),
+        projection=perspective(cam.fov, width / height, near, far),
+        eye=basis.eye,
+        near=float(near),
+        far=float(far),
+        width=width,
+        height=height,
+    )
+
+
+def viewport(ndc: np.ndarray, width: int, height: int) -> np.ndarray:
+    """NDC -> window coordinates (GL conventions: y up, depth range [0, 1]).
+
+    ndc : (..., 3) float, returns (..., 3) of the same dtype
+    """
+    scale = np.array([width / 2.0, height / 2.0, 0.5], dtype=ndc.dtype)
+    return (ndc + 1) * scale

@@ -1,0 +1,1 @@
+"""GPU side of phongref: headless OpenGL contexts and the GLSL renderers run on them."""

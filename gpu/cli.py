@@ -1,0 +1,166 @@
+"""The ``phongref`` command line: render, check, demos, doctor.
+
+Unusable input or environment prints one line on stderr and exits 2 (a
+traceback only with ``--debug``); ``check`` exits 1 when a case fails.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from cpu_ref.errors import InputError
+from cpu_ref.pipeline import EVALUATIONS, PRECISIONS, PRIMITIVES, CpuOptions
+from cpu_ref.scene import INTERPOLATIONS, SHADING_MODELS, SPECULARS, Scene, load_scene
+
+EXIT_OK, EXIT_FAILED, EXIT_UNUSABLE = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors and exit status 2."""
+
+    def error(self, message: str) -> None:  # noqa: D401 - argparse API
+        raise InputError(f"{self.prog}: {message} (see {self.prog} --help)")
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """'WxH' -> (W, H), both 1 or more."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise InputError(f"--size: expected WIDTHxHEIGHT such as 512x512, got {text!r}") from None
+    if w <= 0 or h <= 0:
+        raise InputError(f"--size: width and height must be positive, got {text!r}")
+    return w, h
+
+
+def _scene_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("scene overrides")
+    g.add_argument("--shading", choices=SHADING_MODELS, help="shading model")
+    g.add_argument("--interpolation", choices=INTERPOLATIONS, help="perspective (smooth) or screen (noperspective)")
+    g.add_argument("--specular", choices=SPECULARS, help="phong (R.V)^n or blinn (N.H)^n")
+    g.add_argument("--size", type=str, metavar="WxH", help="image size in pixels")
+
+
+def _cpu_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("CPU reference switches")
+    g.add_argument("--primitive", choices=PRIMITIVES, default="triangles", help="fan triangles (as the GPU) or the seed's polygon fill")
+    g.add_argument("--precision", choices=PRECISIONS, default="float64")
+    g.add_argument("--evaluation", choices=EVALUATIONS, default="direct", help="plane equations or the seed's incremental I += dI")
+
+
+def _gl_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--gl", choices=("auto", "egl", "osmesa"), default=None, help="headless GL backend (default: $PHONGREF_GL or auto)")
+
+
+def apply_overrides(scene: Scene, args: argparse.Namespace) -> Scene:
+    """Command-line options override the scene file."""
+    shading = {k: getattr(args, k) for k in ("interpolation", "specular") if getattr(args, k, None)}
+    if getattr(args, "shading", None):
+        shading["model"] = args.shading
+    image = {}
+    if getattr(args, "size", None):
+        image["width"], image["height"] = parse_size(args.size)
+    return scene.with_overrides(shading=shading, image=image)
+
+
+def cpu_options(args: argparse.Namespace) -> CpuOptions:
+    return CpuOptions(primitive=args.primitive, precision=args.precision, evaluation=args.evaluation)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="phongref", description="Gouraud and Phong shading in GLSL, checked against a CPU scanline reference.")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    r = sub.add_parser("render", help="render a scene to EXR or PNG")
+    r.add_argument("scene", type=Path)
+    r.add_argument("--backend", choices=("cpu", "gpu"), default="cpu")
+    r.add_argument("-o", "--output", type=Path, required=True, help="OUT.exr (float R, G, B, A, Z) or OUT.png (8-bit)")
+    r.add_argument("--vert", type=Path, help="user vertex shader (gpu backend)")
+    r.add_argument("--frag", type=Path, help="user fragment shader (gpu backend)")
+    _scene_options(r)
+    _cpu_options(r)
+    _gl_options(r)
+
+    c = sub.add_parser("check", help="render scenes on both backends and compare them")
+    c.add_argument("scenes", nargs="+", type=Path)
+    c.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    c.add_argument("--report", type=Path, metavar="DIR", help="write diff images for failing cases here")
+    c.add_argument("--vert", type=Path, help="user vertex shader")
+    c.add_argument("--frag", type=Path, help="user fragment shader")
+    _scene_options(c)
+    _cpu_options(c)
+    _gl_options(c)
+
+    d = sub.add_parser("demos", help="the seed's demos A to H, Phong and Gouraud")
+    d.add_argument("-o", "--output", type=Path, required=True, metavar="DIR")
+    d.add_argument("--backend", choices=("cpu", "gpu", "both"), default="both")
+    d.add_argument("--size", type=str, metavar="WxH", default="512x512")
+    _gl_options(d)
+
+    sub.add_parser("doctor", help="report the headless GL backends and known failures").set_defaults(gl=None)
+    return parser
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from cpu_ref import pipeline
+    from cpu_ref.output import check_output_path, write_image
+
+    scene = apply_overrides(load_scene(args.scene), args)
+    check_output_path(args.output)
+    if args.backend == "cpu" and (args.vert or args.frag):
+        raise InputError("--vert/--frag: user shaders need --backend gpu")
+    prepared = pipeline.prepare(scene)
+    if args.backend == "cpu":
+        frame = pipeline.render(prepared, cpu_options(args))
+    else:
+        from gpu import context, render
+
+        frame = render.render(prepared, context.get_context(args.gl), vert=args.vert, frag=args.frag)
+    write_image(frame, args.output)
+    return EXIT_OK
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from gpu import check
+
+    return check.main(args)
+
+
+def cmd_demos(args: argparse.Namespace) -> int:
+    from gpu import demos
+
+    demos.write_demos(args.output, args.backend, parse_size(args.size), args.gl)
+    return EXIT_OK
+
+
+def cmd_doctor(args: argparse.Namespace) -> int:
+    from gpu import context
+
+    lines, ok = context.doctor()
+    print("\n".join(lines))
+    return EXIT_OK if ok else EXIT_UNUSABLE
+
+
+COMMANDS = {"render": cmd_render, "check": cmd_check, "demos": cmd_demos, "doctor": cmd_doctor}
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    debug = "--debug" in argv
+    try:
+        args = build_parser().parse_args(argv)
+        return COMMANDS[args.command](args)
+    except InputError as exc:
+        if debug:
+            raise
+        print(f"phongref: {exc}", file=sys.stderr)
+        return EXIT_UNUSABLE
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,139 @@
+"""The command line: rendering, and every kind of bad input refused cleanly."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from cpu_ref.output import read_image
+from gpu.cli import main
+
+CUBE_OBJ = "v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n" \
+    "f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n"
+
+
+def run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_render_writes_the_contract_channels(tmp_path, capsys):
+    scene = tmp_path / "s.toml"
+    scene.write_text('[image]\nwidth = 40\nheight = 30\n[shading]\nmodel = "gouraud"\n')
+    code, _, err = run(capsys, "render", scene, "--backend", "cpu", "-o", tmp_path / "o.exr")
+    assert code == 0 and err == ""
+    pixels, channels = read_image(tmp_path / "o.exr")
+    assert channels == ("R", "G", "B", "A", "Z") and pixels.shape == (30, 40, 5)
+    covered = pixels[..., 3] == 1
+    assert covered.any() and not covered.all()
+    assert np.all(pixels[~covered][:, :3] == 0) and np.all(pixels[~covered][:, 4] == 1)
+    assert np.array_equal(pixels[..., 0], pixels[..., 1])
+
+
+def test_png_is_clamped_and_rounded_half_to_even(tmp_path, capsys):
+    scene = tmp_path / "s.toml"
+    scene.write_text("[image]\nwidth = 32\nheight = 32\n[lights]\nia = 5.0\n")
+    assert run(capsys, "render", scene, "-o", tmp_path / "o.png")[0] == 0
+    assert run(capsys, "render", scene, "-o", tmp_path / "o.exr")[0] == 0
+    png, _ = read_image(tmp_path / "o.png")
+    exr, _ = read_image(tmp_path / "o.exr")
+    expected = np.rint(np.clip(exr[..., :4], 0, 1) * 255)
+    assert np.array_equal(np.rint(png * 255), expected)
+    assert png[..., 0].max() == 1.0  # ia = 5 saturates
+
+
+def test_overrides_on_the_command_line_win_over_the_scene(tmp_path, capsys):
+    scene = tmp_path / "s.toml"
+    scene.write_text('[shading]\nmodel = "phong"\n')
+    run(capsys, "render", scene, "-o", tmp_path / "a.exr", "--size", "24x16", "--shading", "flat")
+    pixels, _ = read_image(tmp_path / "a.exr")
+    assert pixels.shape[:2] == (16, 24)
+    covered = pixels[..., 3] == 1
+    assert len(np.unique(pixels[covered][:, 0])) <= 12  # flat: one value per visible face
+
+
+BAD_SCENES = {
+    "syntax error": ("[image\nwidth = 3", "TOML syntax error"),
+    "unknown key": ("[image]\nwidht = 3", "[image]: unknown key 'widht'; did you mean 'width'?"),
+    "wrong type": ('[material]\nka = "high"', "[material] ka: expected a number, got string 'high'"),
+    "non-finite number": ("[material]\nks = inf", "[material] ks: expected a finite number, got inf"),
+    "zero size": ("[image]\nwidth = 0", "[image] width: expected 1 to 8192 pixels, got 0"),
+    "negative size": ("[image]\nheight = -2", "[image] height: expected 1 to 8192 pixels, got -2"),
+    "vup parallel to vpn": ("[camera]\nvup = [0, 0, -3]", "[camera] vup: is parallel to vpn"),
+    "fov outside (0, 180)": ("[camera]\nfov = 0", "[camera] fov: expected degrees in (0, 180), got 0.0"),
+    "missing obj": ('[model]\nmesh = "nowhere.obj"', "nowhere.obj: cannot read mesh"),
+    "malformed obj": ('[model]\nmesh = "m.obj"', "m.obj:2:", "v 0 0 0\nv 1 x 0\nv 0 1 0\nf 1 2 3\n"),
+    "face index out of range": ('[model]\nmesh = "m.obj"', "m.obj:4: face index 9 out of range", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n"),
+    "degenerate face": ('[model]\nmesh = "m.obj"', "m.obj:4: face has zero area", "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_SCENES))
+@pytest.mark.parametrize("ext", ["exr", "png"])
+def test_bad_input_gets_one_line_exit_2_and_no_output(case, ext, tmp_path, capsys):
+    scene_text, expected, *obj = BAD_SCENES[case]
+    scene = tmp_path / "bad.toml"
+    scene.write_text(scene_text)
+    if obj:
+        (tmp_path / "m.obj").write_text(obj[0])
+    output = tmp_path / f"out.{ext}"
+    code, out, err = run(capsys, "render", scene, "--backend", "cpu", "-o", output)
+    assert code == 2
+    assert err.count("\n") == 1 and expected in err, err
+    assert "Traceback" not in err and out == ""
+    assert list(tmp_path.glob("*out*")) == []
+
+
+def test_bad_options_get_one_line_and_exit_2(tmp_path, capsys):
+    scene = tmp_path / "s.toml"
+    scene.write_text("")
+    for argv, expected in [
+        (["render", scene, "-o", tmp_path / "o.jpg"], "output must end in .exr or .png"),
+        (["render", scene, "-o", tmp_path / "missing" / "o.exr"], "does not exist"),
+        (["render", scene, "-o", tmp_path / "o.exr", "--size", "10by10"], "--size: expected WIDTHxHEIGHT"),
+        (["render", scene, "-o", tmp_path / "o.exr", "--shading", "toon"], "invalid choice: 'toon'"),
+        (["render", tmp_path / "none.toml", "-o", tmp_path / "o.exr"], "cannot read scene file"),
+        (["bogus"], "invalid choice: 'bogus'"),
+    ]:
+        code, _, err = run(capsys, *argv)
+        assert code == 2 and err.count("\n") == 1 and expected in err, (argv, err)
+    assert list(tmp_path.glob("o.*")) == []
+
+
+def test_debug_shows_the_traceback(tmp_path):
+    scene = tmp_path / "bad.toml"
+    scene.write_text("[image]\nwidth = 0")
+    proc = subprocess.run([sys.executable, "-m", "gpu.cli", "--debug", "render", str(scene), "-o", str(tmp_path / "o.exr")],
+                          capture_output=True, text=True)
+    assert proc.returncode != 0 and "Traceback" in proc.stderr and "InputError" in proc.stderr
+
+
+def test_a_failed_write_leaves_no_partial_file(tmp_path, capsys, monkeypatch):
+    import OpenImageIO as oiio
+
+    scene = tmp_path / "s.toml"
+    scene.write_text("[image]\nwidth = 16\nheight = 16\n")
+    original = oiio.ImageOutput.create
+
+    class Failing:
+        def __init__(self, real):
+            self.real = real
+
+        def open(self, *args):
+            return self.real.open(*args)
+
+        def write_image(self, pixels):
+            return False
+
+        def geterror(self):
+            return "disk full"
+
+        def close(self):
+            self.real.close()
+
+    monkeypatch.setattr(oiio.ImageOutput, "create", staticmethod(lambda name: Failing(original(name))))
+    code, _, err = run(capsys, "render", scene, "-o", tmp_path / "o.exr")
+    assert code == 2 and "cannot write image: disk full" in err
+    assert list(tmp_path.iterdir()) == [scene]

@@ -1,0 +1,66 @@
+"""The reflection model, evaluated where the answer can be worked out by hand."""
+
+import numpy as np
+import pytest
+
+from cpu_ref.lighting import LightingUniforms, intensity
+from cpu_ref.scene import Lights, Material, PointLight, Scene, Shading
+from tolerances import EXACT_TOL
+
+UP = np.array([[0.0, 0.0, 1.0]])
+ORIGIN = np.array([[0.0, 0.0, 0.0]])
+
+
+def uniforms(lights, eye=(0.0, 0.0, 5.0), specular="phong", ka=0.2, kd=0.5, ks=0.5, n=10.0, ia=1.0):
+    scene = Scene(
+        material=Material(ka=ka, kd=kd, ks=ks, n=n),
+        lights=Lights(ia=ia, points=tuple(PointLight(position=p, ip=ip) for p, ip in lights)),
+        shading=Shading(specular=specular),
+    )
+    return LightingUniforms.from_scene(scene, np.array(eye))
+
+
+@pytest.mark.parametrize("specular", ["phong", "blinn"])
+def test_light_and_eye_along_the_normal_give_ambient_plus_diffuse_plus_specular(specular):
+    # N.L = 1 and R = V (or H = N): I = Ia Ka + Ip (Kd + Ks) = 0.2 + 0.8 (0.5 + 0.5).
+    u = uniforms([((0.0, 0.0, 3.0), 0.8)], specular=specular)
+    assert intensity(ORIGIN, UP, u)[0] == pytest.approx(1.0, abs=EXACT_TOL)
+
+
+def test_light_behind_the_surface_contributes_nothing():
+    u = uniforms([((0.0, 0.0, -3.0), 1.0)])
+    assert intensity(ORIGIN, UP, u)[0] == pytest.approx(0.2, abs=EXACT_TOL)
+
+
+def test_specular_uses_the_mirror_direction_and_the_exponent():
+    # Light at 45 degrees in x-z, eye straight up: N.L = cos 45, R = (-1, 0, 1)/sqrt 2,
+    # R.V = cos 45, so I = 0.2 + Kd c + Ks c^n with c = 1/sqrt 2.
+    u = uniforms([((3.0, 0.0, 3.0), 1.0)], n=4.0)
+    c = 1 / np.sqrt(2)
+    assert intensity(ORIGIN, UP, u)[0] == pytest.approx(0.2 + 0.5 * c + 0.5 * c**4, abs=EXACT_TOL)
+    # Blinn: H = normalize(L + V) is 22.5 degrees off N.
+    b = uniforms([((3.0, 0.0, 3.0), 1.0)], n=4.0, specular="blinn")
+    h = np.cos(np.radians(22.5))
+    assert intensity(ORIGIN, UP, b)[0] == pytest.approx(0.2 + 0.5 * c + 0.5 * h**4, abs=EXACT_TOL)
+
+
+def test_lights_add_up_and_no_lights_leave_the_ambient_term():
+    one = uniforms([((0.0, 0.0, 3.0), 1.0)])
+    two = uniforms([((0.0, 0.0, 3.0), 1.0), ((0.0, 0.0, 3.0), 1.0)])
+    none = uniforms([])
+    i1, i2, i0 = (intensity(ORIGIN, UP, u)[0] for u in (one, two, none))
+    assert i2 - i0 == pytest.approx(2 * (i1 - i0), abs=EXACT_TOL)
+    assert i0 == pytest.approx(0.2)
+
+
+def test_large_exponents_stay_finite_and_the_result_is_not_clamped():
+    u = uniforms([((0.0, 0.0, 3.0), 4.0), ((1.0, 0.0, 3.0), 4.0)], n=1e6, ia=2.0)
+    P = np.zeros((3, 3))
+    N = np.array([[0.0, 0.0, 1.0], [0.6, 0.0, 0.8], [-0.6, 0.0, 0.8]])
+    I = intensity(P, N, u)
+    assert np.all(np.isfinite(I)) and I[0] > 1.0
+
+
+def test_float32_in_float32_out():
+    u = uniforms([((0.0, 0.0, 3.0), 1.0)])
+    assert intensity(ORIGIN.astype(np.float32), UP.astype(np.float32), u).dtype == np.float32

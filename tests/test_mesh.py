@@ -1,0 +1,397 @@
+"""Meshes: built-in solids against their analytic truth, OBJ reading and its errors."""
+
+import itertools
+import pathlib
+
+import numpy as np
+import pytest
+
+from cpu_ref.errors import InputError
+from cpu_ref.mesh import (
+    MAX_SUBDIVISIONS,
+    Mesh,
+    cube,
+    dodecahedron,
+    fan_triangles,
+    icosphere,
+    load_mesh,
+    newell_normals,
+    polygon_centers,
+    read_obj,
+    vertex_normals,
+)
+
+# Exact-in-real-arithmetic quantities computed in float64 from O(1)
+# coordinates: a handful of operations each rounding at 2.2e-16, so 1e-12
+# leaves three orders of margin without hiding a wrong formula.
+EXACT = 1e-12
+
+# Icosphere vertex normals average the flat normals of the 5 or 6 triangles
+# around a vertex, which are not symmetric about the radius from level 2 on.
+# Measured worst lean: 0.0133 rad at level 2, then about halving per level
+# (0.0083, 0.0043, ...); levels 0 and 1 are radial by symmetry.
+ICOSPHERE_NORMAL_LEAN = 0.02
+
+PHI = (1.0 + 5.0 ** 0.5) / 2.0
+TETRA_V = "v 1 1 1\nv 1 -1 -1\nv -1 1 -1\nv -1 -1 1\n"
+# Worked by hand: (v2 - v1) x (v3 - v1) = (4, 4, -4), pointing away from v4.
+TETRA_F = [(1, 2, 3), (1, 4, 2), (1, 3, 4), (2, 4, 3)]
+
+
+# --- helpers ------------------------------------------------------------------
+
+
+def polygons(mesh: Mesh) -> list[tuple[int, ...]]:
+    return [tuple(int(i) for i in mesh.polygon(p)) for p in range(mesh.n_polygons)]
+
+
+def directed_edges(mesh: Mesh) -> list[tuple[int, int]]:
+    return [(poly[k], poly[(k + 1) % len(poly)]) for poly in polygons(mesh) for k in range(len(poly))]
+
+
+def write_obj(tmp_path: pathlib.Path, text: str, name: str = "m.obj") -> pathlib.Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def tetra_obj(corner: str) -> str:
+    """The tetrahedron with 4 vt and 4 vn lines, each face corner written as
+    `corner` formatted with v = the vertex index and neg = minus its relative index."""
+    faces = "".join("f " + " ".join(corner.format(v=v, neg=5 - v) for v in face) + "\n"
+                    for face in TETRA_F)
+    return TETRA_V + "vt 0 0\nvt 1 0\nvt 0 1\nvt 1 1\n" + TETRA_V.replace("v ", "vn ") + faces
+
+
+def assert_closed(mesh: Mesh) -> None:
+    """Every edge in exactly 2 polygons, traversed in opposite directions."""
+    edges = directed_edges(mesh)
+    assert len(set(edges)) == len(edges), "a directed edge is used twice (winding flips)"
+    assert all((b, a) in set(edges) for a, b in edges), "an edge has only one polygon"
+
+
+# --- built-in dodecahedron ------------------------------------------------------
+
+
+def test_dodecahedron_vertices_follow_the_contract_order():
+    s = 1.0 / 3.0 ** 0.5
+    expected = [(-1, -1, -1), (-1, -1, 1), (-1, 1, -1), (-1, 1, 1),
+                (1, -1, -1), (1, -1, 1), (1, 1, -1), (1, 1, 1),
+                (0, -1 / PHI, -PHI), (-1 / PHI, -PHI, 0), (-PHI, 0, -1 / PHI),
+                (0, -1 / PHI, PHI), (-1 / PHI, PHI, 0), (-PHI, 0, 1 / PHI),
+                (0, 1 / PHI, -PHI), (1 / PHI, -PHI, 0), (PHI, 0, -1 / PHI),
+                (0, 1 / PHI, PHI), (1 / PHI, PHI, 0), (PHI, 0, 1 / PHI)]
+    np.testing.assert_allclose(dodecahedron().positions, np.array(expected) * s, rtol=0, atol=EXACT)
+
+
+def test_dodecahedron_has_12_pentagons_30_edges_each_in_two_faces_3_faces_per_vertex():
+    mesh = dodecahedron()
+    assert (mesh.n_vertices, mesh.n_polygons) == (20, 12)
+    assert all(len(poly) == 5 for poly in polygons(mesh))
+    undirected = [frozenset(e) for e in directed_edges(mesh)]
+    assert len(set(undirected)) == 30
+    assert all(undirected.count(e) == 2 for e in set(undirected))
+    assert np.bincount(mesh.indices).tolist() == [3] * 20
+
+
+def test_dodecahedron_is_closed_with_consistent_winding():
+    assert_closed(dodecahedron())
+
+
+def test_dodecahedron_first_pentagon_worked_by_hand():
+    # Normal direction (-phi, -1, 0): vertices 0, 9, 1, 13, 10 all have dot
+    # product phi + 1 with it; (v9 - v0) x (v1 - v9) is parallel to it.
+    mesh = dodecahedron()
+    assert polygons(mesh)[0] == (0, 9, 1, 13, 10)
+    expected = np.array([-PHI, -1.0, 0.0]) / np.hypot(PHI, 1.0)
+    np.testing.assert_allclose(newell_normals(mesh.positions, mesh.indices, mesh.offsets)[0],
+                               expected, rtol=0, atol=EXACT)
+
+
+def test_dodecahedron_pentagons_are_planar():
+    mesh = dodecahedron()
+    normals = newell_normals(mesh.positions, mesh.indices, mesh.offsets)
+    for p, poly in enumerate(polygons(mesh)):
+        heights = mesh.positions[list(poly)] @ normals[p]
+        assert np.ptp(heights) < EXACT
+
+
+def test_dodecahedron_pentagons_wind_counter_clockwise_seen_from_outside():
+    mesh = dodecahedron()
+    normals = newell_normals(mesh.positions, mesh.indices, mesh.offsets)
+    centers = polygon_centers(mesh.positions, mesh.indices, mesh.offsets)
+    # Newell normal away from the origin means counter-clockwise from outside;
+    # for a regular pentagon it is moreover exactly along its centre.
+    np.testing.assert_allclose(normals, centers / np.linalg.norm(centers, axis=1, keepdims=True),
+                               rtol=0, atol=EXACT)
+    # Convex: every consecutive corner triple turns the same way as the polygon.
+    for p, poly in enumerate(polygons(mesh)):
+        pts = mesh.positions[list(poly)]
+        turns = np.cross(np.roll(pts, -1, 0) - pts, np.roll(pts, -2, 0) - np.roll(pts, -1, 0))
+        assert np.all(turns @ normals[p] > 0)
+
+
+def test_dodecahedron_pentagons_start_at_their_lowest_vertex_and_are_sorted():
+    polys = polygons(dodecahedron())
+    assert all(poly[0] == min(poly) for poly in polys)
+    assert [sorted(p) for p in polys] == sorted(sorted(p) for p in polys)
+
+
+def test_dodecahedron_vertices_lie_on_the_unit_sphere():
+    np.testing.assert_allclose(np.linalg.norm(dodecahedron().positions, axis=1), 1.0,
+                               rtol=0, atol=EXACT)
+
+
+def test_dodecahedron_vertex_normals_are_radial():
+    # By symmetry the three pentagons at a vertex sum to the radial direction.
+    mesh = dodecahedron()
+    normals = vertex_normals(mesh.positions, mesh.indices, mesh.offsets)
+    np.testing.assert_allclose(normals, mesh.positions, rtol=0, atol=EXACT)
+    np.testing.assert_allclose(mesh.corner_normals, mesh.positions[mesh.indices], rtol=0, atol=EXACT)
+
+
+# --- built-in cube and icosphere --------------------------------------------------
+
+
+def test_cube_quads_worked_by_hand():
+    mesh = cube()
+    expected_positions = np.array(list(itertools.product((-1, 1), repeat=3))) / 3.0 ** 0.5
+    np.testing.assert_allclose(mesh.positions, expected_positions, rtol=0, atol=EXACT)
+    # x = -1: (0,1,3,2); y = -1: (0,4,5,1); z = -1: (0,2,6,4); z = +1: (1,5,7,3);
+    # y = +1: (2,3,7,6); x = +1: (4,6,7,5), each checked by an edge cross product.
+    assert polygons(mesh) == [(0, 1, 3, 2), (0, 4, 5, 1), (0, 2, 6, 4),
+                              (1, 5, 7, 3), (2, 3, 7, 6), (4, 6, 7, 5)]
+    assert_closed(mesh)
+
+
+def test_cube_vertex_normals_are_radial():
+    mesh = cube()
+    np.testing.assert_allclose(mesh.corner_normals, mesh.positions[mesh.indices], rtol=0, atol=EXACT)
+
+
+@pytest.mark.parametrize("n", [0, 1, 2, 3])
+def test_icosphere_counts_and_closed_triangles(n):
+    mesh = icosphere(n)
+    assert mesh.n_vertices == 10 * 4 ** n + 2
+    assert mesh.n_polygons == 20 * 4 ** n
+    assert np.all(np.diff(mesh.offsets) == 3)
+    assert_closed(mesh)
+
+
+@pytest.mark.parametrize("n", [0, 1])
+def test_icosphere_vertex_normals_are_radial_at_levels_0_and_1(n):
+    # Every vertex of these two levels sits on a symmetry axis of its fan.
+    mesh = icosphere(n)
+    np.testing.assert_allclose(mesh.corner_normals, mesh.positions[mesh.indices], rtol=0, atol=EXACT)
+
+
+@pytest.mark.parametrize("n", [0, 2, 4])
+def test_icosphere_is_on_the_unit_sphere_wound_outward_with_nearly_radial_normals(n):
+    mesh = icosphere(n)
+    np.testing.assert_allclose(np.linalg.norm(mesh.positions, axis=1), 1.0, rtol=0, atol=EXACT)
+    normals = newell_normals(mesh.positions, mesh.indices, mesh.offsets)
+    centers = polygon_centers(mesh.positions, mesh.indices, mesh.offsets)
+    assert np.all(np.sum(normals * centers, axis=1) > 0)
+    cosines = np.sum(mesh.corner_normals * mesh.positions[mesh.indices], axis=1)
+    assert np.all(np.arccos(np.clip(cosines, -1, 1)) < ICOSPHERE_NORMAL_LEAN)
+
+
+def test_icosphere_shares_edge_midpoints():
+    positions = icosphere(3).positions
+    assert len(np.unique(np.round(positions, 9), axis=0)) == len(positions)
+
+
+# --- load_mesh ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("spec,n_polygons", [("dodecahedron", 12), ("cube", 6),
+                                             ("icosphere:0", 20), ("icosphere:2", 320)])
+def test_load_mesh_builds_the_named_built_in(spec, n_polygons):
+    mesh = load_mesh(spec)
+    assert (mesh.name, mesh.n_polygons) == (spec, n_polygons)
+
+
+@pytest.mark.parametrize("spec", ["icosphere", f"icosphere:{MAX_SUBDIVISIONS + 1}",
+                                  "icosphere:-1", "icosphere:x", "icosphere: 2"])
+def test_load_mesh_refuses_an_icosphere_without_a_valid_level(spec):
+    with pytest.raises(InputError, match=r"icosphere:N with N an integer in 0\.\.8"):
+        load_mesh(spec)
+
+
+@pytest.mark.parametrize("spec", ["sphere", "Cube", "models/thing.ply"])
+def test_load_mesh_names_the_built_ins_for_an_unknown_name(spec):
+    with pytest.raises(InputError, match="cube, dodecahedron, icosphere:N") as info:
+        load_mesh(spec)
+    assert repr(spec) in str(info.value)
+
+
+def test_load_mesh_resolves_obj_paths_against_base_dir(tmp_path):
+    (tmp_path / "models").mkdir()
+    path = write_obj(tmp_path, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "models/tri.obj")
+    assert load_mesh("models/tri.obj", tmp_path).n_polygons == 1
+    assert load_mesh(str(path), tmp_path / "elsewhere").n_polygons == 1  # absolute as given
+
+
+# --- polygon geometry -----------------------------------------------------------
+
+
+def test_fan_of_a_pentagon_uses_corners_0_1_2_then_0_2_3_then_0_3_4():
+    assert fan_triangles(np.array([7, 3, 9, 4, 1]), np.array([0, 5])).tolist() == [
+        [0, 1, 2], [0, 2, 3], [0, 3, 4]]
+
+
+def test_fan_corner_indices_continue_across_polygons():
+    # A triangle (corners 0..2) then a quad (corners 3..6).
+    triangles = fan_triangles(np.arange(7), np.array([0, 3, 7]))
+    assert triangles.dtype == np.int64
+    assert triangles.tolist() == [[0, 1, 2], [3, 4, 5], [3, 5, 6]]
+
+
+def test_unit_square_normal_center_and_vertex_normals():
+    positions = np.array([[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]])
+    indices, offsets = np.arange(4), np.array([0, 4])
+    assert newell_normals(positions, indices, offsets).tolist() == [[0.0, 0.0, 1.0]]
+    assert polygon_centers(positions, indices, offsets).tolist() == [[0.5, 0.5, 0.0]]
+    assert vertex_normals(positions, indices, offsets).tolist() == [[0.0, 0.0, 1.0]] * 4
+
+
+def test_vertex_normals_are_unweighted_over_polygons_not_triangles():
+    # Vertex 0 is shared by a big quad in z = 0 (normal +z) and a small
+    # triangle in x = 0 (normal -x): the vertex normal bisects them whatever
+    # their areas or triangle counts.
+    positions = np.array([[0.0, 0, 0], [5, 0, 0], [5, 5, 0], [0, 5, 0], [0, 0, 0.1]])
+    indices = np.array([0, 1, 2, 3, 0, 4, 3])
+    offsets = np.array([0, 4, 7])
+    np.testing.assert_allclose(vertex_normals(positions, indices, offsets)[0],
+                               [-0.5 ** 0.5, 0.0, 0.5 ** 0.5], rtol=0, atol=EXACT)
+
+
+def test_newell_normal_of_a_polygon_far_from_the_origin():
+    positions = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]) + 1e6
+    np.testing.assert_allclose(newell_normals(positions, np.arange(3), np.array([0, 3])),
+                               [[0.0, 0.0, 1.0]], rtol=0, atol=EXACT)
+
+
+def test_mesh_arrays_are_read_only():
+    mesh = cube()
+    with pytest.raises(ValueError):
+        mesh.positions[0, 0] = 2.0
+
+
+# --- OBJ --------------------------------------------------------------------------
+
+
+def test_obj_tetrahedron_gets_radial_vertex_normals(tmp_path):
+    text = TETRA_V + "".join(f"f {a} {b} {c}\n" for a, b, c in TETRA_F)
+    mesh = read_obj(write_obj(tmp_path, text))
+    assert polygons(mesh) == [tuple(v - 1 for v in face) for face in TETRA_F]
+    assert_closed(mesh)
+    radial = mesh.positions / np.linalg.norm(mesh.positions, axis=1, keepdims=True)
+    np.testing.assert_allclose(mesh.corner_normals, radial[mesh.indices], rtol=0, atol=EXACT)
+
+
+@pytest.mark.parametrize("corner", ["{v}", "{v}/{v}", "{v}//{v}", "{v}/{v}/{v}",
+                                    "-{neg}", "-{neg}/-{neg}/-{neg}"])
+def test_obj_index_forms_and_negative_indices_give_the_same_mesh(tmp_path, corner):
+    # The vn lines repeat the positions, which for this tetrahedron are the
+    # radial directions, i.e. the computed normals: every form must agree.
+    reference = read_obj(write_obj(tmp_path, tetra_obj("{v}"), "ref.obj"))
+    mesh = read_obj(write_obj(tmp_path, tetra_obj(corner)))
+    np.testing.assert_array_equal(mesh.positions, reference.positions)
+    np.testing.assert_array_equal(mesh.indices, reference.indices)
+    np.testing.assert_array_equal(mesh.offsets, reference.offsets)
+    np.testing.assert_allclose(mesh.corner_normals, reference.corner_normals, rtol=0, atol=EXACT)
+
+
+def test_obj_vn_used_when_every_corner_names_one(tmp_path):
+    faces = "".join(f"f {a}//1 {b}//1 {c}//1\n" for a, b, c in TETRA_F)
+    mesh = read_obj(write_obj(tmp_path, TETRA_V + "vn 0 0 2\n" + faces))
+    assert mesh.corner_normals.tolist() == [[0.0, 0.0, 1.0]] * 12  # normalized
+
+
+def test_obj_vn_ignored_when_one_corner_names_none(tmp_path):
+    faces = "".join(f"f {a}//1 {b}//1 {c}//1\n" for a, b, c in TETRA_F[1:])
+    a, b, c = TETRA_F[0]
+    mesh = read_obj(write_obj(tmp_path, TETRA_V + "vn 0 0 2\n" + faces + f"f {a}//1 {b} {c}//1\n"))
+    computed = vertex_normals(mesh.positions, mesh.indices, mesh.offsets)[mesh.indices]
+    np.testing.assert_allclose(mesh.corner_normals, computed, rtol=0, atol=EXACT)
+
+
+def test_obj_quad_stays_one_polygon(tmp_path):
+    mesh = read_obj(write_obj(tmp_path, "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n"))
+    assert mesh.n_polygons == 1
+    assert mesh.offsets.tolist() == [0, 4]
+    assert mesh.corner_normals.tolist() == [[0.0, 0.0, 1.0]] * 4
+
+
+def test_obj_ignores_other_keywords_comments_and_blank_lines(tmp_path):
+    text = ("# a comment\n\nmtllib m.mtl\no thing\ng group\ns 1\nusemtl red\n"
+            "v 0 0 0 1\nv 1 0 0 0.5 0.5 0.5\nv 0 1 0  # trailing comment\n"
+            "vp 0.5\ncstype bezier\nf 1 2 3\r\n")
+    mesh = read_obj(write_obj(tmp_path, text))
+    assert polygons(mesh) == [(0, 1, 2)]
+    assert mesh.positions.tolist() == [[0, 0, 0], [1, 0, 0], [0, 1, 0]]
+
+
+def test_obj_positive_indices_may_refer_forward(tmp_path):
+    mesh = read_obj(write_obj(tmp_path, "f 1 2 3\nv 0 0 0\nv 1 0 0\nv 0 1 0\n"))
+    assert polygons(mesh) == [(0, 1, 2)]
+
+
+TRI = "v 0 0 0\nv 1 0 0\nv 0 1 0\n"  # lines 1..3
+
+
+@pytest.mark.parametrize("text,line,what", [
+    ("v 0 0\n", 1, "v needs x y z"),
+    ("v 0 0 0 0 0\n", 1, "got 5 values"),
+    ("v 0 zero 0\n", 1, "'zero' is not a number"),
+    ("v 0 0 nan\n", 1, "'nan' is not finite"),
+    (TRI + "vn 0 0\n", 4, "vn needs x y z"),
+    (TRI + "vn 0 0 inf\n", 4, "not finite"),
+    (TRI + "vn 0 0 0\n", 4, "vn has zero length"),
+    (TRI + "f 1 2\n", 4, "face has 2 corners"),
+    (TRI + "f 1 2 0\n", 4, "face index 0 is invalid"),
+    (TRI + "f 1 2 9\n", 4, "face index 9 out of range (the file has 3 vertices)"),
+    (TRI + "f 1 2 -4\n", 4, "face index -4 out of range (3 vertices precede this line)"),
+    (TRI + "f 1 2 x\n", 4, "face index 'x' is not an integer"),
+    (TRI + "f 1 2 3/\n", 4, "face corner '3/' is not v, v/t, v//n or v/t/n"),
+    (TRI + "f 1 2 3//\n", 4, "face corner '3//'"),
+    (TRI + "f 1 2 3/1/1/1\n", 4, "face corner '3/1/1/1'"),
+    (TRI + "f 1 2 /3\n", 4, "face corner '/3'"),
+    (TRI + "f 1 2 3/0\n", 4, "face texture index 0 is invalid"),
+    (TRI + "vn 0 0 1\nf 1//1 2//1 3//2\n", 5,
+     "face normal index 2 out of range (the file has 1 normals)"),
+    (TRI + "f 1//-1 2 3\n", 4, "face normal index -1 out of range (0 normals precede"),
+    (TRI + "f 1 2 1\n", 4, "face uses vertex 1 twice"),
+    (TRI + "v 2 0 0\nf 1 2 3\nf 1 2 4\n", 6, "face has zero area"),
+    (TRI + "v 0 0 0\nf 1 2 3\nf 1 4 2\n", 6, "face has zero area"),
+    (TRI + "f 1 2 3\nf 1 3 2\n", 1, "vertex 1 has no normal"),
+])
+def test_obj_error_names_path_and_line(tmp_path, text, line, what):
+    path = write_obj(tmp_path, text)
+    with pytest.raises(InputError) as info:
+        read_obj(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}:{line}: ")
+    assert what in message
+    assert "\n" not in message
+
+
+def test_obj_without_faces_is_an_error(tmp_path):
+    path = write_obj(tmp_path, TRI + "# no faces\n")
+    with pytest.raises(InputError, match="no faces") as info:
+        read_obj(path)
+    assert str(info.value).startswith(f"{path}: ")
+
+
+def test_missing_obj_is_an_error_naming_the_path(tmp_path):
+    path = tmp_path / "absent.obj"
+    with pytest.raises(InputError, match="cannot read mesh") as info:
+        load_mesh("absent.obj", tmp_path)
+    assert str(info.value).startswith(f"{path}: cannot read mesh: ")
+
+
+def test_icosphere_at_the_largest_level_load_mesh_accepts():
+    mesh = load_mesh(f"icosphere:{MAX_SUBDIVISIONS}")
+    assert mesh.n_polygons == 20 * 4 ** MAX_SUBDIVISIONS == 1_310_720
+    assert mesh.n_vertices == 10 * 4 ** MAX_SUBDIVISIONS + 2

@@ -1,0 +1,31 @@
+"""Every tolerance the tests use, with where its bound comes from."""
+
+# The expected images are stored as float32: half an ULP of values below 2 is
+# 1.2e-7; the float64 reference adds nothing visible at that scale.
+VECTOR_TOL = 2e-7
+
+# A pixel centre within snapping distance (1/512 px) of an edge between two
+# triangles may be given to the neighbour by the 8-bit sub-pixel grid while the
+# ray caster uses exact geometry; its value then comes from the neighbour's
+# plane, off by |grad I| * 1/256 px.  Measured: one pixel of 10125 at 8.7e-6
+# (tilted_two_lights).  Such pixels must stay rare and small.
+SNAP_TOL = 1e-4
+SNAP_PIXELS_MAX_FRACTION = 1e-3
+
+# Hand-worked interpolation values on a single triangle: only float64 rounding.
+EXACT_TOL = 1e-12
+
+# float32 pipeline against float64: the GLSL rules allow a few ULP per
+# operation (6e-8 relative each); (R.V)^n with n = 100 multiplies the relative
+# error of R.V by n.  Measured at 256x256: 1.4e-5 (Phong, n = 100), 1.2e-7
+# (Gouraud).
+FLOAT32_TOL = 5e-5
+
+# Incremental evaluation (x += 1/slope, I += dI) against direct, float64:
+# rounding walks with the number of steps (<= 1024 here) times an ULP of the
+# values (2.2e-16), times n = 100 through the specular power: ~1e-11 at worst.
+# Measured: 7e-14 at 1024x1024.
+INCREMENTAL_TOL_F64 = 1e-10
+# The same in float32: sqrt(1024 steps) * 6e-8 * n = 1.9e-4 for a random walk.
+# Measured: 4.1e-5 at 1024x1024 (Phong, n = 100).
+INCREMENTAL_TOL_F32 = 2e-4
