@@ -1,0 +1,314 @@
+"""GLSL programs: loading, specialization, ``#include``, error mapping and caching.
+
+The shading models' programs are package files in ``shaders/``; a user may
+replace either stage with a file of their own (``--vert`` / ``--frag``).
+
+Interface of a program (built-in or user)
+-----------------------------------------
+GLSL 330 core.  A file starts with its ``#version`` line; the loader inserts
+its ``#define``\\ s right after it, followed by ``#line`` so that compiler
+messages keep the file's own line numbers.
+
+Defines, set from the scene:
+
+- ``NUM_LIGHTS``: the number of point lights, 0 or more (no arrays when 0).
+- ``SPECULAR_BLINN``: defined when ``specular = "blinn"``: (N.H)^n instead of (R.V)^n.
+- ``INTERP``: ``smooth`` for ``interpolation = "perspective"``, ``noperspective``
+  for ``"screen"``; put it on the varyings: ``INTERP out vec3 v_normal;``.
+
+``#include "file.glsl"`` is resolved by the loader, first next to the including
+file, then in ``shaders/``; so a user shader can ``#include "lighting.glsl"``
+and call ``float intensity(vec3 P, vec3 N)``, the reflection model every
+built-in program uses.
+
+Attributes (per polygon corner, object space, ``vec3``):
+
+- ``in_position``: the vertex.
+- ``in_normal``: the vertex normal; the polygon's Newell normal instead when the
+  program reads ``in_face_center``.
+- ``in_face_center``: the average of the polygon's vertices.
+
+Uniforms:
+
+- ``mat4 u_model`` (object -> world), ``mat3 u_normal_matrix`` (object normals ->
+  world normals), ``mat4 u_view_projection`` (world -> clip); write
+  ``gl_Position = u_view_projection * (u_model * vec4(in_position, 1.0))``, the
+  order the CPU reference uses.
+- ``vec3 u_eye``; ``vec3 u_light_position[NUM_LIGHTS]``, ``float u_light_ip[NUM_LIGHTS]``;
+  ``float u_Ia, u_Ka, u_Kd, u_Ks, u_n`` (declared by ``lighting.glsl``).
+
+Varyings of the built-in programs, the names the CPU reference's programs use:
+``v_intensity`` (Gouraud, flat), ``v_position`` and ``v_normal`` (Phong, world
+space).
+
+Output: ``out vec4 frag_color = vec4(I, I, I, 1.0)``.  The renderer reads I from
+the red channel and coverage from alpha, so alpha must be 1.
+
+A program that reads an attribute or declares a uniform not listed here is
+refused, as is a file that does not compile or link: the error is one line,
+``file:LINE: error: message: offending source line``.
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+import re
+import weakref
+from dataclasses import dataclass
+from importlib.resources.abc import Traversable
+from pathlib import Path
+
+import moderngl
+
+from cpu_ref.errors import InputError
+from cpu_ref.scene import Scene
+
+SHADER_PACKAGE = "shaders"
+PROGRAM_FILES = {
+    "phong": ("phong.vert", "phong.frag"),
+    "gouraud": ("gouraud.vert", "gouraud.frag"),
+    "flat": ("flat.vert", "flat.frag"),
+}
+INTERPOLATION_QUALIFIERS = {"perspective": "smooth", "screen": "noperspective"}
+
+ATTRIBUTES = ("in_position", "in_normal", "in_face_center")
+UNIFORMS = (
+    "u_model", "u_normal_matrix", "u_view_projection",
+    "u_eye", "u_light_position", "u_light_ip", "u_Ia", "u_Ka", "u_Kd", "u_Ks", "u_n",
+)  # fmt: skip
+
+# Every file of a stage gets a block of line numbers of its own as well as a
+# source-string number: file k's line l is compiled as line k * LINE_BLOCK + l
+# of source string k.  Mesa 22.3 reports source string 0 for errors inside
+# expressions (an undeclared name, a wrong call) even after ``#line l k``,
+# with the right line; the block then still tells which file it was.
+LINE_BLOCK = 100_000
+
+_VERSION = re.compile(r"^\s*#\s*version\b")
+_INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"\s*(//.*)?$')
+# Mesa: "0:12(5): error: `y' undeclared"; also "preprocessor error: ...".
+_LOG_LOCATION = re.compile(r"^(\d+):(\d+)\(\d+\): ((?:preprocessor )?error): (.*)$")
+
+
+@dataclass(frozen=True)
+class ShaderFile:
+    """One GLSL file as read.
+
+    path : str                     shown in messages (the user's path, or the package file's)
+    text : str
+    directory : Traversable | None where its own includes are looked up first
+    """
+
+    path: str
+    text: str
+    directory: Traversable | None = None
+
+    @property
+    def lines(self) -> list[str]:
+        return self.text.splitlines()
+
+
+@dataclass(frozen=True)
+class Source:
+    """A stage as compiled: the expanded text, and its files by source-string number.
+
+    text : str
+    files : tuple of ShaderFile   files[0] is the stage's own file, then its includes
+    """
+
+    text: str
+    files: tuple[ShaderFile, ...]
+
+    def locate(self, number: int, line: int) -> tuple[ShaderFile, int]:
+        """The file and its own line for a compiler's (source string, line).
+
+        The line block names the file even where the compiler reports the
+        wrong string number (see LINE_BLOCK); the two agree otherwise.
+        """
+        block, line = divmod(line, LINE_BLOCK)
+        return self.files[block if block < len(self.files) else 0], line
+
+
+@dataclass(frozen=True)
+class GpuProgram:
+    """A linked program and what the renderer needs to feed it.
+
+    program : moderngl.Program
+    vert, frag : Source
+    attributes : tuple of str   the active attributes, in ATTRIBUTES order
+    uniforms : frozenset of str the active uniforms
+    """
+
+    program: moderngl.Program
+    vert: Source
+    frag: Source
+    attributes: tuple[str, ...]
+    uniforms: frozenset[str]
+
+
+# Compiled programs per context, keyed by the expanded texts (which hold the
+# defines and every file's contents); a context's entries go with it.
+_PROGRAMS: weakref.WeakKeyDictionary[moderngl.Context, dict[tuple[str, str], GpuProgram]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def package_file(name: str) -> ShaderFile:
+    """A shader shipped in ``shaders/``, by file name."""
+    directory = importlib.resources.files(SHADER_PACKAGE)
+    if not (directory / name).is_file():
+        raise InputError(f"{SHADER_PACKAGE}/{name}: no such built-in shader")
+    return _read(directory / name, directory)
+
+
+def user_file(path: str | Path) -> ShaderFile:
+    """A shader file given by the user; its includes are looked up next to it first."""
+    path = Path(path)
+    return _read(path, path.parent)
+
+
+def _read(resource: Traversable, directory: Traversable) -> ShaderFile:
+    try:
+        text = resource.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise InputError(f"{resource}: cannot read shader file: {reason}") from None
+    return ShaderFile(str(resource), text, directory)
+
+
+def scene_defines(scene: Scene) -> tuple[tuple[str, str], ...]:
+    """The defines that specialize a program for a scene, as (name, value) pairs."""
+    defines = [
+        ("NUM_LIGHTS", str(len(scene.lights.points))),
+        ("INTERP", INTERPOLATION_QUALIFIERS[scene.shading.interpolation]),
+    ]
+    if scene.shading.specular == "blinn":
+        defines.append(("SPECULAR_BLINN", "1"))
+    return tuple(defines)
+
+
+def expand(file: ShaderFile, defines: tuple[tuple[str, str], ...]) -> Source:
+    """Insert the defines after ``#version`` and resolve ``#include``\\ s, with ``#line``\\ s.
+
+    Raises
+    ------
+    InputError
+        No ``#version`` line, ``#version`` in an included file, an include that
+        cannot be found, or one that includes itself.
+    """
+    lines = file.lines
+    version = next((i for i, line in enumerate(lines) if _VERSION.match(line)), None)
+    if version is None:
+        raise InputError(f"{file.path}:1: error: no #version line; shaders start with #version 330 core")
+    files = [file]
+    out = lines[: version + 1]
+    out += [f"#define {name} {value}" for name, value in defines]
+    out.append(f"#line {version + 2} 0")
+    out += _with_includes(file, 0, lines, version + 1, files, (file.path,))
+    return Source("\n".join(out) + "\n", tuple(files))
+
+
+def _with_includes(file: ShaderFile, number: int, lines: list[str], start: int,
+                   files: list[ShaderFile], chain: tuple[str, ...]) -> list[str]:
+    """Lines ``start..`` of a file (source string ``number``) with their includes expanded."""
+    if len(lines) >= LINE_BLOCK:
+        raise InputError(f"{file.path}: error: longer than {LINE_BLOCK - 1} lines")
+    out = []
+    for i in range(start, len(lines)):
+        match = _INCLUDE.match(lines[i])
+        if match is None:
+            if number and _VERSION.match(lines[i]):
+                raise InputError(f"{file.path}:{i + 1}: error: #version in an included file")
+            out.append(lines[i])
+            continue
+        included = _find_include(match.group(1), file, i + 1)
+        if included.path in chain:
+            raise InputError(f"{file.path}:{i + 1}: error: #include \"{match.group(1)}\" includes itself")
+        files.append(included)
+        k = len(files) - 1
+        out.append(f"#line {k * LINE_BLOCK + 1} {k}")
+        out += _with_includes(included, k, included.lines, 0, files, (*chain, included.path))
+        out.append(f"#line {number * LINE_BLOCK + i + 2} {number}")
+    return out
+
+
+def _find_include(name: str, parent: ShaderFile, line: int) -> ShaderFile:
+    """An included file: next to the including file, then in the package."""
+    places = [p for p in (parent.directory, importlib.resources.files(SHADER_PACKAGE)) if p is not None]
+    for place in places:
+        if (place / name).is_file():
+            return _read(place / name, place)
+    looked = ", ".join(str(p) for p in places)
+    raise InputError(f"{parent.path}:{line}: error: cannot find #include \"{name}\" (looked in {looked})")
+
+
+def compile_program(ctx: moderngl.Context, vert: ShaderFile, frag: ShaderFile,
+                    defines: tuple[tuple[str, str], ...]) -> GpuProgram:
+    """Expand, compile and link a vertex/fragment pair, or return it from the cache.
+
+    Raises
+    ------
+    InputError
+        A compile or link error, mapped to the file and line it comes from; or
+        an attribute or uniform outside the documented interface.
+    """
+    vs, fs = expand(vert, defines), expand(frag, defines)
+    cache = _PROGRAMS.setdefault(ctx, {})
+    key = (vs.text, fs.text)
+    if key not in cache:
+        try:
+            program = ctx.program(vertex_shader=vs.text, fragment_shader=fs.text)
+        except moderngl.Error as error:
+            raise compile_error(str(error), vs, fs) from None
+        cache[key] = _checked(program, vs, fs)
+    return cache[key]
+
+
+def program_for(ctx: moderngl.Context, scene: Scene, vert: str | Path | None = None,
+                frag: str | Path | None = None) -> GpuProgram:
+    """The program for a scene: its shading model's pair, or user files for either stage."""
+    vert_name, frag_name = PROGRAM_FILES[scene.shading.model]
+    vs = user_file(vert) if vert is not None else package_file(vert_name)
+    fs = user_file(frag) if frag is not None else package_file(frag_name)
+    return compile_program(ctx, vs, fs, scene_defines(scene))
+
+
+def compile_error(log: str, vert: Source, frag: Source) -> InputError:
+    """One line from moderngl's compile or link failure: ``file:LINE: error: message: source line``.
+
+    moderngl's log names the stage (a title line underlined with ``===``),
+    then gives the compiler's messages; the first error is reported.
+    """
+    stages = {"vertex_shader": vert, "fragment_shader": frag}
+    stage = None
+    lines = [text.strip() for text in log.splitlines()]
+    for text, underline in zip(lines, lines[1:] + [""]):
+        if underline.startswith("===") and text in stages:
+            stage = stages[text]
+        match = _LOG_LOCATION.match(text)
+        if match and stage is not None:
+            number, line, kind, message = match.groups()
+            file, line = stage.locate(int(number), int(line))
+            quoted = file.lines[line - 1].strip() if 0 < line <= len(file.lines) else ""
+            return InputError(f"{file.path}:{line}: {kind}: {message}" + (f": {quoted}" if quoted else ""))
+    both = f"{vert.files[0].path}, {frag.files[0].path}"
+    if "Linker failed" in log:
+        detail = next((t for t in lines if "error" in t.lower() and "failed" not in t), "link failed")
+        return InputError(f"{both}: link error: {detail.removeprefix('error: ')}")
+    return InputError(f"{both}: error: {' '.join(t for t in lines if t and not t.startswith('==='))}")
+
+
+def _checked(program: moderngl.Program, vert: Source, frag: Source) -> GpuProgram:
+    """Wrap a linked program, refusing members outside the documented interface."""
+    members = {name: program[name] for name in program}
+    attributes = {n for n, m in members.items() if isinstance(m, moderngl.Attribute)}
+    uniforms = {n for n, m in members.items() if isinstance(m, moderngl.Uniform)}
+    unknown_attributes, unknown_uniforms = sorted(attributes - set(ATTRIBUTES)), sorted(uniforms - set(UNIFORMS))
+    if unknown_attributes or unknown_uniforms:
+        program.release()
+        where = f"{vert.files[0].path}, {frag.files[0].path}: error:"
+        if unknown_attributes:
+            raise InputError(f"{where} unknown attribute {unknown_attributes[0]}; "
+                             f"the renderer provides {', '.join(ATTRIBUTES)}")
+        raise InputError(f"{where} unknown uniform {unknown_uniforms[0]}; the renderer sets {', '.join(UNIFORMS)}")
+    return GpuProgram(program, vert, frag, tuple(a for a in ATTRIBUTES if a in attributes), frozenset(uniforms))

@@ -1,0 +1,203 @@
+"""The GPU renderer: the GLSL programs drawn headless, read back as a Frame.
+
+It is fed exactly what the CPU reference gets (:func:`cpu_ref.pipeline.prepare`):
+the same mesh, the same float64 matrices (uploaded as float32, transposed so
+that GLSL's column-major matrices are the same matrices) and the same lighting
+uniforms, and the same per-corner vertex buffer and fan triangles
+(:func:`cpu_ref.geometry.vertex_inputs`).  The interface a program must offer,
+for user shaders too, is documented in :mod:`gpu.programs`.
+
+Render state, per frame:
+
+- colour: one RGBA32F texture, cleared to 0, no blending, read back unclamped;
+- depth: a 24-bit depth texture (moderngl 5.13's ``depth_texture`` has no
+  float format), cleared to 1, test LESS;
+- back faces (clockwise in the window) culled when ``scene.shading.cull``;
+- the GL defaults otherwise: last-vertex provoking convention (flat varyings),
+  no multisampling, viewport = the image.
+
+Rows are flipped on readback, so row 0 of the Frame is the top of the view.
+Framebuffers and vertex arrays are kept per context, so a second render of the
+same scene at the same size is a warm frame: no GL object is created and no
+shader compiled.
+
+Known driver defect: Mesa llvmpipe (22.3, ``draw_pipe_clip.c``) gives wrong
+or NaN ``noperspective`` varyings (``interpolation = "screen"``) on a
+triangle clipped by two planes, when the edge the second plane cuts was made
+by the first: its screen-space lerp factor is 0/0.  Scenes whose geometry
+crosses two borders of the image hit it; perspective-correct interpolation
+and scenes that fit in the image do not.
+"""
+
+from __future__ import annotations
+
+import time
+import weakref
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import moderngl
+import numpy as np
+
+from cpu_ref.geometry import vertex_inputs
+from cpu_ref.mesh import Mesh
+from cpu_ref.output import Frame
+from cpu_ref.pipeline import PreparedScene
+
+from .context import get_context
+from .programs import GpuProgram, program_for
+
+# Meshes whose vertex arrays stay on the GPU per context; the oldest is
+# released past this (a benchmark or check run cycles through a handful).
+MAX_CACHED_MESHES = 16
+
+
+@dataclass
+class _Target:
+    """A framebuffer of one size: RGBA32F colour and depth textures."""
+
+    colour: moderngl.Texture
+    depth: moderngl.Texture
+    fbo: moderngl.Framebuffer
+
+
+@dataclass
+class _Geometry:
+    """A mesh's vertex array for one program; ``mesh`` pins the id used as key."""
+
+    mesh: Mesh
+    buffers: list[moderngl.Buffer]
+    vao: moderngl.VertexArray
+
+    def release(self) -> None:
+        self.vao.release()
+        for buffer in self.buffers:
+            buffer.release()
+
+
+@dataclass
+class _Resources:
+    """One context's reusable GPU objects."""
+
+    targets: dict[tuple[int, int], _Target] = field(default_factory=dict)
+    geometry: OrderedDict[tuple[int, int], _Geometry] = field(default_factory=OrderedDict)
+
+
+_RESOURCES: weakref.WeakKeyDictionary[moderngl.Context, _Resources] = weakref.WeakKeyDictionary()
+
+
+def render(prepared: PreparedScene, ctx: moderngl.Context | None = None,
+           vert: str | Path | None = None, frag: str | Path | None = None) -> Frame:
+    """Render a prepared scene with GLSL.
+
+    Parameters
+    ----------
+    prepared : PreparedScene   from cpu_ref.pipeline.prepare
+    ctx : moderngl.Context     default: gpu.context.get_context()
+    vert, frag : path          user shader files replacing the shading model's stages
+
+    Returns
+    -------
+    Frame
+        intensity (H, W) float32 (the red channel), alpha (H, W) float32,
+        depth (H, W) float32 window depth; row 0 at the top.
+
+    Raises
+    ------
+    InputError
+        A shader that cannot be read, compiled or linked, or that leaves the
+        documented interface.
+    """
+    ctx = ctx if ctx is not None else get_context()
+    with ctx:
+        prog = program_for(ctx, prepared.scene, vert, frag)
+        target = _target(ctx, prepared.scene.image.width, prepared.scene.image.height)
+        vao = _geometry(ctx, prog, prepared).vao
+        _set_uniforms(prog, prepared)
+        _set_state(ctx, prepared.scene.shading.cull)
+        target.fbo.use()
+        target.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        vao.render(moderngl.TRIANGLES)
+        return _read_frame(target)
+
+
+def warm_frame_ms(prepared: PreparedScene, ctx: moderngl.Context | None = None, repeats: int = 5,
+                  vert: str | Path | None = None, frag: str | Path | None = None) -> float:
+    """Median wall time of a warm frame (render + readback), in milliseconds.
+
+    One untimed render first compiles the program and allocates the buffers.
+    """
+    render(prepared, ctx, vert, frag)
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        render(prepared, ctx, vert, frag)
+        times.append(time.perf_counter() - start)
+    return 1000.0 * float(np.median(times))
+
+
+def _target(ctx: moderngl.Context, width: int, height: int) -> _Target:
+    targets = _RESOURCES.setdefault(ctx, _Resources()).targets
+    if (width, height) not in targets:
+        colour = ctx.texture((width, height), 4, dtype="f4")
+        depth = ctx.depth_texture((width, height))
+        targets[width, height] = _Target(colour, depth, ctx.framebuffer([colour], depth))
+    return targets[width, height]
+
+
+def _geometry(ctx: moderngl.Context, prog: GpuProgram, prepared: PreparedScene) -> _Geometry:
+    """The vertex array of the prepared mesh for this program, built on first use."""
+    cache = _RESOURCES.setdefault(ctx, _Resources()).geometry
+    key = (id(prog.program), id(prepared.mesh))
+    if key in cache:
+        cache.move_to_end(key)
+        return cache[key]
+    inputs = vertex_inputs(prepared.mesh, prog.attributes, "triangles")
+    buffers = [ctx.buffer(np.ascontiguousarray(inputs.attributes[name], dtype="f4").tobytes())
+               for name in prog.attributes]
+    index = ctx.buffer(inputs.primitives.indices.astype("u4").tobytes())
+    content = [(buffer, "3f", name) for buffer, name in zip(buffers, prog.attributes)]
+    vao = ctx.vertex_array(prog.program, content, index_buffer=index, index_element_size=4)
+    cache[key] = _Geometry(prepared.mesh, [*buffers, index], vao)
+    while len(cache) > MAX_CACHED_MESHES:
+        cache.popitem(last=False)[1].release()
+    return cache[key]
+
+
+def _set_uniforms(prog: GpuProgram, prepared: PreparedScene) -> None:
+    """Upload the transforms and lighting uniforms the program uses."""
+    t, light = prepared.transforms, prepared.lighting
+    # numpy is row-major and GLSL column-major: the transpose's bytes are the matrix.
+    matrices = {"u_model": t.model, "u_normal_matrix": t.normal, "u_view_projection": t.view_projection}
+    values = {
+        **{name: np.ascontiguousarray(m.T, dtype="f4") for name, m in matrices.items()},
+        "u_eye": light.u_eye.astype("f4"),
+        "u_light_position": light.u_light_position.astype("f4"),
+        "u_light_ip": light.u_light_ip.astype("f4"),
+        **{name: np.float32(getattr(light, name)) for name in ("u_Ia", "u_Ka", "u_Kd", "u_Ks", "u_n")},
+    }
+    for name in prog.uniforms:
+        prog.program[name].write(values[name].tobytes())
+
+
+def _set_state(ctx: moderngl.Context, cull: bool) -> None:
+    """Depth test LESS, back faces culled (counter-clockwise is front) or not, no blending."""
+    ctx.enable_only(moderngl.DEPTH_TEST | (moderngl.CULL_FACE if cull else moderngl.NOTHING))
+    ctx.depth_func = "<"
+    ctx.front_face = "ccw"
+    ctx.cull_face = "back"
+
+
+def _read_frame(target: _Target) -> Frame:
+    """Colour and depth read back as float32, rows flipped so row 0 is the top.
+
+    The Frame's arrays are views (flipped rows, one channel) of the two arrays
+    read into: copying them would take longer than the readback itself.
+    """
+    width, height = target.fbo.size
+    rgba = np.empty((height, width, 4), np.float32)
+    depth = np.empty((height, width), np.float32)
+    target.fbo.read_into(rgba, components=4, dtype="f4")
+    target.fbo.read_into(depth, components=1, attachment=-1, dtype="f4")
+    return Frame(intensity=rgba[::-1, :, 0], alpha=rgba[::-1, :, 3], depth=depth[::-1])

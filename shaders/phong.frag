@@ -1,0 +1,15 @@
+#version 330 core
+// Phong: the reflection model per pixel, at the interpolated position and normal.
+#include "lighting.glsl"
+
+INTERP in vec3 v_position;
+INTERP in vec3 v_normal;
+
+out vec4 frag_color;
+
+void main()
+{
+    vec3 N = normalize(v_normal);  // interpolation shortens normals
+    float I = intensity(v_position, N);
+    frag_color = vec4(I, I, I, 1.0);
+}

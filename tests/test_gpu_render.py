@@ -1,0 +1,270 @@
+"""The GLSL programs against the CPU reference, pixel by pixel, and the frame conventions."""
+
+import copy
+import importlib.resources
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cpu_ref.output import Frame, write_image
+from cpu_ref.pipeline import prepare
+from cpu_ref.pipeline import render as cpu_render
+from cpu_ref.scene import parse_scene
+from gpu.programs import program_for
+from gpu.render import render as gpu_render
+from gpu.render import warm_frame_ms
+
+# The project's agreement target.  llvmpipe shades in float32 (a few ULP per
+# operation, pow = exp2(n * log2 x)), the reference in float64; (R.V)^n turns
+# the relative error of R.V into n times that.  Measured over every case in
+# this file at 128x128 (Mesa 22.3.6 llvmpipe): Phong 4.6e-5 (n = 800, screen),
+# 2.6e-5 (n = 800, perspective), <= 2.3e-5 otherwise; Gouraud <= 3.8e-6;
+# flat <= 5e-6.
+AGREEMENT_TOL = 1e-4
+
+# Depth is not a pass criterion; this bound catches a wrong convention (NDC
+# instead of window depth, 1 - z, no flip).  The depth buffer has 24 bits
+# (6e-8 steps) and llvmpipe's window positions are float32: on faces seen at
+# grazing angles the depth gradient times a ~1e-5 px position error dominates;
+# measured worst 7e-6, where the gradient is 0.37 per pixel.
+DEPTH_TOL = 1e-4
+
+# A wrong shader (normal not renormalized, R mirrored the wrong way) must miss
+# by far more than the tolerance.  Measured on the seed's scene at 128x128:
+# 0.50 for both (the highlight's (R.V)^100 collapses).
+WRONG_SHADER_MIN_DIFF = 100 * AGREEMENT_TOL
+
+SIZE = 128
+MODELS = ("phong", "gouraud", "flat")
+INTERPOLATIONS = ("perspective", "screen")
+
+# The seed's demo images: Ka 0.2, Kd 0.5, Ks 0.5, a light at (0, 0, 2) with
+# n = 1 ... 800, then n = 100 with the light moved.
+SEED_DEMOS = {
+    **{f"n{n}_light_0_0_2": {"material": {"n": float(n)}, "lights": {"points": [{"position": [0.0, 0.0, 2.0]}]}}
+       for n in (1, 10, 25, 100, 800)},
+    **{f"n100_light_{'_'.join(str(int(c)) for c in p)}": {"lights": {"points": [{"position": p}]}}
+       for p in ([2.0, 2.0, 2.0], [20.0, 0.0, 20.0], [2.0, 0.0, 2.0])},
+}
+
+TETRAHEDRON_OBJ = "v 1 1 1\nv 1 -1 -1\nv -1 1 -1\nv -1 -1 1\nf 1 2 3\nf 1 4 2\nf 1 3 4\nf 2 4 3\n"
+# A square with its own corner normals (vn), tilted out of its plane.
+QUAD_WITH_NORMALS_OBJ = (
+    "v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\n"
+    "vn -0.3 -0.3 1\nvn 0.3 -0.3 1\nvn 0.3 0.3 1\nvn -0.3 0.3 1\n"
+    "f 1//1 2//2 3//3 4//4\n"
+)
+
+VARIED = {
+    "rotated": {"model": {"rotate": [30.0, 45.0, 10.0]}},
+    "two_lights": {
+        "model": {"rotate": [20.0, -30.0, 0.0]},
+        "lights": {"points": [{"position": [2.0, 2.0, 2.0], "ip": 0.7}, {"position": [-3.0, 1.0, 4.0], "ip": 0.5}]},
+    },
+    "blinn": {"model": {"rotate": [10.0, 20.0, 0.0]}, "shading": {"specular": "blinn"},
+              "lights": {"points": [{"position": [0.0, 0.0, 2.0]}]}},
+    "no_lights": {"lights": {"points": []}},
+    "non_square": {"image": {"width": 160, "height": 96}, "model": {"rotate": [0.0, 30.0, 0.0]}},
+    "off_axis_camera": {
+        "camera": {"vrp": [1.0, 0.5, 1.0], "vpn": [-0.3, -0.2, -1.0], "vup": [0.1, 1.0, 0.0], "cop": 4.0, "fov": 40.0},
+        "model": {"translate": [0.3, -0.2, 0.0]},
+    },
+    "no_culling": {"shading": {"cull": False}, "model": {"rotate": [15.0, 25.0, 5.0]}},
+    "obj_tetrahedron": {"model": {"mesh": "tetrahedron.obj", "rotate": [10.0, 20.0, 30.0]}},
+    "obj_with_normals": {"model": {"mesh": "quad.obj", "rotate": [-20.0, 10.0, 0.0]}, "shading": {"cull": False}},
+    "icosphere": {"model": {"mesh": "icosphere:2"}},
+    "cube": {"model": {"mesh": "cube", "rotate": [30.0, 40.0, 0.0]}},
+}
+
+
+def _scene(doc: dict, model: str, interpolation: str, base_dir: Path | None = None):
+    doc = copy.deepcopy(doc)
+    doc.setdefault("image", {"width": SIZE, "height": SIZE})
+    doc.setdefault("shading", {}).update(model=model, interpolation=interpolation)
+    return parse_scene(doc, "<test>", base_dir)
+
+
+def _write_objs(folder: Path) -> Path:
+    (folder / "tetrahedron.obj").write_text(TETRAHEDRON_OBJ)
+    (folder / "quad.obj").write_text(QUAD_WITH_NORMALS_OBJ)
+    return folder
+
+
+def _save(folder: Path, gpu: Frame, cpu: Frame) -> None:
+    """Result, reference and a magnified diff (x 1/AGREEMENT_TOL) for a failing case."""
+    write_image(gpu, folder / "gpu.exr")
+    write_image(cpu, folder / "cpu.exr")
+    diff = np.abs(gpu.intensity - cpu.intensity) / AGREEMENT_TOL
+    write_image(Frame(diff, np.maximum(gpu.alpha, cpu.alpha), cpu.depth), folder / "diff_x1e4.exr")
+
+
+def assert_agrees(gpu: Frame, cpu: Frame, folder: Path) -> float:
+    """Same coverage, |GPU - CPU| < AGREEMENT_TOL on covered pixels; returns the max."""
+    covered = cpu.covered
+    diff = np.abs(gpu.intensity.astype(np.float64) - cpu.intensity)[covered]
+    depth_diff = np.abs(gpu.depth.astype(np.float64) - cpu.depth)[covered]
+    ok = (np.array_equal(gpu.covered, covered) and np.all(np.isfinite(gpu.intensity))
+          and diff.max() < AGREEMENT_TOL and depth_diff.max() < DEPTH_TOL)
+    if not ok:
+        _save(folder, gpu, cpu)
+    assert np.array_equal(gpu.covered, covered), f"{np.sum(gpu.covered != covered)} pixels differ in coverage"
+    assert np.all(np.isfinite(gpu.intensity))
+    worst = np.unravel_index(np.argmax(np.where(covered, np.abs(gpu.intensity - cpu.intensity), 0)), covered.shape)
+    assert diff.max() < AGREEMENT_TOL, f"max |GPU - CPU| {diff.max():.3g} at row, col {worst}; images in {folder}"
+    assert depth_diff.max() < DEPTH_TOL, f"max depth difference {depth_diff.max():.3g}"
+    return float(diff.max())
+
+
+@pytest.mark.parametrize("interpolation", INTERPOLATIONS)
+@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("demo", SEED_DEMOS)
+def test_seed_demo_matches_cpu_reference(gl_context, tmp_path, demo, model, interpolation):
+    prepared = prepare(_scene(SEED_DEMOS[demo], model, interpolation))
+    assert_agrees(gpu_render(prepared, gl_context), cpu_render(prepared), tmp_path)
+
+
+@pytest.mark.parametrize("interpolation", INTERPOLATIONS)
+@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("case", VARIED)
+def test_varied_scene_matches_cpu_reference(gl_context, tmp_path, case, model, interpolation):
+    prepared = prepare(_scene(VARIED[case], model, interpolation, _write_objs(tmp_path)))
+    assert_agrees(gpu_render(prepared, gl_context), cpu_render(prepared), tmp_path)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_geometry_clipped_at_the_image_borders_matches_cpu_reference(gl_context, tmp_path, model):
+    # The eye close enough that the solid overflows every border, so GL clips
+    # triangles against two planes.  Perspective-correct only: llvmpipe (Mesa
+    # 22.3, draw_pipe_clip.c) computes a noperspective varying at a vertex made
+    # by the second plane as 0/0 when the clipped edge lies on the first plane
+    # (Gouraud: NaN in 1345 of 16384 pixels here; Phong: off by up to 0.41).
+    # The screen-linear route through smooth varyings below shows that the
+    # reference is right there.
+    doc = {"camera": {"cop": 1.5}, "model": {"rotate": [5.0, 5.0, 0.0]}}
+    prepared = prepare(_scene(doc, model, "perspective"))
+    assert_agrees(gpu_render(prepared, gl_context), cpu_render(prepared), tmp_path)
+
+
+SCREEN_LINEAR_GOURAUD_VERT = """#version 330 core
+// Gouraud with I interpolated screen-linearly through a smooth varying:
+// perspective-correct interpolation of I * w, times the interpolated 1/w.
+#include "lighting.glsl"
+uniform mat4 u_model;
+uniform mat3 u_normal_matrix;
+uniform mat4 u_view_projection;
+in vec3 in_position;
+in vec3 in_normal;
+smooth out float v_intensity_w;
+void main()
+{
+    vec4 world = u_model * vec4(in_position, 1.0);
+    gl_Position = u_view_projection * world;
+    v_intensity_w = intensity(world.xyz, normalize(u_normal_matrix * in_normal)) * gl_Position.w;
+}
+"""
+SCREEN_LINEAR_GOURAUD_FRAG = """#version 330 core
+smooth in float v_intensity_w;
+out vec4 frag_color;
+void main()
+{
+    float I = v_intensity_w * gl_FragCoord.w;
+    frag_color = vec4(I, I, I, 1.0);
+}
+"""
+
+
+def test_user_shaders_with_packaged_lighting_match_cpu_reference_on_clipped_geometry(gl_context, tmp_path):
+    vert, frag = tmp_path / "screen.vert", tmp_path / "screen.frag"
+    vert.write_text(SCREEN_LINEAR_GOURAUD_VERT)
+    frag.write_text(SCREEN_LINEAR_GOURAUD_FRAG)
+    doc = {"camera": {"cop": 1.5}, "model": {"rotate": [5.0, 5.0, 0.0]}}
+    prepared = prepare(_scene(doc, "gouraud", "screen"))
+    assert_agrees(gpu_render(prepared, gl_context, vert=vert, frag=frag), cpu_render(prepared), tmp_path)
+
+
+def _phong_with(tmp_path: Path, frag_text: str, lighting_text: str | None = None) -> Path:
+    """A user Phong fragment shader in tmp_path, with a lighting.glsl of its own if given."""
+    if lighting_text is not None:
+        (tmp_path / "lighting.glsl").write_text(lighting_text)
+    frag = tmp_path / "wrong.frag"
+    frag.write_text(frag_text)
+    return frag
+
+
+# A user Phong fragment shader; N is filled in.
+PHONG_FRAG = """#version 330 core
+#include "lighting.glsl"
+INTERP in vec3 v_position;
+INTERP in vec3 v_normal;
+out vec4 frag_color;
+void main()
+{
+    float I = intensity(v_position, N);
+    frag_color = vec4(I, I, I, 1.0);
+}
+"""
+
+
+def _wrong_shader_diff(gl_context, frag: Path) -> float:
+    prepared = prepare(_scene({}, "phong", "perspective"))
+    gpu, cpu = gpu_render(prepared, gl_context, frag=frag), cpu_render(prepared)
+    assert np.array_equal(gpu.covered, cpu.covered)
+    return float(np.abs(gpu.intensity - cpu.intensity)[cpu.covered].max())
+
+
+def test_normal_not_renormalized_differs_from_cpu_reference(gl_context, tmp_path):
+    # Interpolated normals are shorter than 1.
+    frag = _phong_with(tmp_path, PHONG_FRAG.replace("N)", "v_normal)"))
+    assert _wrong_shader_diff(gl_context, frag) > WRONG_SHADER_MIN_DIFF
+
+
+def test_reflection_vector_with_wrong_sign_differs_from_cpu_reference(gl_context, tmp_path):
+    lighting = importlib.resources.files("shaders").joinpath("lighting.glsl").read_text()
+    right = "vec3 R = 2.0 * NdotL * N - L;"
+    assert right in lighting
+    frag = _phong_with(tmp_path, PHONG_FRAG.replace("N)", "normalize(v_normal))"),
+                       lighting.replace(right, "vec3 R = L - 2.0 * NdotL * N;"))
+    assert _wrong_shader_diff(gl_context, frag) > WRONG_SHADER_MIN_DIFF
+
+
+def test_interpolation_define_changes_the_phong_image(gl_context):
+    # Perspective-correct and screen-linear interpolation of the same scene
+    # differ by 0.028 here (measured); the define must reach the varyings.
+    smooth = gpu_render(prepare(_scene({}, "phong", "perspective")), gl_context)
+    linear = gpu_render(prepare(_scene({}, "phong", "screen")), gl_context)
+    assert np.abs(smooth.intensity - linear.intensity).max() > WRONG_SHADER_MIN_DIFF
+
+
+def test_row_zero_is_the_top_of_the_view(gl_context):
+    frame = gpu_render(prepare(_scene({"model": {"translate": [0.0, 1.2, 0.0]}}, "flat", "perspective")), gl_context)
+    rows = np.nonzero(frame.covered.any(axis=1))[0]
+    assert rows.max() < SIZE // 2  # moved up (+y): only the top half is covered
+
+
+def test_background_is_black_transparent_and_far(gl_context):
+    frame = gpu_render(prepare(_scene({}, "phong", "perspective")), gl_context)
+    background = ~frame.covered
+    assert background.any() and frame.covered.any()
+    assert np.all(frame.intensity[background] == 0) and np.all(frame.alpha[background] == 0)
+    assert np.all(frame.depth[background] == 1)
+    assert np.all(frame.alpha[frame.covered] == 1)
+    assert frame.intensity.dtype == frame.alpha.dtype == frame.depth.dtype == np.float32
+
+
+def test_ambient_only_without_lights(gl_context):
+    frame = gpu_render(prepare(_scene({"lights": {"points": []}}, "phong", "perspective")), gl_context)
+    # I = Ia * Ka = 1.0 * 0.2, one float32 multiplication.
+    assert np.all(frame.intensity[frame.covered] == np.float32(1.0) * np.float32(0.2))
+
+
+def test_second_render_is_a_warm_frame_with_the_same_image(gl_context):
+    prepared = prepare(_scene({}, "phong", "perspective"))
+    first = gpu_render(prepared, gl_context)
+    program = program_for(gl_context, prepared.scene)
+    second = gpu_render(prepared, gl_context)
+    assert program_for(gl_context, prepared.scene) is program  # compiled once
+    assert np.array_equal(first.intensity, second.intensity)
+    assert np.array_equal(first.depth, second.depth)
+    assert gl_context.error == "GL_NO_ERROR"
+    assert warm_frame_ms(prepared, gl_context, repeats=2) > 0
