@@ -60,19 +60,26 @@ def check_output_path(path: str | Path) -> Path:
 
 def write_image(frame: Frame, path: str | Path) -> Path:
     """Write a frame as EXR (float32 R, G, B, A, Z) or PNG (8-bit RGBA), atomically."""
+    path = check_output_path(path)
+    if path.suffix.lower() == ".exr":
+        return write_pixels(frame.rgbaz(), ("R", "G", "B", "A", "Z"), path)
+    return write_pixels(png_bytes(frame), ("R", "G", "B", "A"), path)
+
+
+def write_pixels(pixels: np.ndarray, channels: tuple[str, ...], path: str | Path) -> Path:
+    """Write (H, W, C) pixels (float32 or uint8) with the given channel names, atomically.
+
+    The format follows the extension; channels named A and Z are marked as
+    alpha and depth.
+    """
     import OpenImageIO as oiio
 
     path = check_output_path(path)
-    if path.suffix.lower() == ".exr":
-        pixels, channels, fmt = frame.rgbaz(), ("R", "G", "B", "A", "Z"), oiio.FLOAT
-    else:
-        pixels, channels, fmt = png_bytes(frame), ("R", "G", "B", "A"), oiio.UINT8
     height, width, nchannels = pixels.shape
-    spec = oiio.ImageSpec(width, height, nchannels, fmt)
+    spec = oiio.ImageSpec(width, height, nchannels, oiio.UINT8 if pixels.dtype == np.uint8 else oiio.FLOAT)
     spec.channelnames = channels
-    spec.alpha_channel = 3
-    if nchannels == 5:
-        spec.z_channel = 4
+    spec.alpha_channel = channels.index("A") if "A" in channels else -1
+    spec.z_channel = channels.index("Z") if "Z" in channels else -1
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
     os.close(fd)
     os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions

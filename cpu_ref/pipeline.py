@@ -94,11 +94,38 @@ def qualifiers(prog: Program, interpolation: str) -> np.ndarray:
     return np.concatenate(per_varying).astype(np.int64)
 
 
+@dataclass(frozen=True)
+class WindowGeometry:
+    """The primitives as the rasterizer saw them (after clipping), for image comparison.
+
+    win : (C, 4) float       window x, y (y up), z, 1/w
+    primitives : Primitives
+    cull : bool
+    """
+
+    win: np.ndarray
+    primitives: Primitives
+    cull: bool
+
+    def edge_pixels(self, height: int, width: int, margin: float) -> np.ndarray:
+        """(H, W) bool, row 0 at the top: centres within `margin` pixels of a drawn edge."""
+        mask = np.zeros((height, width), bool)
+        raster.mark_edge_pixels(self.win.astype(np.float64), self.primitives.indices, self.primitives.offsets,
+                                self.cull, float(margin), mask)
+        return mask[::-1]
+
+
 def render(prepared: PreparedScene, options: CpuOptions = CpuOptions(), inputs: VertexInputs | None = None) -> Frame:
     """Render a prepared scene on the CPU.
 
     ``inputs`` may be passed to reuse the vertex buffer across frames (benchmarks).
     """
+    return render_with_geometry(prepared, options, inputs)[0]
+
+
+def render_with_geometry(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
+                         inputs: VertexInputs | None = None) -> tuple[Frame, WindowGeometry]:
+    """Render, and also return the window-space primitives that were rasterized."""
     scene = prepared.scene
     dtype = np.dtype(options.precision)
     ft = dtype.type
@@ -147,4 +174,5 @@ def render(prepared: PreparedScene, options: CpuOptions = CpuOptions(), inputs: 
     image[covered] = prog.fragment(fragments, u)
 
     # 7. Frame with row 0 at the top (GL's window rows run bottom-up).
-    return Frame(intensity=image[::-1], alpha=covered[::-1].astype(np.float32), depth=depth[::-1].astype(np.float32))
+    frame = Frame(intensity=image[::-1], alpha=covered[::-1].astype(np.float32), depth=depth[::-1].astype(np.float32))
+    return frame, WindowGeometry(win, prims, scene.shading.cull)

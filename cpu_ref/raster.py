@@ -328,3 +328,59 @@ def _step_edge(e, corners, lower, upper, win, Qa, Qb, edge_x, edge_Q, ft):
     edge_x[e] += (win[cb, 0] - win[ca, 0]) * inv_dy
     for k in range(Qa.shape[1]):
         edge_Q[e, k] += (Qb[e, k] - Qa[e, k]) * inv_dy
+
+
+@numba.njit(cache=True)
+def _point_segment_distance(px, py, x0, y0, x1, y1):
+    dx, dy = x1 - x0, y1 - y0
+    length2 = dx * dx + dy * dy
+    t = ((px - x0) * dx + (py - y0) * dy) / length2 if length2 > 0 else 0.0
+    t = min(max(t, 0.0), 1.0)
+    ex, ey = x0 + t * dx - px, y0 + t * dy - py
+    return np.sqrt(ex * ex + ey * ey)
+
+
+@numba.njit(cache=True)
+def mark_edge_pixels(win, indices, offsets, cull, margin, mask):
+    """Mark pixels whose centre lies within `margin` pixels of an edge of a drawn polygon.
+
+    These are the pixels whose coverage or value may legitimately depend on
+    sub-pixel rounding (snapping, the GPU's float window coordinates), the
+    "partial" pixels of the CTS rasterization verifier.
+
+    Parameters
+    ----------
+    win : (C, 4) float       window coordinates as given to :func:`rasterize`
+    indices, offsets : int64 the polygons, as for :func:`rasterize`
+    cull : bool              skip back faces, as the rasterizer does
+    margin : float           distance in pixels
+    mask : (H, W) bool       set to True in place (window rows, y up)
+    """
+    H, W = mask.shape
+    for p in range(offsets.shape[0] - 1):
+        start, n = offsets[p], offsets[p + 1] - offsets[p]
+        area2 = 0.0
+        for v in range(n):
+            a, b = indices[start + v], indices[start + (v + 1) % n]
+            area2 += win[a, 0] * win[b, 1] - win[b, 0] * win[a, 1]
+        if area2 == 0.0 or (cull and area2 < 0.0):
+            continue
+        for v in range(n):
+            a, b = indices[start + v], indices[start + (v + 1) % n]
+            x0, y0, x1, y1 = win[a, 0], win[a, 1], win[b, 0], win[b, 1]
+            j0 = max(int(np.floor(min(y0, y1) - margin)), 0)
+            j1 = min(int(np.ceil(max(y0, y1) + margin)), H)
+            for j in range(j0, j1):
+                yc = j + 0.5
+                # The segment's x-extent within the band |y - yc| <= margin, widened by margin.
+                if y1 != y0:
+                    ta = min(max((yc - margin - y0) / (y1 - y0), 0.0), 1.0)
+                    tb = min(max((yc + margin - y0) / (y1 - y0), 0.0), 1.0)
+                else:
+                    ta, tb = 0.0, 1.0
+                xa, xb = x0 + ta * (x1 - x0), x0 + tb * (x1 - x0)
+                i0 = max(int(np.floor(min(xa, xb) - margin - 0.5)), 0)
+                i1 = min(int(np.ceil(max(xa, xb) + margin + 0.5)), W)
+                for i in range(i0, i1):
+                    if _point_segment_distance(i + 0.5, yc, x0, y0, x1, y1) <= margin:
+                        mask[j, i] = True

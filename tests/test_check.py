@@ -1,0 +1,131 @@
+"""``phongref check``: comparisons, exit codes, JSON, reports, and catching wrong shaders."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cpu_ref.output import Frame, read_image
+from gpu import compare
+from gpu.cli import main
+
+VECTORS = Path(__file__).parent / "fixtures" / "vectors"
+SHADERS = Path(__file__).parent.parent / "shaders"
+CONTRACT_FIELDS = ["scene", "shading", "interpolation", "renderer", "width", "height", "covered",
+                   "coverage_mismatch", "nonfinite", "max_abs", "mean_abs", "rms", "psnr", "nfail",
+                   "passed", "gpu_ms", "cpu_ms"]
+
+
+def run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_check_passes_the_vectors_and_prints_the_contract_json(capsys):
+    code, out, err = run(capsys, "check", VECTORS, "--json")
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["passed"] is True and len(doc["cases"]) == 4
+    for case in doc["cases"]:
+        assert list(case) == CONTRACT_FIELDS
+        assert "llvmpipe" in case["renderer"]
+        assert case["covered"] > 0 and case["coverage_mismatch"] == 0 and case["nfail"] == 0
+        assert 0 < case["max_abs"] < 1e-4
+        assert case["gpu_ms"] > 0 and case["cpu_ms"] > 0
+
+
+def _wrong_frag(tmp_path, name, replace):
+    source = (SHADERS / "phong.frag").read_text()
+    assert replace[0] in source
+    path = tmp_path / name
+    path.write_text(source.replace(*replace))
+    return path
+
+
+def _wrong_lighting(tmp_path):
+    """A Phong fragment shader whose lighting mirrors L with the wrong sign."""
+    lighting = (SHADERS / "lighting.glsl").read_text()
+    bad = lighting.replace("vec3 R = 2.0 * NdotL * N - L;", "vec3 R = L - 2.0 * NdotL * N;")
+    assert bad != lighting
+    (tmp_path / "bad_lighting.glsl").write_text(bad)
+    return _wrong_frag(tmp_path, "wrong_r.frag", ('#include "lighting.glsl"', '#include "bad_lighting.glsl"'))
+
+
+@pytest.mark.parametrize("make", [
+    lambda d: _wrong_frag(d, "no_renormalize.frag", ("vec3 N = normalize(v_normal);", "vec3 N = v_normal;")),
+    _wrong_lighting,
+])
+def test_check_catches_a_wrong_shader_and_reports_it(make, tmp_path, capsys):
+    frag = make(tmp_path)
+    scene = tmp_path / "s.toml"
+    scene.write_text("[image]\nwidth = 96\nheight = 96\n[lights]\npoints = [{ position = [0, 0, 2] }]\n")
+    report = tmp_path / "report"
+    code, out, err = run(capsys, "check", scene, "--frag", frag, "--json", "--report", report)
+    assert code == 1, err
+    case = json.loads(out)["cases"][0]
+    assert case["passed"] is False and case["nfail"] > 0 and case["max_abs"] > 1e-3
+    folder, = report.iterdir()
+    assert sorted(p.name for p in folder.iterdir()) == ["cpu.exr", "diff.exr", "diff_heat.png", "gpu.exr"]
+    heat, _ = read_image(folder / "diff_heat.png")
+    assert heat.shape == (96, 96, 3)
+
+
+def test_unusable_input_exits_2_before_anything_is_written(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[camera]\nfov = 200\n")
+    report = tmp_path / "report"
+    code, out, err = run(capsys, "check", VECTORS / "seed_phong.toml", bad, "--json", "--report", report)
+    assert code == 2 and out == "" and err.count("\n") == 1 and "bad.toml: [camera] fov" in err
+    assert not report.exists()
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    code, _, err = run(capsys, "check", empty)
+    assert code == 2 and "holds no .toml scene files" in err
+
+
+def test_a_shader_compile_error_exits_2_naming_file_and_line(tmp_path, capsys):
+    frag = _wrong_frag(tmp_path, "typo.frag", ("float I = intensity(v_position, N);", "float I = intensty(v_position, N);"))
+    line = next(i for i, text in enumerate(frag.read_text().splitlines(), 1) if "intensty" in text)
+    code, out, err = run(capsys, "check", VECTORS / "seed_phong.toml", "--frag", frag)
+    assert code == 2 and f"typo.frag:{line}:" in err and "intensty" in err and err.count("\n") == 1
+
+
+def _frame(intensity, covered):
+    covered = np.asarray(covered, bool)
+    return Frame(np.where(covered, intensity, 0.0), covered.astype(np.float32), np.where(covered, 0.5, 1.0).astype(np.float32))
+
+
+def test_compare_fails_nan_and_interior_differences_but_allows_edge_shifts():
+    covered = np.zeros((8, 8), bool)
+    covered[2:6, 2:6] = True
+    values = np.linspace(0, 1, 64).reshape(8, 8)
+    cpu = _frame(values, covered)
+    no_edges = np.zeros((8, 8), bool)
+
+    same, _ = compare.compare(_frame(values + 5e-4, covered), cpu, no_edges)
+    assert same.passed and same.max_abs == pytest.approx(5e-4, rel=1e-3)
+
+    off = values.copy()
+    off[3, 3] += 2e-3
+    result, diff = compare.compare(_frame(off, covered), cpu, no_edges)
+    assert not result.passed and result.nfail == 1 and diff[3, 3] == pytest.approx(2e-3, rel=1e-3)
+
+    nan = values.copy()
+    nan[4, 4] = np.nan
+    result, _ = compare.compare(_frame(nan, covered), cpu, no_edges)
+    assert not result.passed and result.nonfinite == 1  # OpenImageIO alone would not fail it
+
+    # The GPU covers one more pixel on the silhouette: a failure unless the
+    # pixel is an edge pixel whose 3x3 neighbourhood explains it.
+    grown = covered.copy()
+    grown[1, 3] = True
+    flat_cpu = _frame(np.full((8, 8), 0.5), covered)
+    flat_gpu = _frame(np.full((8, 8), 0.5), grown)
+    strict, _ = compare.compare(flat_gpu, flat_cpu, no_edges)
+    assert strict.coverage_mismatch == 1 and strict.nfail == 1
+    edge = np.zeros((8, 8), bool)
+    edge[1, 3] = True
+    allowed, _ = compare.compare(flat_gpu, flat_cpu, edge)
+    assert allowed.coverage_mismatch == 1 and allowed.passed
