@@ -1,0 +1,112 @@
+"""GPU frame against CPU reference frame, side by side in one process.
+
+    .venv/bin/python scripts/bench_gpu.py [--repeat N] [--gl egl|osmesa]
+
+Prints, for the dodecahedron with Phong and Gouraud shading at 256, 1024 and
+2048 pixels square: the warm GPU frame (render + float readback of colour and
+depth) and the warm CPU reference frame, and their ratio; then context
+creation and shader compile times; then the project's GPU path against a bare
+moderngl render of the same frame (same shaders, buffers and framebuffer).
+Medians of N runs after one warm-up each.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import moderngl
+import numpy as np
+
+from cpu_ref.geometry import vertex_inputs
+from cpu_ref.pipeline import CpuOptions, prepare, render
+from cpu_ref.programs import program as cpu_program
+from cpu_ref.scene import Image, Scene, Shading
+from gpu import context, programs
+from gpu import render as gpu_render
+
+
+def median_ms(fn, repeat: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times) * 1e3
+
+
+def bare_moderngl_frame(ctx: moderngl.Context, prepared):
+    """The same frame with nothing but moderngl calls: returns a function that draws and reads it."""
+    scene = prepared.scene
+    vert_name, frag_name = programs.PROGRAM_FILES[scene.shading.model]
+    defines = programs.scene_defines(scene)
+    vs = programs.expand(programs.package_file(vert_name), defines).text
+    fs = programs.expand(programs.package_file(frag_name), defines).text
+    prog = ctx.program(vertex_shader=vs, fragment_shader=fs)
+    attributes = [name for name in programs.ATTRIBUTES if name in prog]
+    inputs = vertex_inputs(prepared.mesh, tuple(attributes), "triangles")
+    content = [(ctx.buffer(inputs.attributes[n].astype("f4").tobytes()), "3f", n) for n in attributes]
+    vao = ctx.vertex_array(prog, content, index_buffer=ctx.buffer(inputs.primitives.indices.astype("u4").tobytes()),
+                           index_element_size=4)
+    t, light = prepared.transforms, prepared.lighting
+    prog["u_model"].write(t.model.T.astype("f4").tobytes())
+    prog["u_normal_matrix"].write(t.normal.T.astype("f4").tobytes())
+    prog["u_view_projection"].write(t.view_projection.T.astype("f4").tobytes())
+    prog["u_eye"].write(light.u_eye.astype("f4").tobytes())
+    prog["u_light_position"].write(light.u_light_position.astype("f4").tobytes())
+    prog["u_light_ip"].write(light.u_light_ip.astype("f4").tobytes())
+    for name in ("u_Ia", "u_Ka", "u_Kd", "u_Ks", "u_n"):
+        if name in prog:
+            prog[name].value = getattr(light, name)
+    size = (scene.image.width, scene.image.height)
+    fbo = ctx.framebuffer([ctx.texture(size, 4, dtype="f4")], ctx.depth_texture(size))
+    ctx.enable_only(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+
+    def frame():
+        fbo.use()
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        vao.render(moderngl.TRIANGLES)
+        colour = np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32)
+        depth = np.frombuffer(fbo.read(components=1, attachment=-1, dtype="f4"), np.float32)
+        return colour, depth
+
+    return frame
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=7)
+    parser.add_argument("--gl", default="egl", choices=("egl", "osmesa"))
+    args = parser.parse_args()
+
+    start = time.perf_counter()
+    ctx = context.create_context(args.gl)
+    create_ms = (time.perf_counter() - start) * 1e3
+    print(f"GL: {ctx.info['GL_RENDERER']} / {ctx.info['GL_VERSION']} via {args.gl}")
+    print(f"context creation: {create_ms:.1f} ms")
+    for model in ("phong", "gouraud", "flat"):
+        scene = Scene(image=Image(64, 64), shading=Shading(model=model))
+        start = time.perf_counter()
+        with ctx:
+            programs.program_for(ctx, scene)
+        print(f"shader compile + link ({model}): {(time.perf_counter() - start) * 1e3:.1f} ms")
+
+    print(f"\nwarm frames, median of {args.repeat} (ms)")
+    print(f"{'scene':24s} {'size':>9s} {'GPU':>8s} {'CPU':>8s} {'CPU/GPU':>8s} {'bare GL':>8s} {'overhead':>9s}")
+    for model in ("phong", "gouraud"):
+        for size in (256, 1024, 2048):
+            prepared = prepare(Scene(image=Image(size, size), shading=Shading(model=model)))
+            inputs = vertex_inputs(prepared.mesh, cpu_program(model).attributes, "triangles")
+            gpu_ms = median_ms(lambda: gpu_render.render(prepared, ctx), args.repeat)
+            cpu_ms = median_ms(lambda: render(prepared, CpuOptions(), inputs), args.repeat)
+            with ctx:
+                bare = bare_moderngl_frame(ctx, prepared)
+                bare_ms = median_ms(bare, args.repeat)
+            print(f"dodecahedron {model:11s} {size:>4d}x{size:<4d} {gpu_ms:8.2f} {cpu_ms:8.2f} {cpu_ms / gpu_ms:8.2f} "
+                  f"{bare_ms:8.2f} {100 * (gpu_ms / bare_ms - 1):8.1f}%", flush=True)
+
+
+if __name__ == "__main__":
+    main()
