@@ -1,4 +1,4 @@
-"""The Phong reflection model, written once for the CPU (numpy).
+"""The Phong reflection model, written once for the CPU (numba over numpy arrays).
 
 The seed's equation 1.5 with its R.V choice, summed over point lights:
 
@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from .scene import Scene
@@ -56,14 +57,6 @@ class LightingUniforms:
         )
 
 
-def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.einsum("...k,...k->...", a, b)
-
-
-def _normalize(v: np.ndarray) -> np.ndarray:
-    return v / np.sqrt(_dot(v, v))[..., None]
-
-
 def intensity(P: np.ndarray, N: np.ndarray, u: LightingUniforms) -> np.ndarray:
     """Evaluate the reflection model at points P with unit normals N.
 
@@ -75,21 +68,66 @@ def intensity(P: np.ndarray, N: np.ndarray, u: LightingUniforms) -> np.ndarray:
 
     Returns
     -------
-    I : (...) same dtype as P, not clamped
+    I : (...) same dtype as P, not clamped; every operation in that dtype
     """
-    dtype = P.dtype
-    V = _normalize(u.u_eye.astype(dtype) - P)
-    I = np.full(P.shape[:-1], dtype.type(u.u_Ia * u.u_Ka), dtype=dtype)
-    for position, Ip in zip(u.u_light_position.astype(dtype), u.u_light_ip.astype(dtype)):
-        L = _normalize(position - P)
-        NdotL = _dot(N, L)
-        if u.blinn:
-            H = _normalize(L + V)
-            s = np.maximum(_dot(N, H), 0)  # (N.H)^n, the seed's equation 1.7
+    ft = P.dtype.type
+    flat_P = np.ascontiguousarray(P.reshape(-1, 3))
+    flat_N = np.ascontiguousarray(N.reshape(-1, 3), dtype=P.dtype)
+    I = np.empty(len(flat_P), dtype=P.dtype)
+    _intensity_batch(
+        flat_P, flat_N, u.u_eye.astype(P.dtype), u.u_light_position.astype(P.dtype), u.u_light_ip.astype(P.dtype),
+        ft(u.u_Ia), ft(u.u_Ka), ft(u.u_Kd), ft(u.u_Ks), ft(u.u_n), u.blinn, ft, I,
+    )
+    return I.reshape(P.shape[:-1])
+
+
+def normalize(v: np.ndarray) -> np.ndarray:
+    """Rows of v (..., 3) scaled to unit length, as GLSL normalize (same dtype)."""
+    flat = np.ascontiguousarray(v.reshape(-1, 3))
+    out = np.empty_like(flat)
+    _normalize_batch(flat, out, v.dtype.type)
+    return out.reshape(v.shape)
+
+
+@numba.njit(cache=True)
+def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u_Ia, u_Ka, u_Kd, u_Ks, u_n, blinn, ft):
+    """The equation at one point; the same steps as shaders/lighting.glsl."""
+    # V = normalize(u_eye - P)
+    Vx, Vy, Vz = u_eye[0] - Px, u_eye[1] - Py, u_eye[2] - Pz
+    inv = ft(1) / np.sqrt(Vx * Vx + Vy * Vy + Vz * Vz)
+    Vx, Vy, Vz = Vx * inv, Vy * inv, Vz * inv
+    I = u_Ia * u_Ka  # ambient term (eq. 1.4)
+    for i in range(u_light_position.shape[0]):
+        # L = normalize(light - P)
+        Lx, Ly, Lz = u_light_position[i, 0] - Px, u_light_position[i, 1] - Py, u_light_position[i, 2] - Pz
+        inv = ft(1) / np.sqrt(Lx * Lx + Ly * Ly + Lz * Lz)
+        Lx, Ly, Lz = Lx * inv, Ly * inv, Lz * inv
+        NdotL = Nx * Lx + Ny * Ly + Nz * Lz
+        if blinn:
+            # H = normalize(L + V); (N.H)^n, the seed's equation 1.7
+            Hx, Hy, Hz = Lx + Vx, Ly + Vy, Lz + Vz
+            inv = ft(1) / np.sqrt(Hx * Hx + Hy * Hy + Hz * Hz)
+            s = max((Nx * Hx + Ny * Hy + Nz * Hz) * inv, ft(0))
         else:
-            R = 2 * NdotL[..., None] * N - L  # mirror direction of L about N
-            s = np.maximum(_dot(R, V), 0)  # (R.V) clamped before the power (eq. 1.5)
-        lit = Ip * (dtype.type(u.u_Kd) * NdotL + dtype.type(u.u_Ks) * s ** dtype.type(u.u_n))
+            # R = 2 (N.L) N - L, the mirror direction of L about N; (R.V) clamped (eq. 1.5)
+            Rx, Ry, Rz = ft(2) * NdotL * Nx - Lx, ft(2) * NdotL * Ny - Ly, ft(2) * NdotL * Nz - Lz
+            s = max(Rx * Vx + Ry * Vy + Rz * Vz, ft(0))
+        specular = s ** u_n if s > ft(0) else ft(0)  # pow(0, n) -> 0 for n > 0
         # A light behind the surface contributes neither diffuse nor specular.
-        I += np.where(NdotL > 0, lit, dtype.type(0))
+        if NdotL > ft(0):
+            I += u_light_ip[i] * (u_Kd * NdotL + u_Ks * specular)
     return I
+
+
+@numba.njit(cache=True, parallel=True)
+def _intensity_batch(P, N, u_eye, u_light_position, u_light_ip, u_Ia, u_Ka, u_Kd, u_Ks, u_n, blinn, ft, I):
+    for k in numba.prange(P.shape[0]):
+        I[k] = _intensity_at(P[k, 0], P[k, 1], P[k, 2], N[k, 0], N[k, 1], N[k, 2], u_eye, u_light_position,
+                             u_light_ip, u_Ia, u_Ka, u_Kd, u_Ks, u_n, blinn, ft)
+
+
+@numba.njit(cache=True, parallel=True)
+def _normalize_batch(v, out, ft):
+    for k in numba.prange(v.shape[0]):
+        inv = ft(1) / np.sqrt(v[k, 0] * v[k, 0] + v[k, 1] * v[k, 1] + v[k, 2] * v[k, 2])
+        out[k, 0], out[k, 1], out[k, 2] = v[k, 0] * inv, v[k, 1] * inv, v[k, 2] * inv

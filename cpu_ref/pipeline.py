@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from . import raster
@@ -115,16 +116,41 @@ class WindowGeometry:
         return mask[::-1]
 
 
-def render(prepared: PreparedScene, options: CpuOptions = CpuOptions(), inputs: VertexInputs | None = None) -> Frame:
+class RasterTarget:
+    """The rasterizer's working buffers, kept by a caller that renders many frames.
+
+    Like a GPU framebuffer, it is allocated once per size and reused, so that a
+    warm frame does not pay for fresh pages.  Frames never alias it.
+
+    depth : (H, W) float, prim_id : (H, W) int32, varyings : (H, W, K) float
+    """
+
+    def __init__(self) -> None:
+        self.depth = self.prim_id = self.varyings = np.empty(0)
+
+    def buffers(self, height: int, width: int, components: int, dtype: np.dtype):
+        if self.varyings.shape != (height, width, components) or self.varyings.dtype != dtype:
+            self.depth = np.empty((height, width), dtype)
+            self.prim_id = np.empty((height, width), np.int32)
+            self.varyings = np.empty((height, width, components), dtype)
+        self.depth.fill(1)  # the far plane
+        self.prim_id.fill(-1)
+        return self.depth, self.prim_id, self.varyings
+
+
+def render(prepared: PreparedScene, options: CpuOptions = CpuOptions(), inputs: VertexInputs | None = None,
+           target: RasterTarget | None = None) -> Frame:
     """Render a prepared scene on the CPU.
 
-    ``inputs`` may be passed to reuse the vertex buffer across frames (benchmarks).
+    ``inputs`` (the vertex buffer) and ``target`` (the rasterizer's buffers)
+    may be passed to reuse them across frames.
     """
-    return render_with_geometry(prepared, options, inputs)[0]
+    return render_with_geometry(prepared, options, inputs, target)[0]
 
 
 def render_with_geometry(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
-                         inputs: VertexInputs | None = None) -> tuple[Frame, WindowGeometry]:
+                         inputs: VertexInputs | None = None,
+                         target: RasterTarget | None = None) -> tuple[Frame, WindowGeometry]:
     """Render, and also return the window-space primitives that were rasterized."""
     scene = prepared.scene
     dtype = np.dtype(options.precision)
@@ -155,23 +181,26 @@ def render_with_geometry(prepared: PreparedScene, options: CpuOptions = CpuOptio
     win[:, 3] = inv_w
 
     # 5. Rasterize: back-face cull, scanline fill, LESS depth test against far = 1.
-    depth = np.ones((H, W), dtype)
-    prim_id = np.full((H, W), -1, np.int32)
-    out = np.zeros((H, W, len(qual)), dtype)
+    target = target if target is not None else RasterTarget()
+    depth, prim_id, out = target.buffers(H, W, len(qual), dtype)
+    bands = 1 if options.evaluation == "incremental" else numba.get_num_threads()
     raster.rasterize(
         np.ascontiguousarray(win), np.ascontiguousarray(var), qual, prims.indices, prims.offsets,
-        options.raster_mode, scene.shading.cull, depth, prim_id, out, ft,
+        options.raster_mode, scene.shading.cull, depth, prim_id, out, ft, bands,
     )
 
-    # 6. Fragment stage on the visible pixels.
-    covered = prim_id >= 0
-    image = np.zeros((H, W), dtype)
+    # 6. Fragment stage on the visible pixels, each varying gathered contiguous.
+    visible = np.flatnonzero(prim_id.reshape(-1) >= 0)
+    flat_out = out.reshape(-1, len(qual))
     fragments, start = {}, 0
-    visible = out[covered]
     for v in prog.fragment_inputs:
-        fragments[v.name] = visible[:, start:start + v.size]
+        fragments[v.name] = np.empty((len(visible), v.size), dtype)
+        raster.gather(flat_out, visible, start, fragments[v.name])
         start += v.size
-    image[covered] = prog.fragment(fragments, u)
+    image = np.zeros(H * W, dtype)
+    raster.scatter(prog.fragment(fragments, u), visible, image)
+    image = image.reshape(H, W)
+    covered = prim_id >= 0
 
     # 7. Frame with row 0 at the top (GL's window rows run bottom-up).
     frame = Frame(intensity=image[::-1], alpha=covered[::-1].astype(np.float32), depth=depth[::-1].astype(np.float32))

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .lighting import LightingUniforms, intensity
+from .lighting import LightingUniforms, intensity, normalize
 
 
 @dataclass(frozen=True)
@@ -45,14 +45,10 @@ def _transform(m: np.ndarray, p: np.ndarray) -> np.ndarray:
     return p @ m[:3, :3].T + m[:3, 3]
 
 
-def _normalize(v: np.ndarray) -> np.ndarray:
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
-
-
 def _world(attrs: dict[str, np.ndarray], u: Uniforms, position: str = "in_position"):
     """World position (C, 3) and unit world normal (C, 3), as every vertex shader starts."""
     P = _transform(u.u_model, attrs[position])[:, :3]
-    N = _normalize(attrs["in_normal"] @ u.u_normal_matrix.T)
+    N = normalize(attrs["in_normal"] @ u.u_normal_matrix.T)
     return P, N
 
 
@@ -107,7 +103,7 @@ class Phong(Program):
         return _clip_position(attrs, u), {"v_position": P, "v_normal": N}
 
     def fragment(self, varyings, u):
-        N = _normalize(varyings["v_normal"])  # interpolation shortens normals
+        N = normalize(varyings["v_normal"])  # interpolation shortens normals
         return intensity(varyings["v_position"], N, u.lighting)
 
 

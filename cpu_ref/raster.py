@@ -87,20 +87,29 @@ def _crossing_pixel(Xa, Ya, Xb, Yb, Yc):
     return _ceil_div(num, ONE * dy)
 
 
-@numba.njit(cache=True)
-def _write_fragment(i, j, Q, prim, provoking, qual, var, depth, prim_id, out):
-    """Depth test (LESS), then store the fragment's depth, primitive and varyings."""
+@numba.njit(cache=True, inline="always")
+def _varying(q, w, k, qual, var, provoking):
+    """What a fragment stores for varying component k, from its interpolant q and w = 1/(1/w).
+
+    smooth: q/(1/w), perspective-correct; noperspective: q; flat: the provoking vertex's value.
+    """
+    if qual[k] == SMOOTH:
+        return q * w
+    if qual[k] == NOPERSPECTIVE:
+        return q
+    return var[provoking, k]
+
+
+@numba.njit(cache=True, inline="always")
+def _write_fragment(i, j, Q, prim, provoking, qual, var, depth, prim_id, out, ft):
+    """Depth test (LESS), then store the fragment's depth, primitive and varyings from Q."""
     if not Q[0] < depth[j, i]:
         return
     depth[j, i] = Q[0]
     prim_id[j, i] = prim
+    w = ft(1) / Q[1]  # one division per fragment, as the GPU's perspective divide
     for k in range(qual.shape[0]):
-        if qual[k] == SMOOTH:
-            out[j, i, k] = Q[2 + k] / Q[1]
-        elif qual[k] == NOPERSPECTIVE:
-            out[j, i, k] = Q[2 + k]
-        else:
-            out[j, i, k] = var[provoking, k]
+        out[j, i, k] = _varying(Q[2 + k], w, k, qual, var, provoking)
 
 
 @numba.njit(cache=True)
@@ -112,8 +121,8 @@ def _interpolants(c, win, qual, var, Q):
         Q[2 + k] = var[c, k] * win[c, 3] if qual[k] == SMOOTH else var[c, k]
 
 
-@numba.njit(cache=True)
-def rasterize(win, var, qual, indices, offsets, mode, cull, depth, prim_id, out, ft):
+@numba.njit(cache=True, parallel=True)
+def rasterize(win, var, qual, indices, offsets, mode, cull, depth, prim_id, out, ft, bands=1):
     """Rasterize polygons into the depth, primitive-index and varying buffers.
 
     Parameters
@@ -127,46 +136,59 @@ def rasterize(win, var, qual, indices, offsets, mode, cull, depth, prim_id, out,
     cull : bool            discard polygons wound clockwise in the window (back faces)
     depth : (H, W) float   cleared to 1 (far); updated in place
     prim_id : (H, W) int32 cleared to -1; index of the polygon that won each pixel
-    out : (H, W, K) float  varyings of the winning fragment
+    out : (H, W, K) float  varyings of the winning fragment (only written where prim_id >= 0)
     ft : np.float32 or np.float64, the arithmetic precision (all float arrays share it)
+    bands : int            horizontal bands of rows filled in parallel.  Each band
+                           walks every polygon, so the result does not depend on
+                           the split in PLANE and SCANLINE modes; INCREMENTAL
+                           restarts its edge walk at each band, so use 1 there.
     """
-    H, W = depth.shape
-    K = qual.shape[0]
-    for p in range(offsets.shape[0] - 1):
-        start, n = offsets[p], offsets[p + 1] - offsets[p]
-        corners = indices[start:start + n]
-        # Snap to the sub-pixel grid (round half to even, as lrint does).
-        X = np.empty(n, np.int64)
-        Y = np.empty(n, np.int64)
-        for v in range(n):
-            X[v] = round(win[corners[v], 0] * ft(ONE))
-            Y[v] = round(win[corners[v], 1] * ft(ONE))
-        # Twice the signed area, exact: > 0 is counter-clockwise (front facing).
-        area2 = np.int64(0)
-        for v in range(n):
-            w = (v + 1) % n
-            area2 += X[v] * Y[w] - X[w] * Y[v]
-        if area2 == 0 or (cull and area2 < 0):
-            continue
-        if mode == PLANE:
-            _fill_plane(p, corners, X, Y, win, var, qual, depth, prim_id, out, ft)
-        else:
-            _fill_scanline(p, corners, X, Y, win, var, qual, mode, depth, prim_id, out, ft)
-    return K
+    H = depth.shape[0]
+    for b in numba.prange(bands):
+        lo, hi = b * H // bands, (b + 1) * H // bands
+        for p in range(offsets.shape[0] - 1):
+            _fill_polygon(p, win, var, qual, indices, offsets, mode, cull, lo, hi, depth, prim_id, out, ft)
 
 
 @numba.njit(cache=True)
-def _row_range(Y, H):
-    """Rows [j0, j1) whose centres lie in [min Y, max Y), clamped to the image."""
-    j0 = max(_first_row(Y.min()), 0)
-    j1 = min(_first_row(Y.max()), H)
+def _fill_polygon(p, win, var, qual, indices, offsets, mode, cull, lo, hi, depth, prim_id, out, ft):
+    """Snap, cull and fill polygon p on rows [lo, hi)."""
+    start, n = offsets[p], offsets[p + 1] - offsets[p]
+    corners = indices[start:start + n]
+    # Snap to the sub-pixel grid (round half to even, as lrint does).
+    X = np.empty(n, np.int64)
+    Y = np.empty(n, np.int64)
+    for v in range(n):
+        X[v] = round(win[corners[v], 0] * ft(ONE))
+        Y[v] = round(win[corners[v], 1] * ft(ONE))
+    j0, j1 = _row_range(Y, lo, hi)
+    if j0 >= j1:
+        return
+    # Twice the signed area, exact: > 0 is counter-clockwise (front facing).
+    area2 = np.int64(0)
+    for v in range(n):
+        w = (v + 1) % n
+        area2 += X[v] * Y[w] - X[w] * Y[v]
+    if area2 == 0 or (cull and area2 < 0):
+        return
+    if mode == PLANE:
+        _fill_plane(p, corners, X, Y, j0, j1, win, var, qual, depth, prim_id, out, ft)
+    else:
+        _fill_scanline(p, corners, X, Y, j0, j1, win, var, qual, mode, depth, prim_id, out, ft)
+
+
+@numba.njit(cache=True)
+def _row_range(Y, lo, hi):
+    """Rows [j0, j1) whose centres lie in [min Y, max Y), clamped to rows [lo, hi)."""
+    j0 = max(_first_row(Y.min()), lo)
+    j1 = min(_first_row(Y.max()), hi)
     return j0, j1
 
 
 @numba.njit(cache=True)
-def _fill_plane(p, corners, X, Y, win, var, qual, depth, prim_id, out, ft):
+def _fill_plane(p, corners, X, Y, j0, j1, win, var, qual, depth, prim_id, out, ft):
     """Fill one triangle; varyings from plane equations (barycentrics) per pixel."""
-    H, W = depth.shape
+    W = depth.shape[1]
     K = qual.shape[0]
     c0, c1, c2 = corners[0], corners[1], corners[2]
     x0, y0 = win[c0, 0], win[c0, 1]
@@ -180,8 +202,6 @@ def _fill_plane(p, corners, X, Y, win, var, qual, depth, prim_id, out, ft):
     _interpolants(c0, win, qual, var, Q0)
     _interpolants(c1, win, qual, var, Q1)
     _interpolants(c2, win, qual, var, Q2)
-    Q = np.empty(K + 2, ft)
-    j0, j1 = _row_range(Y, H)
     for j in range(j0, j1):
         i0, i1 = _span(X, Y, j, W)
         py = ft(j) + ft(0.5) - y0
@@ -190,9 +210,16 @@ def _fill_plane(p, corners, X, Y, win, var, qual, depth, prim_id, out, ft):
             b1 = (px * e2y - e2x * py) * inv_area
             b2 = (e1x * py - px * e1y) * inv_area
             b0 = ft(1) - b1 - b2
-            for k in range(K + 2):
-                Q[k] = b0 * Q0[k] + b1 * Q1[k] + b2 * Q2[k]
-            _write_fragment(i, j, Q, p, c2, qual, var, depth, prim_id, out)
+            # Depth test first (LESS); the varyings only for a fragment that passes.
+            # (Evaluated in place: a temporary Q array here costs 4x the time.)
+            z = b0 * Q0[0] + b1 * Q1[0] + b2 * Q2[0]
+            if not z < depth[j, i]:
+                continue
+            depth[j, i] = z
+            prim_id[j, i] = p
+            w = ft(1) / (b0 * Q0[1] + b1 * Q1[1] + b2 * Q2[1])
+            for k in range(K):
+                out[j, i, k] = _varying(b0 * Q0[2 + k] + b1 * Q1[2 + k] + b2 * Q2[2 + k], w, k, qual, var, c2)
 
 
 @numba.njit(cache=True)
@@ -213,9 +240,9 @@ def _span(X, Y, j, W):
 
 
 @numba.njit(cache=True)
-def _fill_scanline(p, corners, X, Y, win, var, qual, mode, depth, prim_id, out, ft):
+def _fill_scanline(p, corners, X, Y, j0, j1, win, var, qual, mode, depth, prim_id, out, ft):
     """Fill one polygon with the seed's edge table / active edge table."""
-    H, W = depth.shape
+    W = depth.shape[1]
     K = qual.shape[0]
     n = corners.shape[0]
     provoking = corners[n - 1]
@@ -248,7 +275,6 @@ def _fill_scanline(p, corners, X, Y, win, var, qual, mode, depth, prim_id, out, 
     next_edge = 0
     Q = np.empty(K + 2, ft)
     dQ = np.empty(K + 2, ft)
-    j0, j1 = _row_range(Y, H)
     for j in range(j0, j1):
         Yc = np.int64(j) * ONE + HALF
         ys = ft(j) + ft(0.5)
@@ -303,11 +329,18 @@ def _fill_scanline(p, corners, X, Y, win, var, qual, mode, depth, prim_id, out, 
                     if i > i0:
                         for k in range(K + 2):
                             Q[k] += dQ[k]  # the seed's I += deltaI (eq. 2.3)
-                else:
-                    t = (ft(i) + ft(0.5) - xl) * inv_dx  # eq. 2.2, directly
-                    for k in range(K + 2):
-                        Q[k] = edge_Q[el, k] + t * (edge_Q[er, k] - edge_Q[el, k])
-                _write_fragment(i, j, Q, p, provoking, qual, var, depth, prim_id, out)
+                    _write_fragment(i, j, Q, p, provoking, qual, var, depth, prim_id, out, ft)
+                    continue
+                t = (ft(i) + ft(0.5) - xl) * inv_dx  # eq. 2.2, directly, depth first
+                z = edge_Q[el, 0] + t * (edge_Q[er, 0] - edge_Q[el, 0])
+                if not z < depth[j, i]:
+                    continue
+                depth[j, i] = z
+                prim_id[j, i] = p
+                w = ft(1) / (edge_Q[el, 1] + t * (edge_Q[er, 1] - edge_Q[el, 1]))
+                for k in range(K):
+                    q = edge_Q[el, 2 + k] + t * (edge_Q[er, 2 + k] - edge_Q[el, 2 + k])
+                    out[j, i, k] = _varying(q, w, k, qual, var, provoking)
 
 
 @numba.njit(cache=True)
@@ -384,3 +417,21 @@ def mark_edge_pixels(win, indices, offsets, cull, margin, mask):
                 for i in range(i0, i1):
                     if _point_segment_distance(i + 0.5, yc, x0, y0, x1, y1) <= margin:
                         mask[j, i] = True
+
+
+@numba.njit(cache=True, parallel=True)
+def gather(flat, rows, start, dest):
+    """dest[n, c] = flat[rows[n], start + c]: one varying of the visible fragments, contiguous.
+
+    flat : (H*W, K) float, rows : (N,) int64, dest : (N, size) float
+    """
+    for n in numba.prange(rows.shape[0]):
+        for c in range(dest.shape[1]):
+            dest[n, c] = flat[rows[n], start + c]
+
+
+@numba.njit(cache=True, parallel=True)
+def scatter(values, rows, dest):
+    """dest[rows[n]] = values[n]; values : (N,), dest : (H*W,)."""
+    for n in numba.prange(rows.shape[0]):
+        dest[rows[n]] = values[n]

@@ -78,7 +78,8 @@ def run_case(path: Path, scene: Scene, ctx, options: pipeline.CpuOptions, vert, 
     """Render one scene on both backends and compare; returns the Case and the images."""
     prepared = pipeline.prepare(scene)
     gpu_frame, gpu_ms = _warm_ms(gpu_render.render, prepared, ctx, vert=vert, frag=frag)
-    (cpu_frame, geometry), cpu_ms = _warm_ms(pipeline.render_with_geometry, prepared, options)
+    (cpu_frame, geometry), cpu_ms = _warm_ms(pipeline.render_with_geometry, prepared, options,
+                                             target=pipeline.RasterTarget())
     H, W = cpu_frame.intensity.shape
     result, diff = compare.compare(gpu_frame, cpu_frame, geometry.edge_pixels(H, W, compare.EDGE_MARGIN), threshold)
     case = Case(

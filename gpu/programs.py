@@ -51,6 +51,8 @@ refused, as is a file that does not compile or link: the error is one line,
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import importlib.resources
 import re
 import weakref
@@ -102,6 +104,7 @@ class ShaderFile:
     path: str
     text: str
     directory: Traversable | None = None
+    packaged: bool = False  # shipped in shaders/
 
     @property
     def lines(self) -> list[str]:
@@ -153,12 +156,13 @@ _PROGRAMS: weakref.WeakKeyDictionary[moderngl.Context, dict[tuple[str, str], Gpu
 )
 
 
+@functools.lru_cache(maxsize=None)
 def package_file(name: str) -> ShaderFile:
-    """A shader shipped in ``shaders/``, by file name."""
+    """A shader shipped in ``shaders/``, by file name (read once per process)."""
     directory = importlib.resources.files(SHADER_PACKAGE)
     if not (directory / name).is_file():
         raise InputError(f"{SHADER_PACKAGE}/{name}: no such built-in shader")
-    return _read(directory / name, directory)
+    return dataclasses.replace(_read(directory / name, directory), packaged=True)
 
 
 def user_file(path: str | Path) -> ShaderFile:
@@ -252,7 +256,7 @@ def compile_program(ctx: moderngl.Context, vert: ShaderFile, frag: ShaderFile,
         A compile or link error, mapped to the file and line it comes from; or
         an attribute or uniform outside the documented interface.
     """
-    vs, fs = expand(vert, defines), expand(frag, defines)
+    vs, fs = _expand_stage(vert, defines), _expand_stage(frag, defines)
     cache = _PROGRAMS.setdefault(ctx, {})
     key = (vs.text, fs.text)
     if key not in cache:
@@ -262,6 +266,17 @@ def compile_program(ctx: moderngl.Context, vert: ShaderFile, frag: ShaderFile,
             raise compile_error(str(error), vs, fs) from None
         cache[key] = _checked(program, vs, fs)
     return cache[key]
+
+
+def _expand_stage(file: ShaderFile, defines: tuple[tuple[str, str], ...]) -> Source:
+    """Package files (which cannot change while running) are expanded once per defines;
+    user files, and so their includes, are read again every time."""
+    return _expand_package(file, defines) if file.packaged else expand(file, defines)
+
+
+@functools.lru_cache(maxsize=256)
+def _expand_package(file: ShaderFile, defines: tuple[tuple[str, str], ...]) -> Source:
+    return expand(file, defines)
 
 
 def program_for(ctx: moderngl.Context, scene: Scene, vert: str | Path | None = None,

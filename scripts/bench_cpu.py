@@ -14,7 +14,7 @@ import statistics
 import time
 
 from cpu_ref.geometry import vertex_inputs
-from cpu_ref.pipeline import CpuOptions, prepare, render
+from cpu_ref.pipeline import CpuOptions, RasterTarget, prepare, render
 from cpu_ref.programs import program
 from cpu_ref.scene import Image, Model, Scene, Shading
 
@@ -22,11 +22,12 @@ from cpu_ref.scene import Image, Model, Scene, Shading
 def frame_times(scene: Scene, options: CpuOptions, repeat: int) -> list[float]:
     prepared = prepare(scene)
     inputs = vertex_inputs(prepared.mesh, program(scene.shading.model).attributes, options.primitive)
-    render(prepared, options, inputs)  # warm-up: JIT (or cache load) and first-touch allocations
+    target = RasterTarget()
+    render(prepared, options, inputs, target)  # warm-up: JIT (or cache load) and first-touch allocations
     times = []
     for _ in range(repeat):
         start = time.perf_counter()
-        render(prepared, options, inputs)
+        render(prepared, options, inputs, target)
         times.append(time.perf_counter() - start)
     return times
 

@@ -20,7 +20,7 @@ import moderngl
 import numpy as np
 
 from cpu_ref.geometry import vertex_inputs
-from cpu_ref.pipeline import CpuOptions, prepare, render
+from cpu_ref.pipeline import CpuOptions, RasterTarget, prepare, render
 from cpu_ref.programs import program as cpu_program
 from cpu_ref.scene import Image, Scene, Shading
 from gpu import context, programs
@@ -77,7 +77,7 @@ def bare_moderngl_frame(ctx: moderngl.Context, prepared):
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=7)
+    parser.add_argument("--repeat", type=int, default=15)
     parser.add_argument("--gl", default="egl", choices=("egl", "osmesa"))
     args = parser.parse_args()
 
@@ -100,7 +100,8 @@ def main() -> None:
             prepared = prepare(Scene(image=Image(size, size), shading=Shading(model=model)))
             inputs = vertex_inputs(prepared.mesh, cpu_program(model).attributes, "triangles")
             gpu_ms = median_ms(lambda: gpu_render.render(prepared, ctx), args.repeat)
-            cpu_ms = median_ms(lambda: render(prepared, CpuOptions(), inputs), args.repeat)
+            target = RasterTarget()
+            cpu_ms = median_ms(lambda: render(prepared, CpuOptions(), inputs, target), args.repeat)
             with ctx:
                 bare = bare_moderngl_frame(ctx, prepared)
                 bare_ms = median_ms(bare, args.repeat)

@@ -129,3 +129,11 @@ def test_compare_fails_nan_and_interior_differences_but_allows_edge_shifts():
     edge[1, 3] = True
     allowed, _ = compare.compare(flat_gpu, flat_cpu, edge)
     assert allowed.coverage_mismatch == 1 and allowed.passed
+
+
+@pytest.mark.parametrize("gl", ["egl", "osmesa"])
+def test_both_headless_backends_agree_with_the_reference(gl, capsys):
+    code, out, err = run(capsys, "check", VECTORS, "--json", "--gl", gl, "--shading", "phong")
+    assert code == 0, err
+    doc = json.loads(out)
+    assert all(case["passed"] and case["max_abs"] < 1e-4 for case in doc["cases"])
