@@ -61,6 +61,8 @@ def clip(position: np.ndarray, varyings: np.ndarray, qual: np.ndarray, prims: Pr
     """
     distance = position @ planes.T  # (C, 6)
     outside = distance < 0
+    if not outside.any():  # the usual case: nothing to clip
+        return position, varyings, prims
     per_corner = outside[prims.indices]  # (M, 6)
     any_out = np.logical_or.reduceat(per_corner, prims.offsets[:-1], axis=0).any(axis=1)
     all_out = np.logical_and.reduceat(per_corner, prims.offsets[:-1], axis=0).any(axis=1)

@@ -1,9 +1,10 @@
 """Vertex input assembly: the vertex buffer both renderers draw.
 
-Vertices are per polygon corner, so that a corner can carry a normal of its
+Vertices are the mesh's own where every polygon sees the same vertex normal,
+and per polygon corner otherwise, so that a corner can carry a normal of its
 own (OBJ ``vn``) and flat shading can carry its polygon's centre and plane
-normal.  Primitives index corners: either the mesh's polygons or their fan
-triangles (v0, vk, vk+1), which is what the GPU draws.
+normal.  Primitives index these vertices: either the mesh's polygons or
+their fan triangles (v0, vk, vk+1), which is what the GPU draws.
 """
 
 from __future__ import annotations
@@ -40,7 +41,8 @@ class Primitives:
 class VertexInputs:
     """Per-corner attributes (object space, float64) and the primitives over them.
 
-    attributes : {"in_position": (C, 3), "in_normal": (C, 3)[, "in_face_center": (C, 3)]}
+    attributes : {"in_position": (C, 3), "in_normal": (C, 3)[, "in_face_center": (C, 3)]},
+                 C vertices (mesh vertices or polygon corners)
     primitives : Primitives
     """
 
@@ -53,8 +55,21 @@ def _corner_polygon(mesh: Mesh) -> np.ndarray:
     return np.repeat(np.arange(mesh.n_polygons, dtype=np.int64), np.diff(mesh.offsets))
 
 
+def _shared_vertex_normals(mesh: Mesh) -> np.ndarray | None:
+    """(V, 3) normals if every corner of a vertex has the same normal (the seed's
+    averaged vertex normals), else None (an OBJ with its own ``vn`` per corner)."""
+    normals = np.zeros_like(mesh.positions)
+    normals[mesh.indices] = mesh.corner_normals  # one corner's normal per vertex wins
+    return normals if np.array_equal(normals[mesh.indices], mesh.corner_normals) else None
+
+
 def vertex_inputs(mesh: Mesh, attributes: tuple[str, ...], primitive: str = "triangles") -> VertexInputs:
     """Build the attributes a program reads and the primitives to draw.
+
+    Vertices are shared between polygons where that changes nothing (each
+    vertex has one normal, and the program does not read per-polygon
+    attributes), so the vertex stage runs once per mesh vertex; otherwise they
+    are per polygon corner.
 
     Parameters
     ----------
@@ -63,16 +78,19 @@ def vertex_inputs(mesh: Mesh, attributes: tuple[str, ...], primitive: str = "tri
     primitive : "triangles" (fan split, as on the GPU) or "polygons" (the seed's n-gon fill)
     """
     flat = "in_face_center" in attributes
-    attrs = {"in_position": mesh.positions[mesh.indices]}
-    if flat:
-        owner = _corner_polygon(mesh)
-        attrs["in_normal"] = newell_normals(mesh.positions, mesh.indices, mesh.offsets)[owner]
-        attrs["in_face_center"] = polygon_centers(mesh.positions, mesh.indices, mesh.offsets)[owner]
+    shared = None if flat else _shared_vertex_normals(mesh)
+    if shared is not None:
+        attrs = {"in_position": mesh.positions, "in_normal": shared}
+        vertex_of_corner = mesh.indices.astype(np.int64)
     else:
-        attrs["in_normal"] = mesh.corner_normals
-    corners = np.arange(len(mesh.indices), dtype=np.int64)
+        attrs = {"in_position": mesh.positions[mesh.indices], "in_normal": mesh.corner_normals}
+        if flat:
+            owner = _corner_polygon(mesh)
+            attrs["in_normal"] = newell_normals(mesh.positions, mesh.indices, mesh.offsets)[owner]
+            attrs["in_face_center"] = polygon_centers(mesh.positions, mesh.indices, mesh.offsets)[owner]
+        vertex_of_corner = np.arange(len(mesh.indices), dtype=np.int64)
     if primitive == "polygons":
-        prims = Primitives(corners, mesh.offsets.astype(np.int64))
+        prims = Primitives(vertex_of_corner, mesh.offsets.astype(np.int64))
     else:
-        prims = Primitives.triangles(fan_triangles(corners, mesh.offsets))
+        prims = Primitives.triangles(vertex_of_corner[fan_triangles(vertex_of_corner, mesh.offsets)])
     return VertexInputs(attrs, prims)

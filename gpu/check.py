@@ -8,8 +8,12 @@ anything is rendered, and one GL context serves all of them.
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
+import glob
 import json
 import math
+import multiprocessing
+import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -53,13 +57,19 @@ def _finite_or_none(x: float) -> float | None:
 
 
 def scene_paths(args: list[Path]) -> list[Path]:
-    """Scene files from the arguments: files as given, folders for their *.toml."""
+    """Scene files from the arguments: files as given, folders for their *.toml, and
+    glob patterns (``scenes/**/*.toml``, quoted so the shell leaves them alone)."""
     paths: list[Path] = []
     for arg in args:
         if arg.is_dir():
             found = sorted(arg.glob("*.toml"))
             if not found:
                 raise InputError(f"{arg}: folder holds no .toml scene files")
+            paths.extend(found)
+        elif not arg.exists() and any(c in str(arg) for c in "*?["):
+            found = sorted(Path(p) for p in glob.glob(str(arg), recursive=True) if p.endswith(".toml"))
+            if not found:
+                raise InputError(f"{arg}: pattern matches no .toml scene files")
             paths.extend(found)
         else:
             paths.append(arg)
@@ -74,24 +84,98 @@ def _warm_ms(fn, *args, **kwargs):
     return result, (time.perf_counter() - start) * 1e3
 
 
-def run_case(path: Path, scene: Scene, ctx, options: pipeline.CpuOptions, vert, frag, threshold: float):
-    """Render one scene on both backends and compare; returns the Case and the images."""
+@dataclass(frozen=True)
+class CaseResult:
+    """A case with its images, for reports and stored references.
+
+    case : Case
+    gpu, cpu : Frame        the two renders
+    diff : (H, W) float32   |GPU - CPU| per pixel (inf where non-finite)
+    edge : (H, W) bool      the pixels given the edge allowance
+    """
+
+    case: Case
+    gpu: Frame
+    cpu: Frame
+    diff: np.ndarray
+    edge: np.ndarray
+
+
+@dataclass(frozen=True)
+class CpuRender:
+    """The CPU reference's part of a case; made in a worker process with --jobs.
+
+    frame : Frame
+    edge : (H, W) bool   pixels within EDGE_MARGIN of a drawn edge
+    ms : float           warm frame time
+    """
+
+    frame: Frame
+    edge: np.ndarray
+    ms: float
+
+
+def render_cpu(scene: Scene, options: pipeline.CpuOptions) -> CpuRender:
+    """Render the CPU reference (warm timing) and mark its edge pixels."""
     prepared = pipeline.prepare(scene)
-    gpu_frame, gpu_ms = _warm_ms(gpu_render.render, prepared, ctx, vert=vert, frag=frag)
-    (cpu_frame, geometry), cpu_ms = _warm_ms(pipeline.render_with_geometry, prepared, options,
-                                             target=pipeline.RasterTarget())
-    H, W = cpu_frame.intensity.shape
-    result, diff = compare.compare(gpu_frame, cpu_frame, geometry.edge_pixels(H, W, compare.EDGE_MARGIN), threshold)
+    (frame, geometry), ms = _warm_ms(pipeline.render_with_geometry, prepared, options, target=pipeline.RasterTarget())
+    H, W = frame.intensity.shape
+    return CpuRender(frame, geometry.edge_pixels(H, W, compare.EDGE_MARGIN), ms)
+
+
+def _render_cpu_in_worker(scene: Scene, options: pipeline.CpuOptions) -> CpuRender:
+    import numba
+
+    numba.set_num_threads(1)  # the worker processes share the cores between them
+    return render_cpu(scene, options)
+
+
+def compare_case(path: Path, scene: Scene, renderer: str, gpu: Frame, gpu_ms: float, cpu: CpuRender,
+                 threshold: float) -> CaseResult:
+    """Compare a GPU frame with the CPU reference's render of the same scene."""
+    result, diff = compare.compare(gpu, cpu.frame, cpu.edge, threshold)
     case = Case(
         scene=str(path),
         shading=scene.shading.model,
         interpolation=scene.shading.interpolation,
-        renderer=ctx.info["GL_RENDERER"],
+        renderer=renderer,
         comparison=result,
         gpu_ms=gpu_ms,
-        cpu_ms=cpu_ms,
+        cpu_ms=cpu.ms,
     )
-    return case, gpu_frame, cpu_frame, diff
+    return CaseResult(case, gpu, cpu.frame, diff, cpu.edge)
+
+
+def run_case(path: Path, scene: Scene, ctx, options: pipeline.CpuOptions, vert, frag,
+             threshold: float) -> CaseResult:
+    """Render one scene on both backends, in this process, and compare."""
+    gpu_frame, gpu_ms = _warm_ms(gpu_render.render, pipeline.prepare(scene), ctx, vert=vert, frag=frag)
+    return compare_case(path, scene, ctx.info["GL_RENDERER"], gpu_frame, gpu_ms, render_cpu(scene, options), threshold)
+
+
+def run_cases(paths: list[Path], scenes: list[Scene], ctx, options: pipeline.CpuOptions, vert, frag,
+              threshold: float, jobs: int = 1, progress: bool = False) -> list[CaseResult]:
+    """Every case, GPU renders in this process (one context), CPU references in
+    ``jobs`` worker processes when jobs > 1, meanwhile."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(scenes), desc="check", unit="scene", disable=not progress, file=sys.stderr)
+    renderer = ctx.info["GL_RENDERER"]
+    results = []
+    if jobs > 1:
+        pool = concurrent.futures.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"))
+        with pool:
+            futures = [pool.submit(_render_cpu_in_worker, scene, options) for scene in scenes]
+            gpu = [_warm_ms(gpu_render.render, pipeline.prepare(s), ctx, vert=vert, frag=frag) for s in scenes]
+            for path, scene, (frame, ms), future in zip(paths, scenes, gpu, futures):
+                results.append(compare_case(path, scene, renderer, frame, ms, future.result(), threshold))
+                bar.update()
+    else:
+        for path, scene in zip(paths, scenes):
+            results.append(run_case(path, scene, ctx, options, vert, frag, threshold))
+            bar.update()
+    bar.close()
+    return results
 
 
 def _report_dir(report: Path) -> Path:
@@ -102,23 +186,32 @@ def _report_dir(report: Path) -> Path:
     return report
 
 
-def write_failure(report: Path, index: int, case: Case, gpu: Frame, cpu: Frame, diff: np.ndarray) -> Path:
+def write_failure(report: Path, index: int, result: CaseResult) -> Path:
     """GPU and CPU images and the diff heat map of a failing case, in its own folder."""
+    case = result.case
     folder = _report_dir(report / f"{index:03d}_{Path(case.scene).stem}_{case.shading}_{case.interpolation}")
-    write_image(gpu, folder / "gpu.exr")
-    write_image(cpu, folder / "cpu.exr")
-    write_pixels(diff[..., None], ("Y",), folder / "diff.exr")
-    heat = np.rint(compare.heat_map(diff) * 255).astype(np.uint8)
+    write_image(result.gpu, folder / "gpu.exr")
+    write_image(result.cpu, folder / "cpu.exr")
+    write_pixels(result.diff[..., None], ("Y",), folder / "diff.exr")
+    heat = np.rint(compare.heat_map(result.diff) * 255).astype(np.uint8)
     write_pixels(heat, ("R", "G", "B"), folder / "diff_heat.png")
     return folder
 
 
-def _summary_line(case: Case) -> str:
-    c = case.comparison
-    status = "PASS" if c.passed else "FAIL"
-    return (f"{status} {case.scene} {case.shading}/{case.interpolation} {c.width}x{c.height}: "
-            f"max_abs {c.max_abs:.3g} nfail {c.nfail} coverage_mismatch {c.coverage_mismatch} "
-            f"nonfinite {c.nonfinite} gpu {case.gpu_ms:.1f} ms cpu {case.cpu_ms:.1f} ms")
+def summary_table(cases: list[Case]) -> str:
+    """A fixed-width table, failures first, then the totals line."""
+    ordered = sorted(cases, key=lambda c: c.comparison.passed)
+    rows = [("", "scene", "shading", "size", "max_abs", "nfail", "cov.mis", "nonfin", "gpu ms", "cpu ms")]
+    for c in ordered:
+        m = c.comparison
+        rows.append(("PASS" if m.passed else "FAIL", c.scene, f"{c.shading}/{c.interpolation}", f"{m.width}x{m.height}",
+                     f"{m.max_abs:.2e}", str(m.nfail), str(m.coverage_mismatch), str(m.nonfinite),
+                     f"{c.gpu_ms:.1f}", f"{c.cpu_ms:.1f}"))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = ["  ".join(v.ljust(w) if i < 4 else v.rjust(w) for i, (v, w) in enumerate(zip(r, widths))).rstrip() for r in rows]
+    failed = sum(not c.comparison.passed for c in cases)
+    lines.append(f"check: {len(cases) - failed} passed, {failed} failed (threshold {compare.DEFAULT_THRESHOLD:g})")
+    return "\n".join(lines)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -127,22 +220,22 @@ def main(args: argparse.Namespace) -> int:
     paths = scene_paths(args.scenes)
     scenes = [apply_overrides(load_scene(p), args) for p in paths]  # all validated before rendering
     options = cpu_options(args)
+    if args.jobs < 1:
+        raise InputError(f"--jobs: expected 1 or more worker processes, got {args.jobs}")
     report = _report_dir(args.report) if args.report else None
     ctx = context.get_context(args.gl)
-    cases = []
-    for index, (path, scene) in enumerate(zip(paths, scenes)):
-        case, gpu, cpu, diff = run_case(path, scene, ctx, options, args.vert, args.frag, compare.DEFAULT_THRESHOLD)
-        cases.append(case)
-        if not args.json:
-            print(_summary_line(case), flush=True)
-        if report is not None and not case.comparison.passed:
-            folder = write_failure(report, index, case, gpu, cpu, diff)
-            if not args.json:
-                print(f"     diff images in {folder}", flush=True)
+    results = run_cases(paths, scenes, ctx, options, args.vert, args.frag, compare.DEFAULT_THRESHOLD,
+                        jobs=args.jobs, progress=sys.stderr.isatty())
+    cases = [r.case for r in results]
+    if report is not None:
+        for index, result in enumerate(results):
+            if not result.case.comparison.passed:
+                write_failure(report, index, result)
     passed = all(c.comparison.passed for c in cases)
     if args.json:
         print(json.dumps({"cases": [c.as_json() for c in cases], "passed": passed}, indent=2))
     else:
-        failed = sum(not c.comparison.passed for c in cases)
-        print(f"{len(cases) - failed} passed, {failed} failed")
+        print(summary_table(cases))
+        if report is not None:
+            print(f"report: {report}")
     return 0 if passed else 1

@@ -88,6 +88,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("scenes", nargs="+", type=Path)
     c.add_argument("--json", action="store_true", help="print one JSON document on stdout")
     c.add_argument("--report", type=Path, metavar="DIR", help="write diff images for failing cases here")
+    c.add_argument("--jobs", type=int, default=1, metavar="N",
+                   help="render CPU references in N worker processes (timings are then measured there, under load)")
     c.add_argument("--vert", type=Path, help="user vertex shader")
     c.add_argument("--frag", type=Path, help="user fragment shader")
     _scene_options(c)

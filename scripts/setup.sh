@@ -2,10 +2,12 @@
 # Set up phongref on a Debian or Ubuntu machine, doing only what is missing:
 # the system GL packages (EGL and OSMesa, both Mesa llvmpipe without a GPU)
 # and a virtual environment in .venv with the package and its test tools.
-# Sourced by scripts/phongref and scripts/test; safe to run again.
+# Run by scripts/phongref and, with --test (which adds the headless browser
+# the report tests drive), by scripts/test; safe to run again.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 apt_packages=(libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6)
+[ "${1:-}" = "--test" ] && apt_packages+=(chromium fonts-dejavu-core)
 
 missing=()
 for pkg in "${apt_packages[@]}"; do
