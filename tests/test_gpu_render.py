@@ -1,6 +1,5 @@
 """The GLSL programs against the CPU reference, pixel by pixel, and the frame conventions."""
 
-import copy
 import importlib.resources
 from pathlib import Path
 
@@ -14,6 +13,7 @@ from cpu_ref.scene import parse_scene
 from gpu.programs import program_for
 from gpu.render import render as gpu_render
 from gpu.render import warm_frame_ms
+from gpu.suite import INTERPOLATIONS, MODELS, SEED_DEMOS, VARIED, scene_doc, write_objs
 
 # The project's agreement target.  llvmpipe shades in float32 (a few ULP per
 # operation, pow = exp2(n * log2 x)), the reference in float64; (R.V)^n turns
@@ -36,59 +36,10 @@ DEPTH_TOL = 1e-4
 WRONG_SHADER_MIN_DIFF = 100 * AGREEMENT_TOL
 
 SIZE = 128
-MODELS = ("phong", "gouraud", "flat")
-INTERPOLATIONS = ("perspective", "screen")
-
-# The seed's demo images: Ka 0.2, Kd 0.5, Ks 0.5, a light at (0, 0, 2) with
-# n = 1 ... 800, then n = 100 with the light moved.
-SEED_DEMOS = {
-    **{f"n{n}_light_0_0_2": {"material": {"n": float(n)}, "lights": {"points": [{"position": [0.0, 0.0, 2.0]}]}}
-       for n in (1, 10, 25, 100, 800)},
-    **{f"n100_light_{'_'.join(str(int(c)) for c in p)}": {"lights": {"points": [{"position": p}]}}
-       for p in ([2.0, 2.0, 2.0], [20.0, 0.0, 20.0], [2.0, 0.0, 2.0])},
-}
-
-TETRAHEDRON_OBJ = "v 1 1 1\nv 1 -1 -1\nv -1 1 -1\nv -1 -1 1\nf 1 2 3\nf 1 4 2\nf 1 3 4\nf 2 4 3\n"
-# A square with its own corner normals (vn), tilted out of its plane.
-QUAD_WITH_NORMALS_OBJ = (
-    "v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\n"
-    "vn -0.3 -0.3 1\nvn 0.3 -0.3 1\nvn 0.3 0.3 1\nvn -0.3 0.3 1\n"
-    "f 1//1 2//2 3//3 4//4\n"
-)
-
-VARIED = {
-    "rotated": {"model": {"rotate": [30.0, 45.0, 10.0]}},
-    "two_lights": {
-        "model": {"rotate": [20.0, -30.0, 0.0]},
-        "lights": {"points": [{"position": [2.0, 2.0, 2.0], "ip": 0.7}, {"position": [-3.0, 1.0, 4.0], "ip": 0.5}]},
-    },
-    "blinn": {"model": {"rotate": [10.0, 20.0, 0.0]}, "shading": {"specular": "blinn"},
-              "lights": {"points": [{"position": [0.0, 0.0, 2.0]}]}},
-    "no_lights": {"lights": {"points": []}},
-    "non_square": {"image": {"width": 160, "height": 96}, "model": {"rotate": [0.0, 30.0, 0.0]}},
-    "off_axis_camera": {
-        "camera": {"vrp": [1.0, 0.5, 1.0], "vpn": [-0.3, -0.2, -1.0], "vup": [0.1, 1.0, 0.0], "cop": 4.0, "fov": 40.0},
-        "model": {"translate": [0.3, -0.2, 0.0]},
-    },
-    "no_culling": {"shading": {"cull": False}, "model": {"rotate": [15.0, 25.0, 5.0]}},
-    "obj_tetrahedron": {"model": {"mesh": "tetrahedron.obj", "rotate": [10.0, 20.0, 30.0]}},
-    "obj_with_normals": {"model": {"mesh": "quad.obj", "rotate": [-20.0, 10.0, 0.0]}, "shading": {"cull": False}},
-    "icosphere": {"model": {"mesh": "icosphere:2"}},
-    "cube": {"model": {"mesh": "cube", "rotate": [30.0, 40.0, 0.0]}},
-}
 
 
 def _scene(doc: dict, model: str, interpolation: str, base_dir: Path | None = None):
-    doc = copy.deepcopy(doc)
-    doc.setdefault("image", {"width": SIZE, "height": SIZE})
-    doc.setdefault("shading", {}).update(model=model, interpolation=interpolation)
-    return parse_scene(doc, "<test>", base_dir)
-
-
-def _write_objs(folder: Path) -> Path:
-    (folder / "tetrahedron.obj").write_text(TETRAHEDRON_OBJ)
-    (folder / "quad.obj").write_text(QUAD_WITH_NORMALS_OBJ)
-    return folder
+    return parse_scene(scene_doc(doc, model, interpolation, SIZE), "<test>", base_dir)
 
 
 def _save(folder: Path, gpu: Frame, cpu: Frame) -> None:
@@ -128,7 +79,7 @@ def test_seed_demo_matches_cpu_reference(gl_context, tmp_path, demo, model, inte
 @pytest.mark.parametrize("model", MODELS)
 @pytest.mark.parametrize("case", VARIED)
 def test_varied_scene_matches_cpu_reference(gl_context, tmp_path, case, model, interpolation):
-    prepared = prepare(_scene(VARIED[case], model, interpolation, _write_objs(tmp_path)))
+    prepared = prepare(_scene(VARIED[case], model, interpolation, write_objs(tmp_path)))
     assert_agrees(gpu_render(prepared, gl_context), cpu_render(prepared), tmp_path)
 
 
