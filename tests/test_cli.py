@@ -137,3 +137,21 @@ def test_a_failed_write_leaves_no_partial_file(tmp_path, capsys, monkeypatch):
     code, _, err = run(capsys, "render", scene, "-o", tmp_path / "o.exr")
     assert code == 2 and "cannot write image: disk full" in err
     assert list(tmp_path.iterdir()) == [scene]
+
+
+def test_doctor_reports_both_backends(capsys):
+    code, out, err = run(capsys, "doctor")
+    assert code == 0, err
+    assert "egl" in out.lower() and "osmesa" in out.lower() and "llvmpipe" in out
+
+
+def test_gpu_render_writes_the_same_channels_as_cpu(tmp_path, capsys):
+    scene = tmp_path / "s.toml"
+    scene.write_text("[image]\nwidth = 48\nheight = 40\n")
+    for backend in ("cpu", "gpu"):
+        assert run(capsys, "render", scene, "--backend", backend, "-o", tmp_path / f"{backend}.exr")[0] == 0
+    cpu, channels = read_image(tmp_path / "cpu.exr")
+    gpu, gpu_channels = read_image(tmp_path / "gpu.exr")
+    assert channels == gpu_channels and cpu.shape == gpu.shape
+    assert np.array_equal(cpu[..., 3], gpu[..., 3])
+    assert np.abs(cpu[..., 0] - gpu[..., 0]).max() < 1e-4
