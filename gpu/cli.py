@@ -54,6 +54,15 @@ def _gl_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gl", choices=("auto", "egl", "osmesa"), default=None, help="headless GL backend (default: $PHONGREF_GL or auto)")
 
 
+def _render_options(p: argparse.ArgumentParser) -> None:
+    """What render and check share: user shaders, scene overrides, CPU switches, GL backend."""
+    p.add_argument("--vert", type=Path, help="user vertex shader (GPU side)")
+    p.add_argument("--frag", type=Path, help="user fragment shader (GPU side)")
+    _scene_options(p)
+    _cpu_options(p)
+    _gl_options(p)
+
+
 def apply_overrides(scene: Scene, args: argparse.Namespace) -> Scene:
     """Command-line options override the scene file."""
     shading = {k: getattr(args, k) for k in ("interpolation", "specular") if getattr(args, k, None)}
@@ -78,11 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scene", type=Path)
     r.add_argument("--backend", choices=("cpu", "gpu"), default="cpu")
     r.add_argument("-o", "--output", type=Path, required=True, help="OUT.exr (float R, G, B, A, Z) or OUT.png (8-bit)")
-    r.add_argument("--vert", type=Path, help="user vertex shader (gpu backend)")
-    r.add_argument("--frag", type=Path, help="user fragment shader (gpu backend)")
-    _scene_options(r)
-    _cpu_options(r)
-    _gl_options(r)
+    _render_options(r)
 
     c = sub.add_parser("check", help="render scenes on both backends and compare them")
     c.add_argument("scenes", nargs="+", type=Path)
@@ -90,11 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--report", type=Path, metavar="DIR", help="write diff images for failing cases here")
     c.add_argument("--jobs", type=int, default=1, metavar="N",
                    help="render CPU references in N worker processes (timings are then measured there, under load)")
-    c.add_argument("--vert", type=Path, help="user vertex shader")
-    c.add_argument("--frag", type=Path, help="user fragment shader")
-    _scene_options(c)
-    _cpu_options(c)
-    _gl_options(c)
+    _render_options(c)
 
     d = sub.add_parser("demos", help="the seed's demos A to H, Phong and Gouraud")
     d.add_argument("-o", "--output", type=Path, required=True, metavar="DIR")
