@@ -7,6 +7,7 @@ failed run never leaves a partial image.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
 from dataclasses import dataclass
@@ -80,23 +81,35 @@ def write_pixels(pixels: np.ndarray, channels: tuple[str, ...], path: str | Path
     spec.channelnames = channels
     spec.alpha_channel = channels.index("A") if "A" in channels else -1
     spec.z_channel = channels.index("Z") if "Z" in channels else -1
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
-    try:
-        out = oiio.ImageOutput.create(tmp)
-        if out is None or not out.open(tmp, spec):
+    with replaced_atomically(path) as tmp:
+        out = oiio.ImageOutput.create(str(tmp))
+        if out is None or not out.open(str(tmp), spec):
             raise InputError(f"{path}: cannot write image: {oiio.geterror() or (out and out.geterror())}")
         ok = out.write_image(pixels)
         error = out.geterror()
         out.close()
         if not ok:
             raise InputError(f"{path}: cannot write image: {error}")
+    return path
+
+
+@contextlib.contextmanager
+def replaced_atomically(path: Path):
+    """Yield a temporary path beside ``path``; on success it is renamed over ``path``.
+
+    A reader sees the old file or the new one, never a partial one; on an
+    error the temporary file is removed and ``path`` is left as it was.  The
+    temporary name keeps the extension, which OpenImageIO reads the format from.
+    """
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
+    try:
+        yield Path(tmp)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-    return path
 
 
 def _umask() -> int:

@@ -27,6 +27,7 @@ from cpu_ref.scene import Scene, load_scene
 
 from . import compare, context
 from . import render as gpu_render
+from .report import write_html_report
 
 
 @dataclass(frozen=True)
@@ -230,12 +231,14 @@ def main(args: argparse.Namespace) -> int:
     if report is not None:
         for index, result in enumerate(results):
             if not result.case.comparison.passed:
-                write_failure(report, index, result)
+                write_failure(report, index + 1, result)
+        page = write_html_report(report, results, {"threshold": compare.DEFAULT_THRESHOLD,
+                                                   "edge_margin": compare.EDGE_MARGIN})
     passed = all(c.comparison.passed for c in cases)
     if args.json:
         print(json.dumps({"cases": [c.as_json() for c in cases], "passed": passed}, indent=2))
     else:
         print(summary_table(cases))
         if report is not None:
-            print(f"report: {report}")
+            print(f"report: {page}")
     return 0 if passed else 1

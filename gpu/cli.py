@@ -92,7 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="render scenes on both backends and compare them")
     c.add_argument("scenes", nargs="+", type=Path)
     c.add_argument("--json", action="store_true", help="print one JSON document on stdout")
-    c.add_argument("--report", type=Path, metavar="DIR", help="write diff images for failing cases here")
+    c.add_argument("--report", type=Path, metavar="DIR", help="write an HTML report (index.html, failures first) and each failing case's images here")
     c.add_argument("--jobs", type=int, default=1, metavar="N",
                    help="render CPU references in N worker processes (timings are then measured there, under load)")
     _render_options(c)

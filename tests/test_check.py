@@ -66,7 +66,8 @@ def test_check_catches_a_wrong_shader_and_reports_it(make, tmp_path, capsys):
     assert code == 1, err
     case = json.loads(out)["cases"][0]
     assert case["passed"] is False and case["nfail"] > 0 and case["max_abs"] > 1e-3
-    folder, = report.iterdir()
+    assert (report / "index.html").is_file()
+    folder, = (p for p in report.iterdir() if p.is_dir())
     assert sorted(p.name for p in folder.iterdir()) == ["cpu.exr", "diff.exr", "diff_heat.png", "gpu.exr"]
     heat, _ = read_image(folder / "diff_heat.png")
     assert heat.shape == (96, 96, 3)

@@ -1,0 +1,267 @@
+"""``phongref check --report DIR``: one self-contained HTML page of every case.
+
+``DIR/index.html`` needs nothing but a browser: the images are embedded as
+lossless full-size PNG ``data:`` URIs, the CSS and the script are inline, and
+no fonts or scripts are fetched.  Failing cases come first, then passing ones,
+each in the order given.  Per case the page shows the contract's metrics and
+the thresholds, the GPU image, the CPU reference and the heat map of
+|GPU - CPU| side by side (magnified by a whole factor when small, shrunk to
+fit the row when large), and a full-size view, magnified 1x to 16x, that flips
+between GPU and CPU (hover, click, or the F key) so that a difference of a
+pixel shows as motion.  Pixels are drawn unsmoothed (``image-rendering:
+pixelated``).
+
+The GPU and CPU images are the contract's 8-bit PNG of the intensity,
+clamp(I, 0, 1) with alpha; pixels no polygon covers show a blue checkerboard.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import tempfile
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from cpu_ref.output import Frame, png_bytes, replaced_atomically, write_pixels
+
+from . import compare
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # check.py imports this module
+    from .check import CaseResult
+
+METRICS = ("covered", "coverage_mismatch", "nonfinite", "max_abs", "mean_abs", "rms", "psnr", "nfail",
+           "gpu_ms", "cpu_ms")
+ZOOMS = (1, 2, 4, 8, 16)  # whole magnifications, so that every pixel is a square of the same size
+SIDE_BY_SIDE_PX = 320  # small images are magnified up to this width side by side
+FLIP_PX = 768  # and up to this in the flip view
+
+
+def write_html_report(report_dir: Path, results: list[CaseResult], thresholds: dict[str, float]) -> Path:
+    """Write ``report_dir/index.html`` atomically and return its path.
+
+    Parameters
+    ----------
+    report_dir : Path                created if missing
+    results : list of CaseResult     in run order; case numbers on the page follow it
+    thresholds : dict of str to float
+        shown at the top, e.g. {"threshold": compare.DEFAULT_THRESHOLD,
+        "edge_margin": compare.EDGE_MARGIN}; each case shows its own
+        comparison threshold in place of "threshold".
+    """
+    report_dir = Path(report_dir)
+    report_dir.mkdir(parents=True, exist_ok=True)
+    numbered = sorted(enumerate(results, 1), key=lambda item: item[1].case.comparison.passed)  # stable: failures first
+    legend = _data_uri(_heat_bytes(np.logspace(-7.0, 0.0, 256, dtype=np.float32)[None, :]), ("R", "G", "B"))
+    page = _PAGE.format(
+        title=_e(_counts_text(results)),
+        counts=_counts_html(results),
+        thresholds=_dl("thresholds", thresholds),
+        summary="".join(_summary_row(n, r) for n, r in numbered),
+        cases="".join(_case_section(n, r, thresholds, legend) for n, r in numbered),
+        css=_CSS,
+        js=_JS,
+    )
+    return _write_atomically(report_dir / "index.html", page)
+
+
+def _e(value) -> str:
+    return html.escape(str(value), quote=True)
+
+
+def _fmt(value) -> str:
+    return str(value) if isinstance(value, (int, np.integer)) else f"{value:.4g}"
+
+
+def _status(result: CaseResult) -> str:
+    return "PASS" if result.case.comparison.passed else "FAIL"
+
+
+def _counts_text(results: list[CaseResult]) -> str:
+    failed = sum(not r.case.comparison.passed for r in results)
+    return f"phongref check: {failed} failed, {len(results) - failed} passed"
+
+
+def _counts_html(results: list[CaseResult]) -> str:
+    failed = sum(not r.case.comparison.passed for r in results)
+    return (f'<span class="FAIL">{failed} failed</span>, <span class="PASS">{len(results) - failed} passed</span>'
+            f" of {len(results)} case{'' if len(results) == 1 else 's'}")
+
+
+def _dl(caption: str, values: dict) -> str:
+    items = "".join(f"<div><dt>{_e(k)}</dt><dd>{_e(_fmt(v))}</dd></div>" for k, v in values.items())
+    return f'<dl class="values"><div class="caption">{caption}</div>{items}</dl>'
+
+
+def _summary_row(number: int, result: CaseResult) -> str:
+    case, c = result.case, result.case.comparison
+    cells = [f'<a href="#case-{number}">{_status(result)}</a>', f'<a href="#case-{number}">{_e(case.scene)}</a>',
+             f"{_e(case.shading)}/{_e(case.interpolation)}", f"{c.width}&times;{c.height}",
+             *(_e(_fmt(v)) for v in (c.max_abs, c.nfail, c.coverage_mismatch, c.nonfinite, case.gpu_ms, case.cpu_ms))]
+    return f'<tr class="{_status(result)}"><td>{number}</td>' + "".join(f"<td>{x}</td>" for x in cells) + "</tr>"
+
+
+def _case_section(number: int, result: CaseResult, thresholds: dict, legend: str) -> str:
+    case, c = result.case, result.case.comparison
+    values = {**asdict(c), "gpu_ms": case.gpu_ms, "cpu_ms": case.cpu_ms}
+    small = _zoom(c.width, c.height, SIDE_BY_SIDE_PX)
+    big = _zoom(c.width, c.height, FLIP_PX)
+    w, h = c.width * small, c.height * small
+    gpu = _data_uri(png_bytes(_png_safe(result.gpu)), ("R", "G", "B", "A"))
+    cpu = _data_uri(png_bytes(_png_safe(result.cpu)), ("R", "G", "B", "A"))
+    heat = _data_uri(_heat_bytes(result.diff), ("R", "G", "B"))
+    at = 100.0 * np.clip((np.log10(c.threshold) + 7.0) / 7.0, 0.0, 1.0)  # heat_map's log scale
+    zooms = "".join(f'<button type="button" data-zoom="{z}"{" class=on" if z == big else ""}>{z}&times;</button>'
+                    for z in ZOOMS)
+    return f"""
+<section class="case {_status(result)}" id="case-{number}">
+<h2><span class="badge">{_status(result)}</span> {number}. {_e(case.scene)}</h2>
+<p class="meta">{_e(case.shading)} / {_e(case.interpolation)} &middot; {c.width}&times;{c.height}
+ &middot; {_e(case.renderer)}</p>
+{_dl("metrics", {k: values[k] for k in METRICS})}
+{_dl("thresholds", {**thresholds, "threshold": c.threshold})}
+<div class="images">
+<figure style="flex: 0 1 {w}px"><img id="gpu-{number}" class="px" src="{gpu}" width="{w}" height="{h}" alt="GPU">
+<figcaption>GPU</figcaption></figure>
+<figure style="flex: 0 1 {w}px"><img id="cpu-{number}" class="px" src="{cpu}" width="{w}" height="{h}" alt="CPU reference">
+<figcaption>CPU reference</figcaption></figure>
+<figure style="flex: 0 1 {w}px"><img id="diff-{number}" class="px" src="{heat}" width="{w}" height="{h}" alt="|GPU - CPU| heat map">
+<figcaption>|GPU &minus; CPU|, log scale
+<span class="legend"><img class="px" src="{legend}" alt="heat map scale"><i style="left:{at:.1f}%"></i></span>
+<span class="ticks"><span>1e-7</span><span class="at" style="left:{at:.1f}%">threshold {_e(_fmt(c.threshold))}</span>
+<span>&ge; 1, NaN</span></span>
+</figcaption></figure>
+</div>
+<div class="flip" tabindex="0" data-gpu="gpu-{number}" data-cpu="cpu-{number}">
+<p class="bar">Showing <b class="shown">GPU</b> &middot; hover, click or press F to flip GPU/CPU &middot; zoom {zooms}</p>
+<div class="view"><img class="px" width="{c.width * big}" height="{c.height * big}" alt="GPU/CPU flip view"></div>
+</div>
+</section>"""
+
+
+def _zoom(width: int, height: int, target: int) -> int:
+    """The largest of ZOOMS that fits an image into ``target`` pixels (1 at least)."""
+    return max([z for z in ZOOMS if z * max(width, height) <= target], default=1)
+
+
+def _png_safe(frame: Frame) -> Frame:
+    """NaN has no 8-bit value: shown as 0 (the heat map marks it white-hot)."""
+    return Frame(np.where(np.isnan(frame.intensity), 0.0, frame.intensity), frame.alpha, frame.depth)
+
+
+def _heat_bytes(diff: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 heat map of (H, W) |diff|."""
+    return np.rint(compare.heat_map(diff) * 255).astype(np.uint8)
+
+
+def _data_uri(pixels: np.ndarray, channels: tuple[str, ...]) -> str:
+    """A lossless PNG ``data:`` URI of (H, W, C) uint8 pixels."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write_pixels(pixels, channels, Path(tmp) / "image.png")
+        return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
+
+
+def _write_atomically(path: Path, text: str) -> Path:
+    """A reader sees the old page or the new one."""
+    with replaced_atomically(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return path
+
+
+_PAGE = """<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<title>{title}</title>
+<style>{css}</style>
+</head>
+<body>
+<h1>phongref check</h1>
+<p class="counts">{counts}</p>
+{thresholds}
+<table class="summary">
+<thead><tr><th>#</th><th>result</th><th>scene</th><th>shading</th><th>size</th><th>max_abs</th><th>nfail</th>
+<th>coverage_mismatch</th><th>nonfinite</th><th>gpu_ms</th><th>cpu_ms</th></tr></thead>
+<tbody>{summary}</tbody>
+</table>
+{cases}
+<script>{js}</script>
+</body>
+</html>
+"""
+
+_CSS = """
+body { font: 14px/1.4 system-ui, sans-serif; margin: 16px 24px; color: #222; background: #fafafa; }
+h1 { margin: 0 0 4px; }
+h2 { font-size: 17px; margin: 0 0 4px; word-break: break-all; }
+.FAIL { --status: #c62828; } .PASS { --status: #2e7d32; }
+.counts .FAIL, .counts .PASS, tr td:nth-child(2) a { color: var(--status); font-weight: bold; }
+.summary { border-collapse: collapse; margin: 12px 0 24px; }
+.summary th, .summary td { padding: 2px 10px; border-bottom: 1px solid #ddd; text-align: right; }
+.summary td:nth-child(3) { text-align: left; word-break: break-all; }
+.case { border-left: 6px solid var(--status); background: #fff; padding: 12px 16px; margin: 0 0 24px; }
+.badge { background: var(--status); color: #fff; padding: 0 6px; border-radius: 3px; }
+.meta { margin: 0 0 8px; color: #555; }
+.values { display: flex; flex-wrap: wrap; gap: 4px 18px; margin: 4px 0; font-variant-numeric: tabular-nums; }
+.values div { display: flex; gap: 6px; } .values dt { color: #666; } .values dd { margin: 0; }
+.values .caption { font-weight: bold; min-width: 80px; }
+.images { display: flex; gap: 12px 24px; margin: 12px 0; }  /* large images shrink to stay side by side */
+figure { margin: 0; min-width: 0; } figcaption { color: #555; }
+img.px { image-rendering: pixelated; max-width: 100%; height: auto; display: block;
+  background: repeating-conic-gradient(#1c2a44 0 25%, #2c3f66 0 50%) 0 0 / 16px 16px; }
+.legend { position: relative; display: block; margin-top: 4px; }
+.legend img.px { width: 100%; height: 12px; }
+.legend i { position: absolute; top: -2px; bottom: -2px; border-left: 2px solid #0a0; }
+.ticks { position: relative; display: flex; justify-content: space-between; font-size: 12px; }
+.ticks .at { position: absolute; transform: translateX(-50%); white-space: nowrap; }
+.flip { outline-offset: 2px; } .flip .bar { margin: 4px 0; }
+.flip button { font: inherit; padding: 0 6px; } .flip button.on { font-weight: bold; }
+.flip .view { overflow: auto; max-width: 100%; cursor: pointer; }
+.flip .view img.px { max-width: none; }
+"""
+
+_JS = """
+"use strict";
+// Each flip view shows the GPU image; hovering it, clicking it, or pressing F
+// (anywhere on the page) shows the other one.
+const views = Array.from(document.querySelectorAll(".flip"));
+for (const view of views) {
+  const img = view.querySelector(".view img"), label = view.querySelector(".shown");
+  const src = {GPU: document.getElementById(view.dataset.gpu).src, CPU: document.getElementById(view.dataset.cpu).src};
+  let pinned = "GPU", hover = false;
+  view.show = () => {
+    const shown = (pinned === "GPU") !== hover ? "GPU" : "CPU";
+    img.src = src[shown]; img.dataset.shown = shown; label.textContent = shown;
+  };
+  view.flip = () => { pinned = pinned === "GPU" ? "CPU" : "GPU"; view.show(); };
+  const area = view.querySelector(".view");
+  area.addEventListener("mouseenter", () => { hover = true; view.show(); });
+  area.addEventListener("mouseleave", () => { hover = false; view.show(); });
+  area.addEventListener("click", view.flip);
+  for (const button of view.querySelectorAll("button")) {
+    button.addEventListener("click", () => {
+      img.style.width = img.naturalWidth * button.dataset.zoom + "px";
+      img.style.height = img.naturalHeight * button.dataset.zoom + "px";
+      for (const b of view.querySelectorAll("button")) b.classList.toggle("on", b === button);
+    });
+  }
+  view.show();
+}
+document.addEventListener("keydown", (event) => {
+  if (event.key === "f" || event.key === "F") views.forEach((view) => view.flip());
+});
+// Record each image's decoded size and place, so that headless checks can read
+// them with --dump-dom.
+window.addEventListener("load", () => {
+  for (const img of document.images) {
+    const r = img.getBoundingClientRect();
+    img.dataset.natural = img.naturalWidth + "x" + img.naturalHeight;
+    img.dataset.rect = [r.left + scrollX, r.top + scrollY, r.width, r.height].map(Math.round).join(",");
+  }
+  document.body.dataset.loaded = "true";
+});
+"""
