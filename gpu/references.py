@@ -1,0 +1,409 @@
+"""Stored reference images: expected GPU frames kept on disk, per renderer.
+
+A project that keeps expected images compares every GPU frame with its stored
+reference as well as with the CPU reference (``phongref check --references
+DIR``, or the pytest plugin's ``reference=`` argument).
+
+File names
+----------
+One EXR per case, named after the scene file and every setting the command
+line can override::
+
+    <scene stem>.<shading>.<interpolation>.<specular>.<W>x<H>.exr
+    e.g. seed_phong.phong.perspective.phong.256x256.exr
+
+so that ``--shading gouraud`` or ``--size 64x64`` looks for a reference of its
+own instead of failing against another setting's.  A reference holds the
+contract's float32 channels R, G, B, A, Z as ``phongref render`` writes them;
+R (the intensity) and A (coverage) are compared, Z is kept for inspection.
+
+Variant folders
+---------------
+Drivers rasterize and round differently, so references may be kept per
+renderer, as render test suites keep them per driver.  The GL_RENDERER string
+names a variant folder under DIR, lower-cased with every run of characters
+other than letters, digits and dots turned into one hyphen::
+
+    "llvmpipe (LLVM 15.0.6, 256 bits)" -> DIR/llvmpipe-llvm-15.0.6-256-bits/
+
+- Reading: the variant folder's file when it exists, else DIR's; so a variant
+  folder need only hold the references that differ on that renderer.
+- Writing (``--update``): into the variant folder when that folder exists,
+  else into DIR.  Variant folders are never created: make one (``mkdir``) to
+  start keeping references for a renderer apart.
+
+Updating
+--------
+Without ``--update`` nothing is written: a missing reference is reported as
+missing and a reference that does not match as failed.  With ``--update``
+only missing and failing references are written (the GPU frame, atomically);
+matching ones are left untouched.  A reference that cannot be used (not
+readable, not an EXR, wrong size, no R or A channel) is an error even with
+``--update``, never overwritten: it may be a file that did not arrive intact
+(a Git LFS pointer, a truncated download).  Delete it to have ``--update``
+write a new one.
+
+A caller passes ``update`` only for frames it trusts: ``phongref check`` and
+the pytest plugin pass it only when the GPU frame agrees with the CPU
+reference, so a reference never records a frame the CPU reference rejects.
+
+A run, in order::
+
+    locations = locate_all(DIR, [(stem, scene), ...], renderer, update)  # before rendering
+    results = check_references(gpu_frames, locations, edges, update=[...])  # reads all, then writes
+
+``locate_all`` refuses an unusable folder or reference header, and
+``check_references`` reads every stored reference before writing any, so an
+unusable reference stops the run with nothing written; each file written
+replaces its predecessor in one rename.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from cpu_ref.errors import InputError
+from cpu_ref.output import Frame, read_image, write_image, write_pixels
+from cpu_ref.scene import Scene
+
+from . import compare
+
+REQUIRED_CHANNELS = ("R", "A")
+
+
+def reference_name(stem: str, scene: Scene) -> str:
+    """The file name of a case's reference: ``<stem>.<shading>.<interpolation>.<specular>.<W>x<H>.exr``."""
+    s = scene.shading
+    return f"{stem}.{s.model}.{s.interpolation}.{s.specular}.{scene.image.width}x{scene.image.height}.exr"
+
+
+def variant_name(renderer: str) -> str:
+    """The variant folder of a GL_RENDERER string: lower case, other runs than [a-z0-9.] as one '-'."""
+    return re.sub(r"[^a-z0-9.]+", "-", renderer.lower()).strip("-.") or "unknown-renderer"
+
+
+@dataclass(frozen=True)
+class Location:
+    """Where a case's reference is read from and where an update writes it.
+
+    read : Path    the variant folder's file, else DIR's; ``write`` when neither exists
+    write : Path   in the variant folder when that folder exists, else in DIR
+    """
+
+    read: Path
+    write: Path
+
+
+def locate(ref_dir: str | Path, stem: str, scene: Scene, renderer: str) -> Location:
+    """A case's reference files under DIR (see the module docstring for the rules)."""
+    ref_dir = Path(ref_dir)
+    name = reference_name(stem, scene)
+    variant = ref_dir / variant_name(renderer)
+    write = variant / name if variant.is_dir() else ref_dir / name
+    read = next((p for p in (variant / name, ref_dir / name) if p.exists()), write)
+    return Location(read, write)
+
+
+def find_reference(ref_dir: str | Path, scene_path: str | Path, scene: Scene, renderer: str) -> Path:
+    """The reference file a scene file's case is compared with (it may not exist yet)."""
+    return locate(ref_dir, Path(scene_path).stem, scene, renderer).read
+
+
+def check_reference_dir(ref_dir: str | Path, update: bool) -> Path:
+    """Refuse a reference folder that cannot serve, before anything is rendered.
+
+    A folder that does not exist is fine without ``update`` (every reference is
+    then missing); with ``update`` it is created, and it (and its variant
+    folders) must be writable.
+
+    Raises
+    ------
+    InputError
+        DIR is not a folder, cannot be created, or cannot be written with ``update``.
+    """
+    ref_dir = Path(ref_dir)
+    if ref_dir.exists() and not ref_dir.is_dir():
+        raise InputError(f"{ref_dir}: reference folder is not a folder")
+    if not update:
+        return ref_dir
+    try:
+        ref_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{ref_dir}: cannot create reference folder: {exc.strerror}") from None
+    for folder in (ref_dir, *(p for p in ref_dir.iterdir() if p.is_dir())):
+        if not os.access(folder, os.W_OK | os.X_OK):
+            raise InputError(f"{folder}: reference folder is not writable; fix its permissions or drop --update")
+    return ref_dir
+
+
+def locate_all(ref_dir: str | Path, cases: Sequence[tuple[str, Scene]], renderer: str,
+               update: bool) -> list[Location]:
+    """Every case's Location, with the folder and each existing reference's header checked.
+
+    Run before rendering, so that an unusable reference or folder stops the
+    run before any reference is written.
+
+    Parameters
+    ----------
+    ref_dir : path               DIR
+    cases : sequence of (stem, Scene)
+    renderer : str               GL_RENDERER
+    update : bool                references will be written (creates DIR)
+
+    Raises
+    ------
+    InputError
+        See check_reference_dir and load_reference; also two cases that map
+        to the same reference file.
+    """
+    check_reference_dir(ref_dir, update)
+    locations, seen = [], {}
+    for stem, scene in cases:
+        location = locate(ref_dir, stem, scene, renderer)
+        if location.write in seen:
+            raise InputError(f"{seen[location.write]} and {scene.source} both map to reference "
+                             f"{location.write.name}; rename one of the scene files")
+        seen[location.write] = scene.source
+        if location.read.exists():
+            width, height, channels = _header(location.read)
+            _check_layout(location.read, width, height, channels, (scene.image.width, scene.image.height))
+        locations.append(location)
+    return locations
+
+
+def load_reference(path: str | Path, expected_size: tuple[int, int]) -> Frame:
+    """Read a stored reference.
+
+    Parameters
+    ----------
+    path : path
+    expected_size : (W, H)   the scene's image size
+
+    Returns
+    -------
+    Frame
+        intensity (H, W) float32 from R, alpha from A, depth from Z (1 where
+        the file has no Z; depth is not compared).
+
+    Raises
+    ------
+    InputError
+        One line naming the file: unreadable or corrupt, wrong size, no R or A.
+    """
+    path = Path(path)
+    try:
+        pixels, channels = read_image(path)
+    except InputError as exc:
+        raise InputError(f"{_first_line(str(exc))}; delete it to have --update write a new one") from None
+    height, width = pixels.shape[:2]
+    _check_layout(path, width, height, channels, expected_size)
+    channel = {name: pixels[..., channels.index(name)] for name in channels}
+    depth = channel.get("Z", np.ones((height, width), np.float32))
+    return Frame(intensity=channel["R"], alpha=channel["A"], depth=depth)
+
+
+def compare_to_reference(gpu: Frame, reference: Frame, edge: np.ndarray,
+                         threshold: float = compare.DEFAULT_THRESHOLD) -> tuple[compare.Comparison, np.ndarray]:
+    """Compare a GPU frame with a stored reference, by the rules of gpu.compare.
+
+    The reference plays the CPU frame's role: ``covered`` counts its pixels,
+    and ``edge`` (from the CPU reference's WindowGeometry.edge_pixels for the
+    same scene) says where coverage may shift by a pixel.
+
+    Returns
+    -------
+    Comparison, and the (H, W) float32 absolute difference.
+    """
+    return compare.compare(gpu, reference, edge, threshold)
+
+
+def update_reference(path: str | Path, frame: Frame, overwrite: bool) -> Path:
+    """Write a frame as a reference (EXR R, G, B, A, Z), atomically.
+
+    Raises
+    ------
+    InputError
+        The file exists and ``overwrite`` is false, or it cannot be written.
+    """
+    path = Path(path)
+    if path.exists() and not overwrite:
+        raise InputError(f"{path}: reference exists; pass --update to replace it")
+    try:
+        return write_image(frame, path)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot write reference: {exc.strerror or exc}") from None
+
+
+@dataclass(frozen=True)
+class ReferenceResult:
+    """One case against its stored reference.
+
+    path : Path                   the reference compared with, or the file written
+    status : str                  "missing" | "matched" | "failed" | "written"
+    comparison : Comparison | None
+        GPU against the stored reference; None when there was none.  For
+        "written" it is the failing comparison that caused the write (None
+        when the reference was missing).
+    reference : Frame | None      the stored frame, when there was one
+    diff : (H, W) float32 | None  |GPU - reference| per pixel
+    """
+
+    path: Path
+    status: str
+    comparison: compare.Comparison | None = None
+    reference: Frame | None = None
+    diff: np.ndarray | None = None
+
+    @property
+    def passed(self) -> bool:
+        """Matched, or written by an update."""
+        return self.status in ("matched", "written")
+
+    def describe(self, update_option: str = "--update") -> str:
+        """One line for people, e.g. ``reference refs/a.exr: missing; rerun with --update to write it``."""
+        head = f"reference {self.path}: "
+        if self.status == "matched":
+            return head + f"matched (max_abs {self.comparison.max_abs:.3g})"
+        if self.status == "missing":
+            return head + f"missing; rerun with {update_option} to write it"
+        if self.status == "failed":
+            return head + f"FAIL {format_metrics(self.comparison)}; rerun with {update_option} to replace it"
+        if self.comparison is None:
+            return head + "written (was missing)"
+        return head + f"written (replaced a failing reference: {format_metrics(self.comparison)})"
+
+    def as_json(self) -> dict:
+        """``{"path", "status"}`` and, when compared, the metrics of gpu.check.Case.as_json."""
+        doc = {"path": str(self.path), "status": self.status}
+        if self.comparison is not None:
+            c = self.comparison
+            doc.update({"coverage_mismatch": c.coverage_mismatch, "nonfinite": c.nonfinite})
+            # JSON has no Inf or NaN: a non-finite metric is written as null, as in the cases.
+            doc.update({k: v if math.isfinite(v) else None for k, v in
+                        (("max_abs", c.max_abs), ("mean_abs", c.mean_abs), ("rms", c.rms), ("psnr", c.psnr))})
+            doc["nfail"] = c.nfail
+        return doc
+
+
+def check_reference(gpu: Frame, location: Location, edge: np.ndarray,
+                    threshold: float = compare.DEFAULT_THRESHOLD, update: bool = False) -> ReferenceResult:
+    """Compare a GPU frame with its stored reference; with ``update``, write it where missing or failing.
+
+    Parameters
+    ----------
+    gpu : Frame
+    location : Location          from locate or locate_all
+    edge : (H, W) bool           the CPU reference's edge pixels for this scene
+    threshold : float
+    update : bool                write a missing or failing reference (the GPU frame)
+
+    Raises
+    ------
+    InputError
+        The stored reference cannot be used, or the new one cannot be written.
+    """
+    result = _compare_stored(gpu, location, edge, threshold)
+    return _write(result, gpu, location) if update else result
+
+
+def check_references(gpus: Sequence[Frame], locations: Sequence[Location], edges: Sequence[np.ndarray],
+                     threshold: float = compare.DEFAULT_THRESHOLD,
+                     update: Sequence[bool] | None = None) -> list[ReferenceResult]:
+    """check_reference for every case of a run, every stored reference read before any is written.
+
+    So an unusable reference (InputError) stops the run with nothing written.
+    ``update`` says per case whether it may be written (None: none may).
+    """
+    results = [_compare_stored(g, loc, e, threshold) for g, loc, e in zip(gpus, locations, edges, strict=True)]
+    update = update if update is not None else [False] * len(results)
+    return [_write(r, g, loc) if u else r for r, g, loc, u in zip(results, gpus, locations, update, strict=True)]
+
+
+def _compare_stored(gpu: Frame, location: Location, edge: np.ndarray, threshold: float) -> ReferenceResult:
+    """Status "missing", "matched" or "failed"; nothing written."""
+    if not location.read.exists():
+        return ReferenceResult(location.read, "missing")
+    H, W = gpu.intensity.shape
+    reference = load_reference(location.read, (W, H))
+    comparison, diff = compare_to_reference(gpu, reference, edge, threshold)
+    return ReferenceResult(location.read, "matched" if comparison.passed else "failed", comparison, reference, diff)
+
+
+def _write(result: ReferenceResult, gpu: Frame, location: Location) -> ReferenceResult:
+    """A missing or failing reference replaced by the GPU frame; a matching one left as it is."""
+    if result.status == "matched":
+        return result
+    path = update_reference(location.write, gpu, overwrite=result.status == "failed")
+    return dataclasses.replace(result, path=path, status="written")
+
+
+def write_comparison_images(folder: str | Path, diff: np.ndarray, **frames: Frame) -> Path:
+    """Write each frame as NAME.exr, the difference as diff.exr and its heat map as diff_heat.png.
+
+    Parameters
+    ----------
+    folder : path                created when missing
+    diff : (H, W) float32        absolute difference, from compare
+    frames : Frame               e.g. ``gpu=..., reference=...``
+
+    Returns
+    -------
+    Path of diff_heat.png (gpu.compare.heat_map: log scale, the threshold 4/7 up).
+    """
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{folder}: cannot create report folder: {exc.strerror}") from None
+    for name, frame in frames.items():
+        write_image(frame, folder / f"{name}.exr")
+    write_pixels(diff[..., None], ("Y",), folder / "diff.exr")
+    heat = np.rint(compare.heat_map(diff) * 255).astype(np.uint8)
+    return write_pixels(heat, ("R", "G", "B"), folder / "diff_heat.png")
+
+
+def format_metrics(c: compare.Comparison) -> str:
+    """A comparison's metrics on one line, failures first."""
+    return (f"nfail {c.nfail} of {c.covered} covered pixels, coverage_mismatch {c.coverage_mismatch}, "
+            f"nonfinite {c.nonfinite}, max_abs {c.max_abs:.3g}, mean_abs {c.mean_abs:.3g}, rms {c.rms:.3g}, "
+            f"psnr {c.psnr:.1f} dB (threshold {c.threshold:g})")
+
+
+def _header(path: Path) -> tuple[int, int, tuple[str, ...]]:
+    """(W, H, channel names) from an image's header, without reading its pixels."""
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        raise InputError(f"{path}: cannot read reference: {_first_line(oiio.geterror())}; "
+                         "delete it to have --update write a new one")
+    try:
+        spec = inp.spec()
+        return spec.width, spec.height, tuple(spec.channelnames)
+    finally:
+        inp.close()
+
+
+def _check_layout(path: Path, width: int, height: int, channels: tuple[str, ...],
+                  expected_size: tuple[int, int]) -> None:
+    W, H = expected_size
+    if (width, height) != (W, H):
+        raise InputError(f"{path}: reference is {width}x{height}, the scene renders {W}x{H}; "
+                         "delete it to have --update write a new one")
+    missing = [c for c in REQUIRED_CHANNELS if c not in channels]
+    if missing:
+        raise InputError(f"{path}: reference has channels {','.join(channels)}, lacks {','.join(missing)}; "
+                         "delete it to have --update write a new one")
+
+
+def _first_line(text: str) -> str:
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    return lines[0] if lines else "unknown error"
