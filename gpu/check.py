@@ -22,10 +22,10 @@ import numpy as np
 
 from cpu_ref import pipeline
 from cpu_ref.errors import InputError
-from cpu_ref.output import Frame, write_image, write_pixels
+from cpu_ref.output import Frame
 from cpu_ref.scene import Scene, load_scene
 
-from . import compare, context
+from . import compare, context, references
 from . import render as gpu_render
 from .report import write_html_report
 
@@ -188,14 +188,10 @@ def _report_dir(report: Path) -> Path:
 
 
 def write_failure(report: Path, index: int, result: CaseResult) -> Path:
-    """GPU and CPU images and the diff heat map of a failing case, in its own folder."""
+    """GPU and CPU images, the difference and its heat map of a failing case, in its own folder."""
     case = result.case
-    folder = _report_dir(report / f"{index:03d}_{Path(case.scene).stem}_{case.shading}_{case.interpolation}")
-    write_image(result.gpu, folder / "gpu.exr")
-    write_image(result.cpu, folder / "cpu.exr")
-    write_pixels(result.diff[..., None], ("Y",), folder / "diff.exr")
-    heat = np.rint(compare.heat_map(result.diff) * 255).astype(np.uint8)
-    write_pixels(heat, ("R", "G", "B"), folder / "diff_heat.png")
+    folder = report / f"{index:03d}_{Path(case.scene).stem}_{case.shading}_{case.interpolation}"
+    references.write_comparison_images(folder, result.diff, gpu=result.gpu, cpu=result.cpu)
     return folder
 
 
@@ -223,22 +219,49 @@ def main(args: argparse.Namespace) -> int:
     options = cpu_options(args)
     if args.jobs < 1:
         raise InputError(f"--jobs: expected 1 or more worker processes, got {args.jobs}")
+    if args.update and not args.references:
+        raise InputError("--update: needs --references DIR")
     report = _report_dir(args.report) if args.report else None
     ctx = context.get_context(args.gl)
+    locations = None
+    if args.references:  # every stored reference is checked before anything is rendered
+        locations = references.locate_all(args.references, [(p.stem, s) for p, s in zip(paths, scenes)],
+                                          ctx.info["GL_RENDERER"], args.update)
     results = run_cases(paths, scenes, ctx, options, args.vert, args.frag, compare.DEFAULT_THRESHOLD,
                         jobs=args.jobs, progress=sys.stderr.isatty())
-    cases = [r.case for r in results]
+    stored = [None] * len(results)
+    if locations is not None:
+        # An update records only GPU frames that agree with the CPU reference.
+        stored = references.check_references([r.gpu for r in results], locations, [r.edge for r in results],
+                                             compare.DEFAULT_THRESHOLD,
+                                             update=[args.update and r.case.comparison.passed for r in results])
     if report is not None:
-        for index, result in enumerate(results):
+        for index, (result, ref) in enumerate(zip(results, stored), 1):
             if not result.case.comparison.passed:
-                write_failure(report, index + 1, result)
+                write_failure(report, index, result)
+            if ref is not None and ref.status == "failed":
+                folder = report / f"{index:03d}_{Path(result.case.scene).stem}_reference"
+                references.write_comparison_images(folder, ref.diff, gpu=result.gpu, reference=ref.reference)
         page = write_html_report(report, results, {"threshold": compare.DEFAULT_THRESHOLD,
                                                    "edge_margin": compare.EDGE_MARGIN})
-    passed = all(c.comparison.passed for c in cases)
+    passed = all(r.case.comparison.passed and (ref is None or ref.passed) for r, ref in zip(results, stored))
     if args.json:
-        print(json.dumps({"cases": [c.as_json() for c in cases], "passed": passed}, indent=2))
+        docs = []
+        for result, ref in zip(results, stored):
+            doc = result.case.as_json()
+            if ref is not None:
+                doc["reference"] = ref.as_json()
+            docs.append(doc)
+        print(json.dumps({"cases": docs, "passed": passed}, indent=2))
     else:
-        print(summary_table(cases))
+        print(summary_table([r.case for r in results]))
+        refs = [ref for ref in stored if ref is not None]
+        for ref in refs:
+            if ref.status != "matched":
+                print(ref.describe())
+        if refs:
+            counts = {status: sum(ref.status == status for ref in refs) for status in ("matched", "written", "missing", "failed")}
+            print("references: " + ", ".join(f"{n} {status}" for status, n in counts.items() if n))
         if report is not None:
             print(f"report: {page}")
     return 0 if passed else 1

@@ -93,6 +93,10 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("scenes", nargs="+", type=Path)
     c.add_argument("--json", action="store_true", help="print one JSON document on stdout")
     c.add_argument("--report", type=Path, metavar="DIR", help="write an HTML report (index.html, failures first) and each failing case's images here")
+    c.add_argument("--references", type=Path, metavar="DIR",
+                   help="also compare the GPU images with stored EXR references (DIR/<renderer>/ first)")
+    c.add_argument("--update", action="store_true",
+                   help="with --references: write missing and failing references, and say which")
     c.add_argument("--jobs", type=int, default=1, metavar="N",
                    help="render CPU references in N worker processes (timings are then measured there, under load)")
     _render_options(c)

@@ -138,3 +138,19 @@ def test_both_headless_backends_agree_with_the_reference(gl, capsys):
     assert code == 0, err
     doc = json.loads(out)
     assert all(case["passed"] and case["max_abs"] < 1e-4 for case in doc["cases"])
+
+
+def test_stored_references_are_missing_then_written_by_update_then_matched(tmp_path, capsys):
+    refs = tmp_path / "refs"
+    scene = VECTORS / "seed_gouraud.toml"
+    code, out, _ = run(capsys, "check", scene, "--references", refs)
+    assert code == 1 and "missing; rerun with --update" in out and not refs.exists()
+    code, out, _ = run(capsys, "check", scene, "--references", refs, "--update")
+    assert code == 0 and "written (was missing)" in out
+    written, = refs.iterdir()
+    stamp = written.stat().st_mtime_ns
+    code, out, _ = run(capsys, "check", scene, "--references", refs, "--update", "--json")
+    assert code == 0 and json.loads(out)["cases"][0]["reference"]["status"] == "matched"
+    assert written.stat().st_mtime_ns == stamp  # matching references are left alone
+    code, _, err = run(capsys, "check", scene, "--update")
+    assert code == 2 and "--update: needs --references DIR" in err
