@@ -120,13 +120,15 @@ class RasterTarget:
     """The rasterizer's working buffers, kept by a caller that renders many frames.
 
     Like a GPU framebuffer, it is allocated once per size and reused, so that a
-    warm frame does not pay for fresh pages.  Frames never alias it.
+    warm frame does not pay for fresh pages; so are the visible fragments'
+    varyings.  Frames never alias it.
 
     depth : (H, W) float, prim_id : (H, W) int32, varyings : (H, W, K) float
     """
 
     def __init__(self) -> None:
         self.depth = self.prim_id = self.varyings = np.empty(0)
+        self._fragments: dict[str, np.ndarray] = {}
 
     def buffers(self, height: int, width: int, components: int, dtype: np.dtype):
         if self.varyings.shape != (height, width, components) or self.varyings.dtype != dtype:
@@ -136,6 +138,13 @@ class RasterTarget:
         self.depth.fill(1)  # the far plane
         self.prim_id.fill(-1)
         return self.depth, self.prim_id, self.varyings
+
+    def fragments(self, name: str, count: int, size: int, dtype: np.dtype) -> np.ndarray:
+        """(count, size) buffer for one varying of the visible fragments, reused across frames."""
+        buffer = self._fragments.get(name)
+        if buffer is None or buffer.shape[0] < count or buffer.shape[1] != size or buffer.dtype != dtype:
+            buffer = self._fragments[name] = np.empty((count, size), dtype)
+        return buffer[:count]
 
 
 def render(prepared: PreparedScene, options: CpuOptions = CpuOptions(), inputs: VertexInputs | None = None,
@@ -194,7 +203,7 @@ def render_with_geometry(prepared: PreparedScene, options: CpuOptions = CpuOptio
     flat_out = out.reshape(-1, len(qual))
     fragments, start = {}, 0
     for v in prog.fragment_inputs:
-        fragments[v.name] = np.empty((len(visible), v.size), dtype)
+        fragments[v.name] = target.fragments(v.name, len(visible), v.size, dtype)
         raster.gather(flat_out, visible, start, fragments[v.name])
         start += v.size
     image = np.zeros(H * W, dtype)

@@ -10,6 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from cpu_ref.allocator import reuse_freed_memory
 from cpu_ref.errors import InputError
 from cpu_ref.pipeline import EVALUATIONS, PRECISIONS, PRIMITIVES, CpuOptions
 from cpu_ref.scene import INTERPOLATIONS, SHADING_MODELS, SPECULARS, Scene, load_scene
@@ -156,6 +157,7 @@ COMMANDS = {"render": cmd_render, "check": cmd_check, "demos": cmd_demos, "docto
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    reuse_freed_memory()
     debug = "--debug" in argv
     try:
         args = build_parser().parse_args(argv)

@@ -13,6 +13,7 @@ import argparse
 import statistics
 import time
 
+from cpu_ref.allocator import reuse_freed_memory
 from cpu_ref.geometry import vertex_inputs
 from cpu_ref.pipeline import CpuOptions, RasterTarget, prepare, render
 from cpu_ref.programs import program
@@ -42,17 +43,28 @@ def cases():
             yield f"{mesh} ({label} tris) {model}", 1024, scene
 
 
+SWITCHES = ({}, {"precision": "float32"}, {"evaluation": "incremental"}, {"primitive": "polygons"},
+            {"primitive": "polygons", "evaluation": "incremental"})
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--precision", default="float64", choices=("float64", "float32"))
     args = parser.parse_args()
+    reuse_freed_memory()
     options = CpuOptions(precision=args.precision)
     print(f"CPU reference, {args.precision}, warm frames, best and median of {args.repeat}")
     print(f"{'scene':40s} {'size':>9s} {'best ms':>9s} {'median ms':>10s}")
     for label, size, scene in cases():
         times = frame_times(scene, options, args.repeat)
         print(f"{label:40s} {size:>4d}x{size:<4d} {min(times) * 1e3:9.1f} {statistics.median(times) * 1e3:10.1f}", flush=True)
+    print("\nthe accuracy switches, dodecahedron phong 1024x1024")
+    scene = Scene(image=Image(1024, 1024), shading=Shading(model="phong"))
+    for switches in SWITCHES:
+        times = frame_times(scene, CpuOptions(**switches), args.repeat)
+        label = ", ".join(f"{k}={v}" for k, v in switches.items()) or "defaults (triangles, float64, direct)"
+        print(f"{label:50s} {min(times) * 1e3:9.1f} {statistics.median(times) * 1e3:10.1f}", flush=True)
 
 
 if __name__ == "__main__":

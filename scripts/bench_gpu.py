@@ -19,6 +19,7 @@ import time
 import moderngl
 import numpy as np
 
+from cpu_ref.allocator import reuse_freed_memory
 from cpu_ref.geometry import vertex_inputs
 from cpu_ref.pipeline import CpuOptions, RasterTarget, prepare, render
 from cpu_ref.programs import program as cpu_program
@@ -80,6 +81,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=15)
     parser.add_argument("--gl", default="egl", choices=("egl", "osmesa"))
     args = parser.parse_args()
+    reuse_freed_memory()
 
     start = time.perf_counter()
     ctx = context.create_context(args.gl)
