@@ -7,7 +7,8 @@ Prints, for the dodecahedron with Phong and Gouraud shading at 256, 1024 and
 depth) and the warm CPU reference frame, and their ratio; then context
 creation and shader compile times; then the project's GPU path against a bare
 moderngl render of the same frame (same shaders, buffers and framebuffer).
-Medians of N runs after one warm-up each.
+Medians of N runs after one warm-up each, the three frames of a case run in
+turn so that the machine's load falls on them alike.
 """
 
 from __future__ import annotations
@@ -28,14 +29,18 @@ from gpu import context, programs
 from gpu import render as gpu_render
 
 
-def median_ms(fn, repeat: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
+def interleaved_medians_ms(fns, repeat: int) -> list[float]:
+    """Median time of each function, run in turn (a, b, a, b, ...) after one warm-up each,
+    so that drift in the machine's load falls on all of them alike."""
+    for fn in fns:
         fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times) * 1e3
+    times = [[] for _ in fns]
+    for _ in range(repeat):
+        for fn, t in zip(fns, times):
+            start = time.perf_counter()
+            fn()
+            t.append(time.perf_counter() - start)
+    return [statistics.median(t) * 1e3 for t in times]
 
 
 def bare_moderngl_frame(ctx: moderngl.Context, prepared):
@@ -101,12 +106,17 @@ def main() -> None:
         for size in (256, 1024, 2048):
             prepared = prepare(Scene(image=Image(size, size), shading=Shading(model=model)))
             inputs = vertex_inputs(prepared.mesh, cpu_program(model).attributes, "triangles")
-            gpu_ms = median_ms(lambda: gpu_render.render(prepared, ctx), args.repeat)
             target = RasterTarget()
-            cpu_ms = median_ms(lambda: render(prepared, CpuOptions(), inputs, target), args.repeat)
             with ctx:
                 bare = bare_moderngl_frame(ctx, prepared)
-                bare_ms = median_ms(bare, args.repeat)
+
+            def bare_frame():
+                with ctx:
+                    bare()
+
+            gpu_ms, cpu_ms, bare_ms = interleaved_medians_ms(
+                [lambda: gpu_render.render(prepared, ctx), lambda: render(prepared, CpuOptions(), inputs, target),
+                 bare_frame], args.repeat)
             print(f"dodecahedron {model:11s} {size:>4d}x{size:<4d} {gpu_ms:8.2f} {cpu_ms:8.2f} {cpu_ms / gpu_ms:8.2f} "
                   f"{bare_ms:8.2f} {100 * (gpu_ms / bare_ms - 1):8.1f}%", flush=True)
 
