@@ -154,3 +154,28 @@ def test_stored_references_are_missing_then_written_by_update_then_matched(tmp_p
     assert written.stat().st_mtime_ns == stamp  # matching references are left alone
     code, _, err = run(capsys, "check", scene, "--update")
     assert code == 2 and "--update: needs --references DIR" in err
+
+
+def test_unusable_references_and_outputs_exit_2_and_write_nothing(tmp_path, capsys):
+    scene = VECTORS / "seed_gouraud.toml"
+    refs = tmp_path / "refs"
+    refs.mkdir()
+    corrupt = refs / "seed_gouraud.gouraud.perspective.phong.256x256.exr"
+    corrupt.write_bytes(b"not an exr")
+    for extra in ([], ["--update"]):
+        code, out, err = run(capsys, "check", scene, "--references", refs, *extra)
+        assert code == 2 and out == "" and err.count("\n") == 1 and str(corrupt) in err, err
+        assert corrupt.read_bytes() == b"not an exr"  # never overwritten
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    code, _, err = run(capsys, "check", scene, "--report", blocker / "report")
+    assert code == 2 and "cannot create report folder" in err and err.count("\n") == 1
+    code, _, err = run(capsys, "check", str(tmp_path / "**" / "*.toml"))
+    assert code == 2 and "pattern matches no .toml scene files" in err
+
+
+def test_worker_processes_give_the_same_results(capsys):
+    one = json.loads(run(capsys, "check", VECTORS, "--json")[1])
+    two = json.loads(run(capsys, "check", VECTORS, "--json", "--jobs", "2")[1])
+    for a, b in zip(one["cases"], two["cases"]):
+        assert a["scene"] == b["scene"] and a["max_abs"] == b["max_abs"] and a["nfail"] == b["nfail"]
