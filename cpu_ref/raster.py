@@ -39,6 +39,10 @@ Three ways to evaluate Q at a pixel (the speed/accuracy switches):
   x += 1/slope and Q += dQ/dy per scanline, Q += dQ/dx per pixel.  Rounding
   accumulates along edges and spans; coverage stays exact.
 
+Rows are split into horizontal bands filled in parallel (numba threads);
+each band walks every polygon, and in the direct modes a pixel's value does
+not depend on the split.
+
 What it does not do: clipping (polygons must be clipped so that w > 0 and
 within the guard band, see ``clip.py``), back-face culling beyond the signed
 area test below, blending, or any per-fragment shading.  It writes the

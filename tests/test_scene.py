@@ -1,6 +1,5 @@
 """Scene files, defaults and the transforms they lead to."""
 
-import numpy as np
 import pytest
 
 from cpu_ref.errors import InputError
