@@ -31,6 +31,7 @@ from __future__ import annotations
 import ctypes
 import os
 import re
+import weakref
 from dataclasses import dataclass
 
 import glcontext
@@ -151,6 +152,8 @@ KNOWN_FAILURES = (
 
 # One context per backend, and one for "auto", created on first use.
 _CONTEXTS: dict[str, moderngl.Context] = {}
+# The loader behind each context made here, for gl_function.
+_LOADERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def resolve_backend(backend: str | None) -> str:
@@ -302,7 +305,22 @@ def _create(name: str) -> moderngl.Context:
         loader.release()
         raise translate_error(name, error) from error
     ctx.extra = name
+    _LOADERS[ctx] = loader
     return ctx
+
+
+def gl_function(ctx: moderngl.Context, name: str, restype, *argtypes):
+    """A raw OpenGL entry point of a context made here, for what moderngl does not offer.
+
+    Raises
+    ------
+    InputError
+        The driver does not provide the function.
+    """
+    address = _LOADERS[ctx].load_opengl_function(name)
+    if not address:
+        raise InputError(f"{ctx.extra}: the OpenGL driver has no {name}")
+    return ctypes.CFUNCTYPE(restype, *argtypes)(address)
 
 
 class _EglLoader:

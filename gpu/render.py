@@ -10,8 +10,8 @@ for user shaders too, is documented in :mod:`gpu.programs`.
 Render state, per frame:
 
 - colour: one RGBA32F texture, cleared to 0, no blending, read back unclamped;
-- depth: a 24-bit depth texture (moderngl 5.13's ``depth_texture`` has no
-  float format), cleared to 1, test LESS;
+- depth: a 32-bit float depth texture (moderngl's 24-bit one, its storage
+  specified again as GL_DEPTH_COMPONENT32F), cleared to 1, test LESS;
 - back faces (clockwise in the window) culled when ``scene.shading.cull``;
 - the GL defaults otherwise: last-vertex provoking convention (flat varyings),
   no multisampling, viewport = the image.
@@ -31,6 +31,7 @@ and scenes that fit in the image do not.
 
 from __future__ import annotations
 
+import ctypes
 import time
 import weakref
 from collections import OrderedDict
@@ -45,7 +46,7 @@ from cpu_ref.mesh import Mesh
 from cpu_ref.output import Frame
 from cpu_ref.pipeline import PreparedScene
 
-from .context import get_context
+from .context import get_context, gl_function
 from .programs import GpuProgram, program_for
 
 # Meshes whose vertex arrays stay on the GPU per context; the oldest is
@@ -141,9 +142,31 @@ def _target(ctx: moderngl.Context, width: int, height: int) -> _Target:
     targets = _RESOURCES.setdefault(ctx, _Resources()).targets
     if (width, height) not in targets:
         colour = ctx.texture((width, height), 4, dtype="f4")
-        depth = ctx.depth_texture((width, height))
+        depth = _float_depth_texture(ctx, width, height)
         targets[width, height] = _Target(colour, depth, ctx.framebuffer([colour], depth))
     return targets[width, height]
+
+
+GL_TEXTURE_2D, GL_DEPTH_COMPONENT, GL_FLOAT, GL_DEPTH_COMPONENT32F = 0x0DE1, 0x1902, 0x1406, 0x8CAC
+
+
+def _float_depth_texture(ctx: moderngl.Context, width: int, height: int) -> moderngl.Texture:
+    """A GL_DEPTH_COMPONENT32F depth texture.
+
+    moderngl 5.13's depth_texture is always 24-bit fixed point; its storage is
+    specified again here as 32-bit float, so the depth test and the Z read
+    back are in float32, like the CPU reference's depth (and not in steps of
+    1/(2^24 - 1)).
+    """
+    depth = ctx.depth_texture((width, height))
+    c_uint, c_int = ctypes.c_uint, ctypes.c_int
+    bind = gl_function(ctx, "glBindTexture", None, c_uint, c_uint)
+    image = gl_function(ctx, "glTexImage2D", None, c_uint, c_int, c_int, c_int, c_int, c_int, c_uint, c_uint,
+                        ctypes.c_void_p)
+    bind(GL_TEXTURE_2D, depth.glo)
+    image(GL_TEXTURE_2D, 0, GL_DEPTH_COMPONENT32F, width, height, 0, GL_DEPTH_COMPONENT, GL_FLOAT, None)
+    bind(GL_TEXTURE_2D, 0)
+    return depth
 
 
 def _geometry(ctx: moderngl.Context, prog: GpuProgram, prepared: PreparedScene) -> _Geometry:

@@ -24,8 +24,8 @@ from gpu.suite import INTERPOLATIONS, MODELS, SEED_DEMOS, VARIED, scene_doc, wri
 AGREEMENT_TOL = 1e-4
 
 # Depth is not a pass criterion; this bound catches a wrong convention (NDC
-# instead of window depth, 1 - z, no flip).  The depth buffer has 24 bits
-# (6e-8 steps) and llvmpipe's window positions are float32: on faces seen at
+# instead of window depth, 1 - z, no flip).  The depth buffer is float32
+# (6e-8 steps near 1) and llvmpipe's window positions are float32: on faces seen at
 # grazing angles the depth gradient times a ~1e-5 px position error dominates;
 # measured worst 7e-6, where the gradient is 0.37 per pixel.
 DEPTH_TOL = 1e-4
@@ -219,3 +219,21 @@ def test_second_render_is_a_warm_frame_with_the_same_image(gl_context):
     assert np.array_equal(first.depth, second.depth)
     assert gl_context.error == "GL_NO_ERROR"
     assert warm_frame_ms(prepared, gl_context, repeats=2) > 0
+
+
+def test_depth_is_a_32_bit_float_texture(gl_context):
+    import ctypes
+
+    from gpu.context import gl_function
+    from gpu.render import GL_DEPTH_COMPONENT32F, GL_TEXTURE_2D, _float_depth_texture
+
+    depth = _float_depth_texture(gl_context, 4, 4)
+    bind = gl_function(gl_context, "glBindTexture", None, ctypes.c_uint, ctypes.c_uint)
+    query = gl_function(gl_context, "glGetTexLevelParameteriv", None, ctypes.c_uint, ctypes.c_int, ctypes.c_uint,
+                        ctypes.POINTER(ctypes.c_int))
+    internal_format = ctypes.c_int()
+    bind(GL_TEXTURE_2D, depth.glo)
+    query(GL_TEXTURE_2D, 0, 0x1003, ctypes.byref(internal_format))  # GL_TEXTURE_INTERNAL_FORMAT
+    bind(GL_TEXTURE_2D, 0)
+    assert internal_format.value == GL_DEPTH_COMPONENT32F
+    assert gl_context.error == "GL_NO_ERROR"
