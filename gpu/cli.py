@@ -132,13 +132,13 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from gpu import check
+    from gpu.validate import check
 
     return check.main(args)
 
 
 def cmd_demos(args: argparse.Namespace) -> int:
-    from gpu import demos
+    from gpu.seed import demos
 
     demos.write_demos(args.output, args.backend, parse_size(args.size), args.gl)
     return EXIT_OK

@@ -2,7 +2,7 @@
 
     .venv/bin/python scripts/agreement.py [--size N] [--gl egl|osmesa] [--json FILE]
 
-Renders every case of gpu/suite.py (the seed's demos A to H and a varied set)
+Renders every case of gpu/validate/suite.py (the seed's demos A to H and a varied set)
 with each shading model and interpolation mode on the headless GL backend and
 on the CPU reference, and prints max |GPU - CPU| over covered pixels and the
 coverage mismatch per case, as a Markdown table; the exit status is 1 when a
@@ -19,8 +19,9 @@ from pathlib import Path
 
 from cpu_ref.pipeline import CpuOptions
 from cpu_ref.scene import load_scene
-from gpu import check, compare, context
-from gpu.suite import CASES, INTERPOLATIONS, MODELS, write_suite
+from gpu import context
+from gpu.validate import check, compare
+from gpu.validate.suite import CASES, INTERPOLATIONS, MODELS, write_suite
 
 
 def main() -> int:

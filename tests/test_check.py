@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from cpu_ref.output import Frame, read_image
-from gpu import compare
+from gpu.validate import compare
 from gpu.cli import main
 
 VECTORS = Path(__file__).parent / "fixtures" / "vectors"

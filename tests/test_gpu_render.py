@@ -13,7 +13,7 @@ from cpu_ref.scene import parse_scene
 from gpu.programs import program_for
 from gpu.render import render as gpu_render
 from gpu.render import warm_frame_ms
-from gpu.suite import INTERPOLATIONS, MODELS, SEED_DEMOS, VARIED, scene_doc, write_objs
+from gpu.validate.suite import INTERPOLATIONS, MODELS, SEED_DEMOS, VARIED, scene_doc, write_objs
 
 # The project's agreement target.  llvmpipe shades in float32 (a few ULP per
 # operation, pow = exp2(n * log2 x)), the reference in float64; (R.V)^n turns

@@ -38,7 +38,7 @@ def _brighten(path: Path, factor: float) -> None:
 
 
 def test_importing_the_plugin_loads_neither_gl_nor_numba():
-    code = ("import sys, gpu.pytest_plugin; "
+    code = ("import sys, gpu.validate.pytest_plugin; "
             "print(sorted(m for m in ('moderngl', 'numba', 'OpenImageIO', 'numpy') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"

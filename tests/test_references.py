@@ -10,7 +10,7 @@ from cpu_ref import pipeline
 from cpu_ref.errors import InputError
 from cpu_ref.output import Frame, read_image, write_image, write_pixels
 from cpu_ref.scene import Scene, load_scene
-from gpu import compare, references
+from gpu.validate import compare, references
 from gpu.render import render as gpu_render
 
 VECTORS = Path(__file__).parent / "fixtures" / "vectors"

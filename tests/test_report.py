@@ -14,9 +14,9 @@ import pytest
 from cpu_ref.output import png_bytes, read_image
 from cpu_ref.pipeline import CpuOptions
 from cpu_ref.scene import Image, Scene
-from gpu import compare
-from gpu.check import run_case
-from gpu.report import write_html_report
+from gpu.validate import compare
+from gpu.validate.check import run_case
+from gpu.validate.report import write_html_report
 
 SHADERS = Path(__file__).parent.parent / "shaders"
 CHROMIUM = Path("/usr/bin/chromium")

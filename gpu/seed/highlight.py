@@ -258,7 +258,7 @@ def write_outputs(rows: Sequence[Row], base: Scene, renderer: str, out_dir: Path
     """highlight.csv, highlight.txt (the table_text) and highlight.png in ``out_dir``.
 
     The text files are written in place: a caller that needs all or nothing
-    writes into a staging folder, as gpu.demos does.
+    writes into a staging folder, as gpu.seed.demos does.
     """
     csv_path, txt_path = out_dir / "highlight.csv", out_dir / "highlight.txt"
     csv_path.write_text(csv_text(rows), encoding="utf-8")

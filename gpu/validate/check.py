@@ -25,8 +25,9 @@ from cpu_ref.errors import InputError
 from cpu_ref.output import Frame
 from cpu_ref.scene import Scene, load_scene
 
-from . import compare, context, references
-from . import render as gpu_render
+from .. import context
+from .. import render as gpu_render
+from . import compare, references
 from .report import write_html_report
 
 
@@ -212,7 +213,7 @@ def summary_table(cases: list[Case]) -> str:
 
 
 def main(args: argparse.Namespace) -> int:
-    from .cli import apply_overrides, cpu_options
+    from ..cli import apply_overrides, cpu_options
 
     paths = scene_paths(args.scenes)
     scenes = [apply_overrides(load_scene(p), args) for p in paths]  # all validated before rendering

@@ -12,7 +12,7 @@ move the light.
   CPU images and has no diff columns; with the GPU alone the CPU reference is
   still rendered for the diffs, but not written;
 - ``highlight.csv``, ``highlight.txt``, ``highlight.png``: the highlight
-  study of :mod:`gpu.highlight`, on the GPU when it is used, else on the CPU.
+  study of :mod:`gpu.seed.highlight`, on the GPU when it is used, else on the CPU.
 
 Everything is written into a staging folder inside the output folder and
 renamed into place at the end, so a run that fails leaves nothing behind.
@@ -37,7 +37,8 @@ from cpu_ref.mesh import load_mesh
 from cpu_ref.output import Frame, png_bytes, write_image, write_pixels
 from cpu_ref.scene import Image, Lights, Material, PointLight, Scene, Shading
 
-from . import compare, highlight
+from ..validate import compare
+from . import highlight
 
 SHADINGS = ("phong", "gouraud")
 BACKENDS = ("cpu", "gpu", "both")
@@ -84,7 +85,7 @@ class Shaded:
     """One demo in one shading, as the contact sheet shows it.
 
     shown : Frame                   the GPU frame, or the CPU one without a GPU
-    diff : (H, W) float32 or None   |GPU - CPU| (gpu.compare.compare), None without a GPU
+    diff : (H, W) float32 or None   |GPU - CPU| (gpu.validate.compare.compare), None without a GPU
     comparison : Comparison or None
     """
 
@@ -122,7 +123,7 @@ def write_demos(out_dir: Path, backend: str, size: tuple[int, int], gl: str | No
     backends = ("cpu", "gpu") if backend == "both" else (backend,)
     ctx = None
     if "gpu" in backends:
-        from . import context
+        from .. import context
 
         ctx = context.get_context(gl)
     renderer = ctx.info["GL_RENDERER"] if ctx is not None else "CPU reference"
@@ -155,7 +156,7 @@ def _renderer(ctx) -> highlight.Renderer:
     """The GPU renderer on ``ctx``, or the CPU reference without one."""
     if ctx is None:
         return pipeline.render
-    from . import render
+    from .. import render
 
     return lambda prepared: render.render(prepared, ctx)
 
@@ -165,7 +166,7 @@ def _render_demo(prepared: pipeline.PreparedScene, ctx) -> tuple[dict[str, Frame
     cpu, geometry = pipeline.render_with_geometry(prepared)
     if ctx is None:
         return {"cpu": cpu}, Shaded(cpu, None, None)
-    from . import render
+    from .. import render
 
     gpu = render.render(prepared, ctx)
     H, W = cpu.intensity.shape
@@ -219,7 +220,7 @@ def _progress(total: int):
 # The contact sheet
 # ---------------------------------------------------------------------------
 
-# The heat map's scale (gpu.compare.heat_map): log10 |diff| from 1e-7 to 1.
+# The heat map's scale (gpu.validate.compare.heat_map): log10 |diff| from 1e-7 to 1.
 HEAT_DECADES = (-7, 0)
 
 

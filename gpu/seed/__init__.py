@@ -1,0 +1,1 @@
+"""The seed's results reproduced: demos A to H and the highlight-size study."""
