@@ -117,9 +117,8 @@ class CpuRender:
     ms: float
 
 
-def render_cpu(scene: Scene, options: pipeline.CpuOptions) -> CpuRender:
+def render_cpu(prepared: pipeline.PreparedScene, options: pipeline.CpuOptions) -> CpuRender:
     """Render the CPU reference (warm timing) and mark its edge pixels."""
-    prepared = pipeline.prepare(scene)
     (frame, geometry), ms = _warm_ms(pipeline.render_with_geometry, prepared, options, target=pipeline.RasterTarget())
     H, W = frame.intensity.shape
     return CpuRender(frame, geometry.edge_pixels(H, W, compare.EDGE_MARGIN), ms)
@@ -129,7 +128,7 @@ def _render_cpu_in_worker(scene: Scene, options: pipeline.CpuOptions) -> CpuRend
     import numba
 
     numba.set_num_threads(1)  # the worker processes share the cores between them
-    return render_cpu(scene, options)
+    return render_cpu(pipeline.prepare(scene), options)
 
 
 def compare_case(path: Path, scene: Scene, renderer: str, gpu: Frame, gpu_ms: float, cpu: CpuRender,
@@ -151,8 +150,9 @@ def compare_case(path: Path, scene: Scene, renderer: str, gpu: Frame, gpu_ms: fl
 def run_case(path: Path, scene: Scene, ctx, options: pipeline.CpuOptions, vert, frag,
              threshold: float) -> CaseResult:
     """Render one scene on both backends, in this process, and compare."""
-    gpu_frame, gpu_ms = _warm_ms(gpu_render.render, pipeline.prepare(scene), ctx, vert=vert, frag=frag)
-    return compare_case(path, scene, ctx.info["GL_RENDERER"], gpu_frame, gpu_ms, render_cpu(scene, options), threshold)
+    prepared = pipeline.prepare(scene)  # one mesh and one set of matrices for both
+    gpu_frame, gpu_ms = _warm_ms(gpu_render.render, prepared, ctx, vert=vert, frag=frag)
+    return compare_case(path, scene, ctx.info["GL_RENDERER"], gpu_frame, gpu_ms, render_cpu(prepared, options), threshold)
 
 
 def run_cases(paths: list[Path], scenes: list[Scene], ctx, options: pipeline.CpuOptions, vert, frag,
