@@ -220,8 +220,6 @@ def _progress(total: int):
 # The contact sheet
 # ---------------------------------------------------------------------------
 
-# The heat map's scale (gpu.validate.compare.heat_map): log10 |diff| from 1e-7 to 1.
-HEAT_DECADES = (-7, 0)
 
 
 @dataclass(frozen=True)
@@ -325,7 +323,7 @@ def contact_sheet(rows: list[dict[str, Shaded]], renderer: str) -> np.ndarray:
         for column, shading in enumerate(SHADINGS):
             image(png_bytes(shaded[shading].shown)[..., :3], *layout.tile(row, column))
             if with_diffs:
-                image(_heat(shaded[shading].diff), *layout.tile(row, column + 2))
+                image(compare.heat_map_bytes(shaded[shading].diff), *layout.tile(row, column + 2))
         if with_diffs:
             maxima = "\n".join(["max |GPU - CPU|"] + [f"{s.capitalize()} {shaded[s].comparison.max_abs:.1e}"
                                                        for s in SHADINGS])
@@ -339,19 +337,14 @@ def contact_sheet(rows: list[dict[str, Shaded]], renderer: str) -> np.ndarray:
     return np.ascontiguousarray(pixels[..., :3])
 
 
-def _heat(diff: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8 heat map of |diff|, as the check reports write it."""
-    return np.rint(compare.heat_map(diff) * 255).astype(np.uint8)
-
-
 def _colour_bar(layout: SheetLayout, image, text) -> None:
     """The heat maps' scale under the diff columns, with a tick per decade."""
     top = layout.tile(layout.rows, 2)[0] + layout.gap
     left = layout.label_width + 2 * layout.column_pitch
     width = 2 * layout.column_pitch - layout.gap
-    lo, hi = HEAT_DECADES
+    lo, hi = compare.HEAT_DECADES
     values = np.logspace(lo, hi, width)
-    image(np.repeat(_heat(values[None, :]), layout.font, axis=0), top, left)
+    image(np.repeat(compare.heat_map_bytes(values[None, :]), layout.font, axis=0), top, left)
     # Every decade labelled when the labels (about 3.5 fonts wide) fit, else every other one.
     step = 1 if width / (hi - lo) >= 3.5 * layout.font else 2
     for decade in range(lo, hi + 1, step):

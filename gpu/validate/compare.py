@@ -133,6 +133,17 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
     return comparison, diff.astype(np.float32)
 
 
+# The heat map's log scale: |diff| from 10^-7 (black) to 10^0 (white-hot).
+HEAT_DECADES = (-7, 0)
+
+
+def heat_level(diff) -> np.ndarray:
+    """Where |diff| sits on the heat map's scale, 0 to 1 (non-finite values at 1)."""
+    lo, hi = HEAT_DECADES
+    diff = np.maximum(np.nan_to_num(np.asarray(diff, dtype=np.float64), nan=np.inf, posinf=1.0), 10.0**lo)
+    return np.clip((np.log10(diff) - lo) / (hi - lo), 0.0, 1.0)
+
+
 def heat_map(diff: np.ndarray) -> np.ndarray:
     """(H, W, 3) float32 magma heat map of |diff| on a log scale.
 
@@ -141,8 +152,13 @@ def heat_map(diff: np.ndarray) -> np.ndarray:
     """
     import OpenImageIO as oiio
 
-    level = np.clip((np.log10(np.maximum(np.nan_to_num(diff, posinf=1.0), 1e-7)) + 7.0) / 7.0, 0.0, 1.0)
+    level = heat_level(diff)
     spec = oiio.ImageSpec(diff.shape[1], diff.shape[0], 1, oiio.FLOAT)
     src = oiio.ImageBuf(spec)
     src.set_pixels(oiio.ROI(), level.astype(np.float32)[..., None])
     return np.asarray(oiio.ImageBufAlgo.color_map(src, 0, "magma").get_pixels(oiio.FLOAT), dtype=np.float32)
+
+
+def heat_map_bytes(diff: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 of :func:`heat_map`, as the reports and the contact sheet write it."""
+    return np.rint(heat_map(diff) * 255).astype(np.uint8)

@@ -366,8 +366,7 @@ def write_comparison_images(folder: str | Path, diff: np.ndarray, **frames: Fram
     for name, frame in frames.items():
         write_image(frame, folder / f"{name}.exr")
     write_pixels(diff[..., None], ("Y",), folder / "diff.exr")
-    heat = np.rint(compare.heat_map(diff) * 255).astype(np.uint8)
-    return write_pixels(heat, ("R", "G", "B"), folder / "diff_heat.png")
+    return write_pixels(compare.heat_map_bytes(diff), ("R", "G", "B"), folder / "diff_heat.png")
 
 
 def format_metrics(c: compare.Comparison) -> str:

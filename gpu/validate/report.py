@@ -55,7 +55,7 @@ def write_html_report(report_dir: Path, results: list[CaseResult], thresholds: d
     report_dir = Path(report_dir)
     report_dir.mkdir(parents=True, exist_ok=True)
     numbered = sorted(enumerate(results, 1), key=lambda item: item[1].case.comparison.passed)  # stable: failures first
-    legend = _data_uri(_heat_bytes(np.logspace(-7.0, 0.0, 256, dtype=np.float32)[None, :]), ("R", "G", "B"))
+    legend = _data_uri(compare.heat_map_bytes(np.logspace(*compare.HEAT_DECADES, 256, dtype=np.float32)[None, :]), ("R", "G", "B"))
     page = _PAGE.format(
         title=_e(_counts_text(results)),
         counts=_counts_html(results),
@@ -112,8 +112,8 @@ def _case_section(number: int, result: CaseResult, thresholds: dict, legend: str
     w, h = c.width * small, c.height * small
     gpu = _data_uri(png_bytes(_png_safe(result.gpu)), ("R", "G", "B", "A"))
     cpu = _data_uri(png_bytes(_png_safe(result.cpu)), ("R", "G", "B", "A"))
-    heat = _data_uri(_heat_bytes(result.diff), ("R", "G", "B"))
-    at = 100.0 * np.clip((np.log10(c.threshold) + 7.0) / 7.0, 0.0, 1.0)  # heat_map's log scale
+    heat = _data_uri(compare.heat_map_bytes(result.diff), ("R", "G", "B"))
+    at = 100.0 * float(compare.heat_level(c.threshold))
     zooms = "".join(f'<button type="button" data-zoom="{z}"{" class=on" if z == big else ""}>{z}&times;</button>'
                     for z in ZOOMS)
     return f"""
@@ -150,11 +150,6 @@ def _zoom(width: int, height: int, target: int) -> int:
 def _png_safe(frame: Frame) -> Frame:
     """NaN has no 8-bit value: shown as 0 (the heat map marks it white-hot)."""
     return Frame(np.where(np.isnan(frame.intensity), 0.0, frame.intensity), frame.alpha, frame.depth)
-
-
-def _heat_bytes(diff: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8 heat map of (H, W) |diff|."""
-    return np.rint(compare.heat_map(diff) * 255).astype(np.uint8)
 
 
 def _data_uri(pixels: np.ndarray, channels: tuple[str, ...]) -> str:
