@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from . import tempfiles
 from .errors import InputError
 
 FORMATS = (".exr", ".png")
@@ -111,25 +111,40 @@ def write_pixels(pixels: np.ndarray, channels: tuple[str, ...], path: str | Path
 def replaced_atomically(path: Path):
     """Yield a temporary path beside ``path``; on success it is renamed over ``path``.
 
-    A reader sees the old file or the new one, never a partial one; on an
-    error the temporary file is removed and ``path`` is left as it was.  The
-    temporary name keeps the extension, which OpenImageIO reads the format from.
+    A reader sees the old file or the new one, never a partial one: the
+    temporary is flushed to disk (fsync) before the rename, and the rename to
+    disk after it.  On an error, SIGINT or SIGTERM (cpu_ref.tempfiles) the
+    temporary is removed and ``path`` is left as it was; one that a SIGKILL
+    left behind is named by cpu_ref.tempfiles' scheme and removed by the next
+    write into the folder.  The temporary name keeps the extension, which
+    OpenImageIO reads the format from.
     """
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
+    path = Path(path)
+    tempfiles.remove_stale(path.parent)
+    while True:
+        tmp = path.parent / tempfiles.temporary_name(path.name, path.suffix)
+        try:  # 0o666 less the umask: the permissions of any new file
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+            break
+        except FileExistsError:
+            continue
     try:
-        yield Path(tmp)
+        yield tmp
+        _fsync(tmp)
         os.replace(tmp, path)
+        _fsync(path.parent)
     finally:
-        if os.path.exists(tmp):
+        if os.path.lexists(tmp):
             os.unlink(tmp)
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+def _fsync(path: Path) -> None:
+    """Flush a file's or a folder's data to disk."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def read_image(path: str | Path) -> tuple[np.ndarray, tuple[str, ...]]:

@@ -23,10 +23,12 @@ Render state, per frame:
   material uniforms, into the same colour and depth buffers.
 
 Rows are flipped on readback, so row 0 of the Frame is the top of the view.
-Framebuffers and vertex arrays (one per mesh and program, shared by the models
-that use the same mesh) are kept per context, so a second render of the
-same scene at the same size is a warm frame: no GL object is created and no
-shader compiled.
+Framebuffers (the MAX_CACHED_TARGETS sizes used last) and vertex arrays
+(one per mesh and program, shared by the models that use the same mesh, the
+MAX_CACHED_MESHES used last) are kept per context, so a second render of
+the same scene at the same size is a warm frame: no GL object is created and
+no shader compiled, while a run over many sizes and meshes holds a bounded
+number of GL objects.
 
 Known driver defect: Mesa llvmpipe (22.3, ``draw_pipe_clip.c``) gives wrong
 or NaN ``noperspective`` varyings (``interpolation = "screen"``) on a
@@ -59,6 +61,10 @@ from .programs import GpuProgram, program_for
 # Meshes whose vertex arrays stay on the GPU per context; the oldest is
 # released past this (a scene's models, or the cases of a benchmark or check run).
 MAX_CACHED_MESHES = 64
+# Framebuffers (one per image size) kept per context; the least recently used
+# is released past this.  Each is 20 bytes a pixel (RGBA32F + float depth,
+# 84 MB at 2048x2048): a run over many sizes must not keep one per size.
+MAX_CACHED_TARGETS = 3
 
 
 @dataclass
@@ -68,6 +74,11 @@ class _Target:
     colour: moderngl.Texture
     depth: moderngl.Texture
     fbo: moderngl.Framebuffer
+
+    def release(self) -> None:
+        self.fbo.release()
+        self.colour.release()
+        self.depth.release()
 
 
 @dataclass
@@ -88,7 +99,7 @@ class _Geometry:
 class _Resources:
     """One context's reusable GPU objects."""
 
-    targets: dict[tuple[int, int], _Target] = field(default_factory=dict)
+    targets: OrderedDict[tuple[int, int], _Target] = field(default_factory=OrderedDict)
     geometry: OrderedDict[tuple[int, int], _Geometry] = field(default_factory=OrderedDict)
 
 
@@ -148,12 +159,24 @@ def warm_frame_ms(prepared: PreparedScene, ctx: moderngl.Context | None = None, 
 
 
 def _target(ctx: moderngl.Context, width: int, height: int) -> _Target:
+    """The framebuffer of this size, made on first use; at most MAX_CACHED_TARGETS kept."""
     targets = _RESOURCES.setdefault(ctx, _Resources()).targets
-    if (width, height) not in targets:
-        colour = ctx.texture((width, height), 4, dtype="f4")
-        depth = _float_depth_texture(ctx, width, height)
-        targets[width, height] = _Target(colour, depth, ctx.framebuffer([colour], depth))
-    return targets[width, height]
+    key = (width, height)
+    if key in targets:
+        targets.move_to_end(key)
+        return targets[key]
+    colour = ctx.texture((width, height), 4, dtype="f4")
+    depth = _float_depth_texture(ctx, width, height)
+    targets[key] = _Target(colour, depth, ctx.framebuffer([colour], depth))
+    while len(targets) > MAX_CACHED_TARGETS:
+        targets.popitem(last=False)[1].release()
+    return targets[key]
+
+
+def cached_targets(ctx: moderngl.Context) -> list[tuple[int, int]]:
+    """The image sizes whose framebuffers this context keeps, least recently used first."""
+    resources = _RESOURCES.get(ctx)
+    return [] if resources is None else list(resources.targets)
 
 
 GL_TEXTURE_2D, GL_DEPTH_COMPONENT, GL_FLOAT, GL_DEPTH_COMPONENT32F = 0x0DE1, 0x1902, 0x1406, 0x8CAC

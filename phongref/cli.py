@@ -2,6 +2,8 @@
 
 Unusable input or environment prints one line on stderr and exits 2 (a
 traceback only with ``--debug``); ``check`` exits 1 when a case fails.
+Ctrl-C exits 130 and SIGTERM 143, both after removing the run's temporary
+files (:mod:`cpu_ref.tempfiles`).
 argparse's errors name the command once (``phongref check: argument ...``),
 other input errors start with ``phongref:``; ``--version`` prints the version.
 """
@@ -9,11 +11,12 @@ other input errors start with ``phongref:``; ``--version`` prints the version.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
 from phongref import __version__
-from phongref.cpu_ref import threads
+from phongref.cpu_ref import tempfiles, threads
 from phongref.cpu_ref.allocator import reuse_freed_memory
 from phongref.cpu_ref.errors import InputError
 from phongref.cpu_ref.pipeline import EVALUATIONS, PRECISIONS, PRIMITIVES, CpuOptions
@@ -115,7 +118,11 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--update", action="store_true",
                    help="with --references: write missing and failing references, and say which")
     c.add_argument("--jobs", type=int, default=1, metavar="N",
-                   help="render CPU references in N worker processes (timings are then measured there, under load)")
+                   help="render the cases in N worker processes, each with its own GL context (default 1); "
+                        "a case whose worker dies fails with the reason and the others go on")
+    c.add_argument("--timeout", type=float, metavar="SECONDS",
+                   help="fail a case whose GPU work (compile, warm-up and timed frame) takes longer "
+                        "(default 60; 0: no limit); its worker is killed and the others go on")
     c.add_argument("--threshold", metavar="T",
                    help="a pixel fails above this absolute difference (default 1e-3 plus the scene's float32 "
                         "bound; given alone, absolute only), against the CPU and stored references")
@@ -195,7 +202,8 @@ def main(argv: list[str] | None = None) -> int:
         if hasattr(args, "threads"):  # render, check, demos: the thread settings are checked before anything runs
             threads.from_environment()
             threads.set_threads(args.threads)
-        return COMMANDS[args.command](args)
+        with tempfiles.sigterm_raises():  # so that SIGTERM, like Ctrl-C, removes temporary files on its way out
+            return COMMANDS[args.command](args)
     except InputError as exc:
         if debug:
             raise
@@ -203,6 +211,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_UNUSABLE
     except KeyboardInterrupt:
         return 130
+    except tempfiles.Terminated:
+        return 128 + signal.SIGTERM
 
 
 if __name__ == "__main__":

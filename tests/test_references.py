@@ -153,44 +153,82 @@ def _not_exr(path):
     path.write_text("version https://git-lfs.github.com/spec/v1\noid sha256:0\nsize 1\n")
 
 
-@pytest.mark.parametrize("make, message, in_header", [
-    (_wrong_size, "reference is 4x3, the scene renders 8x6", True),
-    (_no_alpha, "reference has channels R,G,B, lacks A", True),
-    (_truncated, "cannot read image", False),
-    (_not_exr, "cannot read", True),
+def _png_renamed(path):
+    write_image(_frame(), path.with_suffix(".png"))
+    path.with_suffix(".png").rename(path)
+
+
+def _no_depth(path):
+    write_pixels(_frame().rgbaz()[..., :4], ("R", "G", "B", "A"), path)
+
+
+@pytest.mark.parametrize("make, message", [
+    (_wrong_size, "reference is 4x3, the scene renders 8x6"),
+    (_no_alpha, "reference has channels R,G,B, lacks A"),
+    (_no_depth, "reference has channels R,G,B,A, lacks Z"),
+    (_truncated, "cannot read image"),
+    (_not_exr, "cannot read"),
+    (_png_renamed, "reference is not an OpenEXR file (its content is png)"),
 ])
 @pytest.mark.parametrize("update", [False, True])
-def test_an_unusable_reference_is_a_one_line_input_error_and_never_overwritten(tmp_path, make, message,
-                                                                                in_header, update):
+def test_an_unusable_reference_is_a_one_line_input_error_and_never_overwritten(tmp_path, make, message, update):
     path = tmp_path / "tiny.phong.perspective.phong.8x6.exr"
     make(path)
     before = path.read_bytes()
-    if in_header:  # caught before anything is rendered
-        with pytest.raises(InputError) as caught:
-            references.locate_all(tmp_path, [("tiny", _scene())], LLVMPIPE, update)
-    else:
-        location, = references.locate_all(tmp_path, [("tiny", _scene())], LLVMPIPE, update)
-        with pytest.raises(InputError) as caught:
-            references.check_reference(_frame(), location, NO_EDGES, update=update)
+    with pytest.raises(InputError) as caught:  # caught before anything is rendered
+        references.locate_all(tmp_path, [("tiny", _scene())], LLVMPIPE, update)
     text = str(caught.value)
     assert text.startswith(f"{path}: ") and message in text and "\n" not in text
     assert path.read_bytes() == before
     assert os.listdir(tmp_path) == [path.name]
 
 
-def test_a_run_reads_every_reference_before_writing_any(tmp_path):
+def test_a_valid_reference_of_the_contract_layout_is_accepted(tmp_path):
+    """The nearby normal case: an EXR with R, G, B, A, Z of the scene's size (as write_image writes it)."""
+    path = tmp_path / "tiny.phong.perspective.phong.8x6.exr"
+    write_image(_frame(), path)
+    location, = references.locate_all(tmp_path, [("tiny", _scene())], LLVMPIPE, update=True)
+    assert references.check_reference(_frame(), location, NO_EDGES, update=True).status == "matched"
+    np.testing.assert_array_equal(references.load_reference(path, (W, H)).depth, _frame().depth)
+
+
+def test_a_reference_that_became_unusable_after_locate_all_is_reported_not_replaced(tmp_path):
+    """The decision to write is taken again on the file as it is then: a PNG put there meanwhile is refused."""
+    path = tmp_path / "tiny.phong.perspective.phong.8x6.exr"
+    _stored(path, _frame(offset=0.1))
+    location, = references.locate_all(tmp_path, [("tiny", _scene())], LLVMPIPE, update=True)
+    _png_renamed(path)
+    before = path.read_bytes()
+    with pytest.raises(InputError, match="reference is not an OpenEXR file"):
+        references.check_reference(_frame(), location, NO_EDGES, update=True)
+    assert path.read_bytes() == before
+
+
+def test_locate_all_reads_every_reference_whole_before_any_is_written(tmp_path):
     scenes = [("new", _scene()), ("cut", _scene()), ("fail", _scene())]
     _truncated(tmp_path / "cut.phong.perspective.phong.8x6.exr")
     _stored(tmp_path / "fail.phong.perspective.phong.8x6.exr", _frame(offset=0.1))
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
-    locations = references.locate_all(tmp_path, scenes, LLVMPIPE, update=True)  # headers are intact
     with pytest.raises(InputError, match="cut.phong.perspective.phong.8x6.exr: cannot read image"):
-        references.check_references([_frame()] * 3, locations, [NO_EDGES] * 3, update=[True] * 3)
+        references.locate_all(tmp_path, scenes, LLVMPIPE, update=True)
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
 
     (tmp_path / "cut.phong.perspective.phong.8x6.exr").unlink()
-    results = references.check_references([_frame()] * 3, locations, [NO_EDGES] * 3, update=[True, False, True])
+    locations = references.locate_all(tmp_path, scenes, LLVMPIPE, update=True)
+    results = [references.check_reference(_frame(), loc, NO_EDGES, update=u)
+               for loc, u in zip(locations, [True, False, True])]
     assert [r.status for r in results] == ["written", "missing", "written"]  # the second case was not trusted
+
+
+def test_a_reference_written_by_another_process_since_is_compared_not_refused(tmp_path):
+    """Two updates that both saw the reference missing: the second finds the first's file and matches it."""
+    location, = references.locate_all(tmp_path, [("tiny", _scene())], LLVMPIPE, update=True)
+    other, = references.locate_all(tmp_path, [("tiny", _scene())], LLVMPIPE, update=True)
+    assert references.check_reference(_frame(), location, NO_EDGES, update=True).status == "written"
+    assert references.check_reference(_frame(), other, NO_EDGES, update=True).status == "matched"
+    # A different frame meanwhile: the file is valid and failing, so it is replaced, not refused.
+    replaced = references.check_reference(_frame(offset=0.1), other, NO_EDGES, update=True)
+    assert replaced.status == "written" and replaced.comparison.nfail == 16
 
 
 def test_a_reference_folder_that_cannot_serve_is_refused_before_rendering(tmp_path, monkeypatch):

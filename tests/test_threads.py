@@ -143,9 +143,15 @@ def test_numba_threads_are_restored_after_a_render():
 
 def test_check_jobs_workers_use_one_thread_each(monkeypatch):
     monkeypatch.setenv(threads.ENV, str(threads.max_threads()))
-    check._render_cpu_in_worker(Scene(image=Image(32, 32)), CpuOptions())
-    assert threads.last_used().threads == 1
-    assert threads.last_used().source == "check --jobs worker"
+    settings = check.Settings(None, CpuOptions(), None, None, 1e-3, 1, None, threads=1,
+                              threads_source="check --jobs worker")
+    try:
+        check._worker_setup(settings)  # what each worker process does first
+        render(prepare(Scene(image=Image(32, 32))))
+        assert threads.last_used().threads == 1
+        assert threads.last_used().source == "check --jobs worker"
+    finally:
+        threads.set_threads(None)
 
 
 @pytest.mark.parametrize("value", BAD)

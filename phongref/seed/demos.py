@@ -23,7 +23,6 @@ from __future__ import annotations
 import os
 import shutil
 import sys
-import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -31,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from phongref.cpu_ref import pipeline, provenance
+from phongref.cpu_ref import pipeline, provenance, tempfiles
 from phongref.cpu_ref.errors import InputError
 from phongref.cpu_ref.mesh import load_mesh
 from phongref.cpu_ref.output import Frame, png_bytes, write_image, write_pixels
@@ -189,12 +188,14 @@ def _staged(out_dir: Path) -> Iterator[Path]:
     """A staging folder inside ``out_dir`` whose files are moved into it on success.
 
     On failure the staging folder is removed, and so is ``out_dir`` if this
-    call created it and it is still empty.
+    call created it and it is still empty.  Its name carries this process's
+    id (cpu_ref.tempfiles), so that the next run removes one a SIGKILL left.
     """
     created = not out_dir.exists()
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
-        stage = Path(tempfile.mkdtemp(prefix=".demos-", dir=out_dir))
+        tempfiles.remove_stale(out_dir)  # the staging folders of killed runs
+        stage = tempfiles.make_staging(out_dir, "demos")
     except OSError as exc:
         raise InputError(f"{out_dir}: cannot create or write output folder: {exc.strerror or exc}") from None
     done = False

@@ -19,12 +19,14 @@ before anything renders.
 from __future__ import annotations
 
 import argparse
-import concurrent.futures
+import contextlib
+import dataclasses
 import glob
 import json
 import math
-import multiprocessing
 import os
+import shutil
+import signal
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -32,15 +34,14 @@ from pathlib import Path
 
 import numpy as np
 
-from phongref.cpu_ref import pipeline, provenance, threads
+from phongref.cpu_ref import pipeline, provenance, tempfiles, threads
 from phongref.cpu_ref.errors import InputError
 from phongref.cpu_ref.output import Frame
 from phongref.cpu_ref.scene import Scene
 
 from phongref.gpu import context, programs
 from phongref.gpu import render as gpu_render
-from . import bounds, ci, compare, references
-from .report import write_html_report
+from . import bounds, ci, compare, references, report as html_report, workers
 
 
 @dataclass(frozen=True)
@@ -155,11 +156,6 @@ def render_cpu(prepared: pipeline.PreparedScene, options: pipeline.CpuOptions) -
     return CpuRender(frame, geometry.edge_pixels(H, W, compare.EDGE_MARGIN), ms, options)
 
 
-def _render_cpu_in_worker(scene: Scene, options: pipeline.CpuOptions) -> CpuRender:
-    threads.set_threads(1, "check --jobs worker")  # the worker processes share the cores between them
-    return render_cpu(pipeline.prepare(scene), options)
-
-
 def scene_bounds(scene: Scene, relative: float | None = None) -> tuple[float, float]:
     """(relative, scale) parts of a scene's threshold: derived from float32 rounding
     (phongref.validate.bounds) when ``relative`` is None, else ``relative`` and no scale part."""
@@ -206,38 +202,252 @@ def run_case(path: Path, scene: Scene, ctx, options: pipeline.CpuOptions, vert, 
 
 
 def run_cases(paths: list[Path], scenes: list[Scene], ctx, options: pipeline.CpuOptions, vert, frag,
-              threshold: float, jobs: int = 1, progress: bool = False,
-              min_coverage: int = compare.DEFAULT_MIN_COVERAGE, relative: float | None = None) -> list[CaseResult]:
-    """Every case, GPU renders in this process (one context), CPU references in
-    ``jobs`` worker processes when jobs > 1, meanwhile."""
+              threshold: float, min_coverage: int = compare.DEFAULT_MIN_COVERAGE,
+              relative: float | None = None) -> list[CaseResult]:
+    """Every case in this process, images kept (for scripts over a small suite; ``check`` uses workers)."""
+    return [run_case(path, scene, ctx, options, vert, frag, threshold, min_coverage, relative)
+            for path, scene in zip(paths, scenes)]
+
+
+# ``--timeout``: the seconds a case's GPU work (shader compile, warm-up and timed
+# frame) may take.  llvmpipe draws the built-in programs at 8192x8192 in about
+# 2 s a frame on 2 cores; a minute leaves a loaded CI runner room and still
+# ends a runaway shader well inside a CI job's own limit.  0: no limit.
+DEFAULT_TIMEOUT_S = 60.0
+FAULT_ENV = "PHONGREF_TEST_FAULT"  # test-only fault injection, see _inject_fault
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What every case of a run shares; sent once to each worker.
+
+    report : Path or None   the report's staging folder: failure images and page sections go here
+    thresholds : dict       the run's thresholds, shown on the report's cases
+    """
+
+    gl: str | None
+    options: pipeline.CpuOptions
+    vert: Path | None
+    frag: Path | None
+    threshold: float
+    min_coverage: int
+    relative: float | None
+    threads: int | str | None
+    threads_source: str
+    update: bool = False
+    report: Path | None = None
+    thresholds: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Job:
+    """One case for a worker: its number (from 1), scene file, scene and stored reference's location."""
+
+    index: int
+    path: Path
+    scene: Scene
+    location: references.Location | None = None
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """A finished case without its images: all that the summary, the JSON, JUnit and the report's index read."""
+
+    case: Case
+    reference: references.ReferenceResult | None = None
+
+
+@dataclass
+class _WorkerState:
+    """A worker's GL context (replaced once when it fails) and the run's settings."""
+
+    settings: Settings
+    ctx: object
+
+
+def _worker_setup(settings: Settings) -> _WorkerState:
+    threads.set_threads(settings.threads, settings.threads_source)
+    return _WorkerState(settings, context.get_context(settings.gl))
+
+
+def _run_job(job: Job, state: _WorkerState, reporter: workers.Reporter) -> Outcome:
+    """One case in a worker: both renders, the comparisons, and at once its images and report section."""
+    s = state.settings
+    _inject_fault(job.index)
+    prepared = pipeline.prepare(job.scene)
+    reporter.timed(True)  # only the GPU work is bounded by --timeout: the CPU reference's cost is known
+    gpu_frame, gpu_ms = _gpu_frame(job, prepared, state, reporter)
+    reporter.timed(False)
+    result = compare_case(job.path, job.scene, state.ctx.info["GL_RENDERER"], gpu_frame, gpu_ms,
+                          render_cpu(prepared, s.options), s.threshold, s.min_coverage, s.vert, s.frag, s.relative)
+    ref = None
+    if job.location is not None:  # an update records only GPU frames that agree with the CPU reference
+        ref = references.check_reference(gpu_frame, job.location, result.edge, s.threshold,
+                                         update=s.update and result.case.comparison.passed,
+                                         attributes=result.gpu_attributes, bounds=scene_bounds(job.scene, s.relative))
+    if s.report is not None:
+        _write_report_part(s.report, job.index, result, ref, s.thresholds)
+    return Outcome(result.case, ref and dataclasses.replace(ref, reference=None, diff=None))
+
+
+def _gpu_frame(job: Job, prepared: pipeline.PreparedScene, state: _WorkerState, reporter: workers.Reporter):
+    """The GPU frame and its warm time; a context that fails is replaced once and the case rendered again."""
+    import moderngl
+
+    try:
+        return _checked_render(job, prepared, state)
+    except moderngl.Error as exc:
+        reporter.note(f"{job.path}: the GL context failed ({_one_line(exc)}); created a new one, "
+                      "rendering the case again")
+    state.ctx = context.create_context(state.ctx.extra)
+    try:
+        return _checked_render(job, prepared, state, retry=True)
+    except moderngl.Error as exc:
+        raise workers.Fault(f"the GL context failed twice: {_one_line(exc)}") from None
+
+
+def _checked_render(job: Job, prepared: pipeline.PreparedScene, state: _WorkerState, retry: bool = False):
+    """A warm GPU frame, with the GL error state checked after it (GL_CONTEXT_LOST among others)."""
+    import moderngl
+
+    if not retry and os.environ.get(FAULT_ENV) == f"lose-context:{job.index}":
+        raise moderngl.Error(f"context lost (injected by {FAULT_ENV})")
+    s = state.settings
+    result = _warm_ms(gpu_render.render, prepared, state.ctx, vert=s.vert, frag=s.frag)
+    error = state.ctx.error
+    if error != "GL_NO_ERROR":
+        raise moderngl.Error(f"{error} after the frame")
+    return result
+
+
+def _inject_fault(index: int) -> None:
+    """Test-only: ``PHONGREF_TEST_FAULT=kill:N`` makes the worker on case N kill itself
+    (as the out-of-memory killer would), ``lose-context:N`` fails its GL context once."""
+    if os.environ.get(FAULT_ENV) == f"kill:{index}":
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _one_line(exc: BaseException) -> str:
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    return lines[0] if lines else type(exc).__name__
+
+
+def faulted(job: Job, reason: str, threshold: float, min_coverage: int, renderer: str) -> Outcome:
+    """The failing Outcome of a case that could not finish (its worker died or timed out)."""
+    W, H = job.scene.image.width, job.scene.image.height
+    nan = math.nan
+    comparison = compare.Comparison(W, H, covered=0, coverage_mismatch=0, nonfinite=0, max_abs=nan, mean_abs=nan,
+                                    rms=nan, psnr=nan, nfail=0, threshold=threshold, min_coverage=min_coverage,
+                                    fault=reason)
+    s = job.scene.shading
+    return Outcome(Case(scene=str(job.path), shading=s.model, interpolation=s.interpolation, renderer=renderer,
+                        comparison=comparison, gpu_ms=0.0, cpu_ms=0.0, specular=s.specular))
+
+
+def run_jobs(jobs: list[Job], settings: Settings, workers_n: int, timeout: float | None, renderer: str,
+             progress: bool = False) -> list[Outcome]:
+    """Every case in ``workers_n`` worker processes (phongref.validate.workers); outcomes in the jobs' order.
+
+    A case whose worker dies or whose GPU work overruns ``timeout`` fails with
+    the reason; the others go on.  Notes from the workers (a GL context
+    replaced) are printed on stderr.
+    """
     from tqdm import tqdm
 
-    bar = tqdm(total=len(scenes), desc="check", unit="scene", disable=not progress, file=sys.stderr)
-    renderer = ctx.info["GL_RENDERER"]
-    results = []
-    if jobs > 1:
-        pool = concurrent.futures.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"))
-        with pool:
-            futures = [pool.submit(_render_cpu_in_worker, scene, options) for scene in scenes]
-            gpu = [_warm_ms(gpu_render.render, pipeline.prepare(s), ctx, vert=vert, frag=frag) for s in scenes]
-            for path, scene, (frame, ms), future in zip(paths, scenes, gpu, futures):
-                results.append(compare_case(path, scene, renderer, frame, ms, future.result(), threshold,
-                                            min_coverage, vert, frag, relative))
-                bar.update()
-    else:
-        for path, scene in zip(paths, scenes):
-            results.append(run_case(path, scene, ctx, options, vert, frag, threshold, min_coverage, relative))
-            bar.update()
-    bar.close()
-    return results
+    bar = tqdm(total=len(jobs), desc="check", unit="scene", disable=not progress, file=sys.stderr)
 
+    def fault(job: Job, reason: str) -> Outcome:
+        if settings.report is not None:  # what the case's worker may have begun to write
+            for folder in settings.report.glob(f"{job.index:03d}_*"):
+                shutil.rmtree(folder, ignore_errors=True)
+        return faulted(job, reason, settings.threshold, settings.min_coverage, renderer)
 
-def _report_dir(report: Path) -> Path:
     try:
-        report.mkdir(parents=True, exist_ok=True)
+        return workers.run_batch(jobs, _worker_setup, _run_job, settings, workers_n, timeout, fault,
+                                 on_result=lambda outcome: bar.update(),
+                                 on_note=lambda text: print(f"phongref: {text}", file=sys.stderr, flush=True))
+    finally:
+        bar.close()
+
+
+REPORT_MARK = ".phongref-report"  # marks a folder as a report that a later run may replace
+
+
+@contextlib.contextmanager
+def staged_report(report: Path | None):
+    """A staging folder beside ``report`` (None: none), swapped in for it when the run succeeds.
+
+    An interrupted, killed or disk-full run leaves the earlier report as it
+    was (and its own staging folder, named by cpu_ref.tempfiles' scheme, is
+    removed then, or by the next run); a finished run replaces the whole
+    folder, so no failure folder of an earlier run stays.  A folder that holds
+    anything but a phongref report is refused rather than replaced.
+    """
+    if report is None:
+        yield None
+        return
+    _check_report_target(report)
+    try:
+        report.parent.mkdir(parents=True, exist_ok=True)
+        tempfiles.remove_stale(report.parent)
+        staging = tempfiles.make_staging(report.parent, report.name)
     except OSError as exc:
         raise InputError(f"{report}: cannot create report folder: {exc.strerror}") from None
-    return report
+    try:
+        yield staging
+        (staging / REPORT_MARK).touch()
+        _swap_in(staging, report)
+    except OSError as exc:  # a full disk, a folder that became unwritable: the earlier report stays
+        raise InputError(f"{report}: cannot write report: {exc.strerror or exc}") from None
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def _check_report_target(report: Path) -> None:
+    if report.exists() and not report.is_dir():
+        raise InputError(f"{report}: cannot create report folder: it is a file")
+    if report.is_dir() and any(report.iterdir()) and not _is_report(report):
+        raise InputError(f"{report}: report folder holds files that are not a phongref report; "
+                         "give a new or empty folder")
+
+
+def _is_report(folder: Path) -> bool:
+    """A folder this command wrote (its mark, or an earlier version's index.html)."""
+    if (folder / REPORT_MARK).exists():
+        return True
+    try:
+        with open(folder / "index.html", encoding="utf-8", errors="replace") as page:
+            return "<h1>phongref check</h1>" in page.read(4096)
+    except OSError:
+        return False
+
+
+def _swap_in(staging: Path, report: Path) -> None:
+    """Put the staging folder in the report's place; the earlier report is removed after."""
+    old = report.parent / tempfiles.temporary_name(report.name) if report.exists() else None
+    try:
+        if old is not None:
+            os.rename(report, old)
+        try:
+            os.rename(staging, report)
+        except OSError:
+            if old is not None:  # the earlier report back in its place
+                os.rename(old, report)
+            raise
+    except OSError as exc:
+        raise InputError(f"{report}: cannot replace report folder: {exc.strerror}") from None
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _write_report_part(report: Path, index: int, result: CaseResult, ref: references.ReferenceResult | None,
+                       thresholds: dict) -> None:
+    """A finished case's failure images and its section of the page, written at once."""
+    if not result.case.comparison.passed:
+        write_failure(report, index, result)
+    if ref is not None and ref.status == "failed":
+        write_reference_failure(report, index, result, ref)
+    html_report.write_section(report, index, result, thresholds)
 
 
 def write_failure(report: Path, index: int, result: CaseResult) -> Path:
@@ -334,6 +544,14 @@ def coverage_rule(min_coverage: int | None, allow_empty: bool) -> int:
     return min_coverage
 
 
+def parse_timeout(value: float | None) -> float | None:
+    """``--timeout``: seconds >= 0 (None: the default; 0: no limit, returned as None)."""
+    value = DEFAULT_TIMEOUT_S if value is None else value
+    if not (math.isfinite(value) and value >= 0):
+        raise InputError(f"--timeout: expected seconds >= 0 (0: no limit), got {value!r}")
+    return value or None
+
+
 def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], options: pipeline.CpuOptions) -> int:
     """``phongref check`` on scenes the command line has loaded, validated and overridden."""
     started = time.perf_counter()
@@ -346,35 +564,29 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
     relative = parse_relative(args.relative) if args.relative is not None else (
         None if args.threshold is None else 0.0)
     min_coverage = coverage_rule(args.min_coverage, args.allow_empty)
+    timeout = parse_timeout(args.timeout)
     junit = ci.check_junit_path(args.junit_xml) if args.junit_xml else None
     ctx = context.get_context(args.gl)
-    for scene in scenes:  # every scene's light count against the context's limits, before compiling
-        programs.check_light_count(ctx, scene, args.vert, args.frag)
-    report = _report_dir(args.report) if args.report else None
-    locations = None
+    for scene in scenes:  # every program compiled (and its light count checked) before anything is rendered
+        programs.program_for(ctx, scene, args.vert, args.frag)
+    renderer = ctx.info["GL_RENDERER"]
+    locations = [None] * len(scenes)
     if args.references:  # every stored reference is checked before anything is rendered
         locations = references.locate_all(args.references, [(p.stem, s) for p, s in zip(paths, scenes)],
-                                          ctx.info["GL_RENDERER"], args.update)
-    results = run_cases(paths, scenes, ctx, options, args.vert, args.frag, threshold,
-                        jobs=args.jobs, progress=sys.stderr.isatty(), min_coverage=min_coverage, relative=relative)
-    stored = [None] * len(results)
-    if locations is not None:
-        # An update records only GPU frames that agree with the CPU reference.
-        stored = references.check_references([r.gpu for r in results], locations, [r.edge for r in results],
-                                             threshold,
-                                             update=[args.update and r.case.comparison.passed for r in results],
-                                             attributes=[r.gpu_attributes for r in results],
-                                             bounds=[scene_bounds(s, relative) for s in scenes])
-    if report is not None:
-        for index, (result, ref) in enumerate(zip(results, stored), 1):
-            if not result.case.comparison.passed:
-                write_failure(report, index, result)
-            if ref is not None and ref.status == "failed":
-                write_reference_failure(report, index, result, ref)
-        page = write_html_report(report, results, {"threshold": threshold,
-                                                   "relative_threshold": "derived" if relative is None else relative,
-                                                   "min_coverage": min_coverage,
-                                                   "edge_margin": compare.EDGE_MARGIN})
+                                          renderer, args.update)
+    thresholds = {"threshold": threshold, "relative_threshold": "derived" if relative is None else relative,
+                  "min_coverage": min_coverage, "edge_margin": compare.EDGE_MARGIN}
+    jobs = [Job(i, p, s, loc) for i, (p, s, loc) in enumerate(zip(paths, scenes, locations), 1)]
+    with staged_report(args.report) as staging:
+        settings = Settings(args.gl, options, args.vert, args.frag, threshold, min_coverage, relative,
+                            threads=1 if args.jobs > 1 else args.threads,
+                            threads_source="check --jobs worker" if args.jobs > 1 else "--threads",
+                            update=args.update, report=staging, thresholds=thresholds)
+        outcomes = run_jobs(jobs, settings, args.jobs, timeout, renderer, progress=sys.stderr.isatty())
+        if staging is not None:
+            html_report.write_index(staging, [o.case for o in outcomes], thresholds)
+    page = args.report / "index.html" if args.report else None
+    results, stored = outcomes, [o.reference for o in outcomes]
     passed = all(r.case.comparison.passed and (ref is None or ref.passed) for r, ref in zip(results, stored))
     if junit is not None:
         ci.write_junit_xml(junit, results, stored, time.perf_counter() - started)
@@ -396,7 +608,7 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
             counts = {status: sum(ref.status == status for _, ref in refs)
                       for status in ("matched", "written", "missing", "failed")}
             print("references: " + ", ".join(f"{n} {status}" for status, n in counts.items() if n))
-        if report is not None:
+        if page is not None:
             print(f"report: {page}")
     if ci.in_github_actions():
         annotations = ci.github_annotations(results, stored, os.environ.get("GITHUB_WORKSPACE"))
@@ -405,7 +617,7 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
     return 0 if passed else 1
 
 
-def _refused(result: CaseResult) -> str | None:
+def _refused(result: Outcome) -> str | None:
     """Why ``--update`` did not record a case's GPU frame (None: it was trusted)."""
     c = result.case.comparison
     return None if c.passed else f"the GPU frame failed against the CPU reference ({'; '.join(c.reasons)})"

@@ -70,6 +70,7 @@ class Comparison:
     # threshold + scale_threshold + relative_threshold * |CPU value|; 0 and 0: absolute only.
     relative_threshold: float = 0.0
     scale_threshold: float = 0.0
+    fault: str | None = None  # why the case could not be rendered (its worker died, timed out); it fails
 
     @property
     def rule(self) -> str:
@@ -84,6 +85,8 @@ class Comparison:
     @property
     def reasons(self) -> list[str]:
         """Why the case fails, one phrase per rule broken; empty when it passes."""
+        if self.fault is not None:
+            return [self.fault]
         reasons = []
         if self.covered < self.min_coverage:
             reasons.append(f"the CPU reference covers {self.covered} pixels, fewer than the minimum "

@@ -39,10 +39,10 @@ Without ``--update`` nothing is written: a missing reference is reported as
 missing and a reference that does not match as failed.  With ``--update``
 only missing and failing references are written (the GPU frame, atomically);
 matching ones are left untouched.  A reference that cannot be used (not
-readable, not an EXR, wrong size, no R, G, B or A channel) is an error even with
-``--update``, never overwritten: it may be a file that did not arrive intact
-(a Git LFS pointer, a truncated download).  Delete it to have ``--update``
-write a new one.
+readable, not an OpenEXR file whatever its name says, wrong size, no R, G, B,
+A or Z channel) is an error even with ``--update``, never overwritten: it may
+be a file that did not arrive intact (a Git LFS pointer, a truncated download).
+Delete it to have ``--update`` write a new one.
 
 A caller passes ``update`` only for frames it trusts: ``phongref check`` and
 the pytest plugin pass it only when the GPU frame agrees with the CPU
@@ -51,17 +51,22 @@ reference, so a reference never records a frame the CPU reference rejects.
 A run, in order::
 
     locations = locate_all(DIR, [(stem, scene), ...], renderer, update)  # before rendering
-    results = check_references(gpu_frames, locations, edges, update=[...])  # reads all, then writes
+    result = check_reference(gpu_frame, location, edge, update=...)      # per case, as it finishes
 
-``locate_all`` refuses an unusable folder or reference header, and
-``check_references`` reads every stored reference before writing any, so an
-unusable reference stops the run with nothing written; each file written
-replaces its predecessor in one rename.
+``locate_all`` refuses an unusable folder or reference, reading each existing
+one whole, so an unusable reference stops the run before anything is
+rendered or written.  Each file written replaces its predecessor in one
+rename (a reader sees the old file or the new one), and the decision to
+write is taken under a lock on the folder, so that several processes
+updating one folder (``check --update`` runs, pytest-xdist workers) neither
+refuse nor clobber each other's references.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import fcntl
 import math
 import os
 import re
@@ -71,13 +76,14 @@ from typing import Sequence
 
 import numpy as np
 
+from phongref.cpu_ref import tempfiles
 from phongref.cpu_ref.errors import InputError
 from phongref.cpu_ref.output import Frame, read_image, write_image, write_pixels
 from phongref.cpu_ref.scene import Scene
 
 from . import compare
 
-REQUIRED_CHANNELS = ("R", "G", "B", "A")
+REQUIRED_CHANNELS = ("R", "G", "B", "A", "Z")
 
 
 def reference_name(stem: str, scene: Scene) -> str:
@@ -123,7 +129,8 @@ def check_reference_dir(ref_dir: str | Path, update: bool) -> Path:
 
     A folder that does not exist is fine without ``update`` (every reference is
     then missing); with ``update`` it is created, and it (and its variant
-    folders) must be writable.
+    folders) must be writable; stale temporary files that a killed update left
+    in them (cpu_ref.tempfiles) are removed.
 
     Raises
     ------
@@ -139,9 +146,10 @@ def check_reference_dir(ref_dir: str | Path, update: bool) -> Path:
         ref_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"{ref_dir}: cannot create reference folder: {exc.strerror}") from None
-    for folder in (ref_dir, *(p for p in ref_dir.iterdir() if p.is_dir())):
+    for folder in (ref_dir, *(p for p in ref_dir.iterdir() if p.is_dir() and not tempfiles.is_temporary(p.name))):
         if not os.access(folder, os.W_OK | os.X_OK):
             raise InputError(f"{folder}: reference folder is not writable; fix its permissions or drop --update")
+        tempfiles.remove_stale(folder)  # what a killed update left (a reader never takes them: not their names)
     return ref_dir
 
 
@@ -150,7 +158,8 @@ def locate_all(ref_dir: str | Path, cases: Sequence[tuple[str, Scene]], renderer
     """Every case's Location, with the folder and each existing reference's header checked.
 
     Run before rendering, so that an unusable reference or folder stops the
-    run before any reference is written.
+    run before any reference is written: each existing reference is read
+    whole (and not kept).
 
     Parameters
     ----------
@@ -173,15 +182,14 @@ def locate_all(ref_dir: str | Path, cases: Sequence[tuple[str, Scene]], renderer
             raise InputError(f"{seen[location.write]} and {scene.source} both map to reference "
                              f"{location.write.name}; rename one of the scene files")
         seen[location.write] = scene.source
-        if location.read.exists():
-            width, height, channels = _header(location.read)
-            _check_layout(location.read, width, height, channels, (scene.image.width, scene.image.height))
+        if location.read.exists():  # read whole: a file cut short after its header is refused here too
+            load_reference(location.read, (scene.image.width, scene.image.height))
         locations.append(location)
     return locations
 
 
 def load_reference(path: str | Path, expected_size: tuple[int, int]) -> Frame:
-    """Read a stored reference.
+    """Read a stored reference, refusing anything but an OpenEXR file of the contract's layout.
 
     Parameters
     ----------
@@ -191,25 +199,26 @@ def load_reference(path: str | Path, expected_size: tuple[int, int]) -> Frame:
     Returns
     -------
     Frame
-        rgb (H, W, 3) float32 from R, G, B, alpha from A, depth from Z (1
-        where the file has no Z; depth is not compared).
+        rgb (H, W, 3) float32 from R, G, B, alpha from A, depth from Z
+        (depth is not compared).
 
     Raises
     ------
     InputError
-        One line naming the file: unreadable or corrupt, wrong size, no R, G, B or A.
+        One line naming the file: unreadable, corrupt or cut short, not an
+        OpenEXR file (a PNG renamed .exr), wrong size, or lacking one of the
+        channels R, G, B, A, Z.
     """
     path = Path(path)
+    width, height, channels = _header(path)  # the format, size and channels before any pixel is read
+    _check_layout(path, width, height, channels, expected_size)
     try:
         pixels, channels = read_image(path)
     except InputError as exc:
         raise InputError(f"{_first_line(str(exc))}; delete it to have --update write a new one") from None
-    height, width = pixels.shape[:2]
-    _check_layout(path, width, height, channels, expected_size)
-    channel = {name: pixels[..., channels.index(name)] for name in channels}
-    depth = channel.get("Z", np.ones((height, width), np.float32))
+    channel = {name: pixels[..., channels.index(name)] for name in REQUIRED_CHANNELS}
     rgb = np.stack([channel["R"], channel["G"], channel["B"]], axis=-1)
-    return Frame(rgb=rgb, alpha=channel["A"], depth=depth)
+    return Frame(rgb=rgb, alpha=channel["A"], depth=channel["Z"])
 
 
 def compare_to_reference(gpu: Frame, reference: Frame, edge: np.ndarray,
@@ -314,6 +323,12 @@ def check_reference(gpu: Frame, location: Location, edge: np.ndarray,
                     bounds: tuple[float, float] = (0.0, 0.0)) -> ReferenceResult:
     """Compare a GPU frame with its stored reference; with ``update``, write it where missing or failing.
 
+    The decision to write is taken again under the folder's lock
+    (:func:`folder_lock`), against the file as it is then: another process
+    (a concurrent ``check --update``, a pytest-xdist worker) may have written
+    it since.  A reference that matches is left alone, a valid failing one is
+    replaced in one rename, and an unusable one is an error, never replaced.
+
     Parameters
     ----------
     gpu : Frame
@@ -330,28 +345,30 @@ def check_reference(gpu: Frame, location: Location, edge: np.ndarray,
         The stored reference cannot be used, or the new one cannot be written.
     """
     result = _compare_stored(gpu, location, edge, threshold, *bounds)
-    return _write(result, gpu, location, attributes) if update else result
+    if not update or result.status == "matched":
+        return result
+    with folder_lock(location.write.parent):
+        # What is stored now: the file an update writes, once it exists, is the one read first.
+        now = Location(location.write if location.write.exists() else location.read, location.write)
+        result = _compare_stored(gpu, now, edge, threshold, *bounds)
+        if result.status == "matched":
+            return result
+        path = update_reference(location.write, gpu, overwrite=result.status == "failed", attributes=attributes)
+        return dataclasses.replace(result, path=path, status="written")
 
 
-def check_references(gpus: Sequence[Frame], locations: Sequence[Location], edges: Sequence[np.ndarray],
-                     threshold: float = compare.DEFAULT_THRESHOLD,
-                     update: Sequence[bool] | None = None,
-                     attributes: Sequence[dict[str, str] | None] | None = None,
-                     bounds: Sequence[tuple[float, float]] | None = None) -> list[ReferenceResult]:
-    """check_reference for every case of a run, every stored reference read before any is written.
+@contextlib.contextmanager
+def folder_lock(folder: str | Path):
+    """Hold an exclusive lock (flock) on a reference folder, between processes.
 
-    So an unusable reference (InputError) stops the run with nothing written.
-    ``update`` says per case whether it may be written (None: none may),
-    ``attributes`` each GPU frame's provenance, ``bounds`` each case's
-    (relative, scale) threshold parts (None: absolute only).
+    The folder itself is locked, so no lock file is left among the references.
     """
-    bounds = bounds if bounds is not None else [(0.0, 0.0)] * len(gpus)
-    results = [_compare_stored(g, loc, e, threshold, *b)
-               for g, loc, e, b in zip(gpus, locations, edges, bounds, strict=True)]
-    update = update if update is not None else [False] * len(results)
-    attributes = attributes if attributes is not None else [None] * len(results)
-    return [_write(r, g, loc, a) if u else r
-            for r, g, loc, u, a in zip(results, gpus, locations, update, attributes, strict=True)]
+    fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing releases the lock
 
 
 def _compare_stored(gpu: Frame, location: Location, edge: np.ndarray, threshold: float,
@@ -363,15 +380,6 @@ def _compare_stored(gpu: Frame, location: Location, edge: np.ndarray, threshold:
     reference = load_reference(location.read, (W, H))
     comparison, diff = compare_to_reference(gpu, reference, edge, threshold, relative, scale)
     return ReferenceResult(location.read, "matched" if comparison.passed else "failed", comparison, reference, diff)
-
-
-def _write(result: ReferenceResult, gpu: Frame, location: Location,
-           attributes: dict[str, str] | None = None) -> ReferenceResult:
-    """A missing or failing reference replaced by the GPU frame; a matching one left as it is."""
-    if result.status == "matched":
-        return result
-    path = update_reference(location.write, gpu, overwrite=result.status == "failed", attributes=attributes)
-    return dataclasses.replace(result, path=path, status="written")
 
 
 def write_comparison_images(folder: str | Path, diff: np.ndarray, *, threshold: float = compare.DEFAULT_THRESHOLD,
@@ -443,7 +451,7 @@ def _at(c: compare.Comparison) -> str:
 
 
 def _header(path: Path) -> tuple[int, int, tuple[str, ...]]:
-    """(W, H, channel names) from an image's header, without reading its pixels."""
+    """(W, H, channel names) from an image's header, without reading its pixels; only OpenEXR is accepted."""
     import OpenImageIO as oiio
 
     inp = oiio.ImageInput.open(str(path))
@@ -451,6 +459,10 @@ def _header(path: Path) -> tuple[int, int, tuple[str, ...]]:
         raise InputError(f"{path}: cannot read reference: {_first_line(oiio.geterror())}; "
                          "delete it to have --update write a new one")
     try:
+        # OpenImageIO reads a file by its content: a PNG named .exr opens as a PNG.
+        if inp.format_name() != "openexr":
+            raise InputError(f"{path}: reference is not an OpenEXR file (its content is {inp.format_name()}); "
+                             "delete it to have --update write a new one")
         spec = inp.spec()
         return spec.width, spec.height, tuple(spec.channelnames)
     finally:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import base64
 import html
+import shutil
 import tempfile
 from dataclasses import asdict
 from pathlib import Path
@@ -34,7 +35,7 @@ from . import compare
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # check.py imports this module
-    from .check import CaseResult
+    from .check import Case, CaseResult
 
 METRICS = ("covered", "coverage_mismatch", "nonfinite", "max_abs", "max_at", "mean_abs", "rms", "psnr", "nfail",
            "gpu_ms", "cpu_ms")
@@ -57,18 +58,62 @@ def write_html_report(report_dir: Path, results: list[CaseResult], thresholds: d
     """
     report_dir = Path(report_dir)
     report_dir.mkdir(parents=True, exist_ok=True)
-    numbered = sorted(enumerate(results, 1), key=lambda item: item[1].case.comparison.passed)  # stable: failures first
-    legend = _data_uri(compare.heat_map_bytes(np.logspace(*compare.HEAT_DECADES, 256, dtype=np.float32)[None, :]), ("R", "G", "B"))
-    page = _PAGE.format(
-        title=_e(_counts_text(results)),
-        counts=_counts_html(results),
+    for number, result in enumerate(results, 1):
+        write_section(report_dir, number, result, thresholds)
+    return write_index(report_dir, [r.case for r in results], thresholds)
+
+
+def write_section(report_dir: Path, number: int, result: CaseResult, thresholds: dict) -> Path:
+    """Write one case's part of the page (its images embedded) as soon as the case is done.
+
+    ``phongref check`` calls this in the worker that rendered the case, so that
+    no process keeps the images of every case until the page is written.
+    """
+    folder = Path(report_dir) / SECTIONS
+    folder.mkdir(exist_ok=True)
+    path = folder / f"{number:06d}.html"
+    path.write_text(_case_section(number, result, thresholds, _legend()), encoding="utf-8")
+    return path
+
+
+def write_index(report_dir: Path, cases: list[Case], thresholds: dict) -> Path:
+    """Write ``report_dir/index.html`` (atomically) from the cases' summaries and their sections.
+
+    The page is streamed section by section, so its size does not count in
+    memory; the sections' folder is removed afterwards.  A case without a
+    section (it could not be rendered: ``Comparison.fault``) gets one that says why.
+    """
+    report_dir = Path(report_dir)
+    numbered = sorted(enumerate(cases, 1), key=lambda item: item[1].comparison.passed)  # stable: failures first
+    head, tail = _PAGE.format(
+        title=_e(_counts_text(cases)),
+        counts=_counts_html(cases),
         thresholds=_dl("thresholds", thresholds),
-        summary="".join(_summary_row(n, r) for n, r in numbered),
-        cases="".join(_case_section(n, r, thresholds, legend) for n, r in numbered),
+        summary="".join(_summary_row(n, c) for n, c in numbered),
+        cases=_CASES_MARK,
         css=_CSS,
         js=_JS,
-    )
-    return _write_atomically(report_dir / "index.html", page)
+    ).split(_CASES_MARK)
+    sections = report_dir / SECTIONS
+    try:
+        with replaced_atomically(report_dir / "index.html") as tmp, open(tmp, "w", encoding="utf-8") as page:
+            page.write(head)
+            for number, case in numbered:
+                section = sections / f"{number:06d}.html"
+                page.write(section.read_text(encoding="utf-8") if section.exists() else _fault_section(number, case))
+            page.write(tail)
+    finally:
+        shutil.rmtree(sections, ignore_errors=True)
+    return report_dir / "index.html"
+
+
+SECTIONS = ".sections"  # the cases' parts of the page, until it is written
+_CASES_MARK = "\0cases\0"
+
+
+def _legend() -> str:
+    return _data_uri(compare.heat_map_bytes(np.logspace(*compare.HEAT_DECADES, 256, dtype=np.float32)[None, :]),
+                     ("R", "G", "B"))
 
 
 def _e(value) -> str:
@@ -79,19 +124,19 @@ def _fmt(value) -> str:
     return str(value) if isinstance(value, (str, int, np.integer)) else f"{value:.4g}"
 
 
-def _status(result: CaseResult) -> str:
-    return "PASS" if result.case.comparison.passed else "FAIL"
+def _status(case: Case) -> str:
+    return "PASS" if case.comparison.passed else "FAIL"
 
 
-def _counts_text(results: list[CaseResult]) -> str:
-    failed = sum(not r.case.comparison.passed for r in results)
-    return f"phongref check: {failed} failed, {len(results) - failed} passed"
+def _counts_text(cases: list[Case]) -> str:
+    failed = sum(not c.comparison.passed for c in cases)
+    return f"phongref check: {failed} failed, {len(cases) - failed} passed"
 
 
-def _counts_html(results: list[CaseResult]) -> str:
-    failed = sum(not r.case.comparison.passed for r in results)
-    return (f'<span class="FAIL">{failed} failed</span>, <span class="PASS">{len(results) - failed} passed</span>'
-            f" of {len(results)} case{'' if len(results) == 1 else 's'}")
+def _counts_html(cases: list[Case]) -> str:
+    failed = sum(not c.comparison.passed for c in cases)
+    return (f'<span class="FAIL">{failed} failed</span>, <span class="PASS">{len(cases) - failed} passed</span>'
+            f" of {len(cases)} case{'' if len(cases) == 1 else 's'}")
 
 
 def _dl(caption: str, values: dict) -> str:
@@ -99,12 +144,12 @@ def _dl(caption: str, values: dict) -> str:
     return f'<dl class="values"><div class="caption">{caption}</div>{items}</dl>'
 
 
-def _summary_row(number: int, result: CaseResult) -> str:
-    case, c = result.case, result.case.comparison
-    cells = [f'<a href="#case-{number}">{_status(result)}</a>', f'<a href="#case-{number}">{_e(case.scene)}</a>',
+def _summary_row(number: int, case: Case) -> str:
+    c = case.comparison
+    cells = [f'<a href="#case-{number}">{_status(case)}</a>', f'<a href="#case-{number}">{_e(case.scene)}</a>',
              f"{_e(case.shading)}/{_e(case.interpolation)}", f"{c.width}&times;{c.height}",
              *(_e(_fmt(v)) for v in (c.max_abs, c.nfail, c.coverage_mismatch, c.nonfinite, case.gpu_ms, case.cpu_ms))]
-    return f'<tr class="{_status(result)}"><td>{number}</td>' + "".join(f"<td>{x}</td>" for x in cells) + "</tr>"
+    return f'<tr class="{_status(case)}"><td>{number}</td>' + "".join(f"<td>{x}</td>" for x in cells) + "</tr>"
 
 
 def _case_section(number: int, result: CaseResult, thresholds: dict, legend: str) -> str:
@@ -122,8 +167,8 @@ def _case_section(number: int, result: CaseResult, thresholds: dict, legend: str
     zooms = "".join(f'<button type="button" data-zoom="{z}"{" class=on" if z == big else ""}>{z}&times;</button>'
                     for z in ZOOMS)
     return f"""
-<section class="case {_status(result)}" id="case-{number}">
-<h2><span class="badge">{_status(result)}</span> {number}. {_e(case.scene)}</h2>
+<section class="case {_status(case)}" id="case-{number}">
+<h2><span class="badge">{_status(case)}</span> {number}. {_e(case.scene)}</h2>
 <p class="meta">{_e(case.shading)} / {_e(case.interpolation)} &middot; specular {_e(case.specular)}
  &middot; {c.width}&times;{c.height} &middot; {_e(case.renderer)}</p>
 <p class="meta">vert {_e(case.vert or "built-in")} &middot; frag {_e(case.frag or "built-in")}</p>
@@ -150,6 +195,17 @@ def _case_section(number: int, result: CaseResult, thresholds: dict, legend: str
 </section>"""
 
 
+def _fault_section(number: int, case: Case) -> str:
+    """A case that could not be rendered (its worker died or timed out): why, and no images."""
+    return f"""
+<section class="case FAIL" id="case-{number}">
+<h2><span class="badge">FAIL</span> {number}. {_e(case.scene)}</h2>
+<p class="meta">{_e(case.shading)} / {_e(case.interpolation)} &middot; specular {_e(case.specular)}
+ &middot; {case.comparison.width}&times;{case.comparison.height} &middot; {_e(case.renderer)}</p>
+{_reasons(case.comparison)}
+</section>"""
+
+
 def _reasons(c: compare.Comparison) -> str:
     """Why a case failed (compare.Comparison.reasons), as a list; nothing when it passed."""
     if c.passed:
@@ -172,13 +228,6 @@ def _data_uri(pixels: np.ndarray, channels: tuple[str, ...]) -> str:
     with tempfile.TemporaryDirectory() as tmp:
         path = write_pixels(pixels, channels, Path(tmp) / "image.png")
         return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
-
-
-def _write_atomically(path: Path, text: str) -> Path:
-    """A reader sees the old page or the new one."""
-    with replaced_atomically(path) as tmp:
-        tmp.write_text(text, encoding="utf-8")
-    return path
 
 
 _PAGE = """<!DOCTYPE html>

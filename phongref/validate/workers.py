@@ -1,0 +1,256 @@
+"""Worker processes that a batch outlives: a case whose worker dies or hangs fails, the rest go on.
+
+``phongref check`` renders every case in a worker process (``--jobs N`` of
+them, each keeping one GL context and a warm JIT), never in its own: GPU
+work cannot be interrupted inside a process (a user shader that loops for
+seconds per frame holds the driver's threads), but a process can be killed.
+The supervisor here (:func:`run_batch`) hands the workers one job at a time
+and watches them:
+
+- a worker that dies (SIGKILL, the kernel's out-of-memory killer, a crash in
+  the driver) fails its job with the reason, e.g. ``worker died: signal 9
+  (SIGKILL)``, and a new worker takes its place;
+- a worker that stays longer than ``timeout`` seconds in a *timed* phase
+  (the job marks it: check times the GPU work, not its own CPU reference) is
+  killed, its job fails with ``timed out``, and a new worker takes its place;
+- an InputError in a worker (something the user can fix), or an OSError
+  (a full disk), stops the batch with that one line, as it would in one
+  process;
+- workers die with the supervisor (PR_SET_PDEATHSIG on Linux), ignore SIGINT
+  (the supervisor ends them), and are asked to stop, then killed, when the
+  batch ends for any reason.
+
+Workers are started with the "spawn" method: a fresh interpreter, with
+nothing of the parent's GL context or threads.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import multiprocessing
+import multiprocessing.connection
+import signal
+import time
+import traceback
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+from phongref.cpu_ref.errors import InputError
+
+# How long a worker asked to stop may take before it is killed.
+STOP_GRACE_S = 2.0
+PR_SET_PDEATHSIG = 1
+
+
+class Fault(Exception):
+    """Raised by a job that cannot finish for a reason of the environment (not the user's input):
+    the job fails with this reason and the batch goes on."""
+
+
+class Reporter:
+    """What a job may tell the supervisor while it runs (passed to ``work``)."""
+
+    def __init__(self, conn: multiprocessing.connection.Connection) -> None:
+        self._conn = conn
+
+    def timed(self, on: bool) -> None:
+        """Enter (True) or leave (False) the phase that the timeout bounds."""
+        self._conn.send(("timed", on))
+
+    def note(self, text: str) -> None:
+        """A line for the user (printed on stderr by the supervisor's ``on_note``)."""
+        self._conn.send(("note", text))
+
+
+def worker_died(exitcode: int | None) -> str:
+    """The reason a job fails when its worker process ended, from its exit code."""
+    if exitcode is not None and exitcode < 0:
+        try:
+            name = f" ({signal.Signals(-exitcode).name})"
+        except ValueError:
+            name = ""
+        return f"worker died: signal {-exitcode}{name}"
+    return f"worker died: exit status {exitcode}"
+
+
+def timed_out(timeout: float) -> str:
+    """The reason a job fails when its worker stayed too long in the timed phase."""
+    return f"timed out: the GPU work took more than {timeout:g} s (--timeout); its worker was killed"
+
+
+def run_batch(jobs: Sequence[Any], setup: Callable[[Any], Any], work: Callable[[Any, Any, Reporter], Any],
+              settings: Any, workers: int, timeout: float | None, fault: Callable[[Any, str], Any],
+              on_result: Callable[[Any], None] = lambda result: None,
+              on_note: Callable[[str], None] = lambda text: None) -> list:
+    """Run ``work`` on every job in worker processes; results in the jobs' order.
+
+    Parameters
+    ----------
+    jobs : sequence                  picklable; each is run once
+    setup : settings -> state        run once in each worker (e.g. create a GL context)
+    work : (job, state, Reporter) -> result   picklable result
+    settings : picklable             passed to ``setup``
+    workers : int                    worker processes, 1 or more
+    timeout : float or None          seconds a job may spend in its timed phase (None: no limit)
+    fault : (job, reason) -> result  the result of a job whose worker died or timed out
+    on_result : result -> None       called as each job finishes, in finishing order
+    on_note : str -> None            a job's notes (Reporter.note)
+
+    Raises
+    ------
+    InputError
+        A job (or a worker's setup) raised one.
+    RuntimeError
+        A job raised anything else: a bug, with the worker's traceback.
+    """
+    results: dict[int, Any] = {}
+    pending = list(range(len(jobs)))[::-1]
+    pool: list[_Worker] = []
+    try:
+        pool = [_Worker.start(setup, work, settings) for _ in range(min(workers, len(jobs)))]
+        while pending or any(w.job is not None for w in pool):
+            for i, w in enumerate(pool):
+                if w.job is None and pending:
+                    if not w.process.is_alive():  # ended between jobs: its successor takes the next one
+                        w.kill()
+                        pool[i] = w = _Worker.start(setup, work, settings)
+                    w.assign(pending.pop(), jobs)
+            busy = [w for w in pool if w.job is not None]
+            deadlines = [w.deadline for w in busy if w.deadline is not None]
+            wait = None if not deadlines else max(0.0, min(deadlines) - time.monotonic())
+            multiprocessing.connection.wait([x for w in busy for x in (w.conn, w.process.sentinel)], wait)
+            for i, w in enumerate(pool):
+                if w.job is None:
+                    continue
+                index, event = w.job, w.poll(timeout, on_note)
+                if event is None:
+                    continue
+                kind, value = event
+                results[index] = value if kind == "done" else fault(jobs[index], value)
+                on_result(results[index])
+                if kind == "lost":  # died or timed out: a fresh worker takes its place
+                    w.kill()
+                    pool[i] = _Worker.start(setup, work, settings)
+    finally:
+        for w in pool:
+            w.stop()
+    return [results[i] for i in range(len(jobs))]
+
+
+@dataclass
+class _Worker:
+    """One worker process, its end of the pipe and the job it is on."""
+
+    process: multiprocessing.process.BaseProcess
+    conn: multiprocessing.connection.Connection
+    job: int | None = None
+    deadline: float | None = None  # monotonic time its timed phase must end by
+
+    @classmethod
+    def start(cls, setup, work, settings) -> _Worker:
+        parent, child = multiprocessing.get_context("spawn").Pipe()
+        process = multiprocessing.get_context("spawn").Process(
+            target=_worker_main, args=(child, setup, work, settings), daemon=True)
+        process.start()
+        child.close()
+        return cls(process, parent)
+
+    def assign(self, index: int, jobs: Sequence[Any]) -> None:
+        self.job, self.deadline = index, None
+        self.conn.send((index, jobs[index]))
+
+    def poll(self, timeout: float | None, on_note):
+        """Read what the worker sent; None while its job runs, else (kind, value):
+        ("done", result), ("fault", reason) with the worker still usable, or
+        ("lost", reason) when it died or overran the timeout."""
+        try:
+            while self.conn.poll():
+                kind, value = self.conn.recv()
+                if kind == "timed":
+                    self.deadline = time.monotonic() + timeout if value and timeout else None
+                elif kind == "note":
+                    on_note(value)
+                elif kind in ("done", "fault"):
+                    self.job, self.deadline = None, None
+                    return kind, value
+                elif kind == "input-error":
+                    raise InputError(value)
+                else:  # "crash"
+                    raise RuntimeError(f"a check worker failed:\n{value}")
+        except (EOFError, OSError):  # the pipe closed: the process is gone
+            self.process.join(STOP_GRACE_S)
+        if not self.process.is_alive():
+            self.process.join()
+            return "lost", worker_died(self.process.exitcode)
+        if self.deadline is not None and time.monotonic() >= self.deadline:
+            return "lost", timed_out(timeout)
+        return None
+
+    def kill(self) -> None:
+        if self.process.is_alive():
+            self.process.kill()
+        self.process.join()
+        self.conn.close()
+
+    def stop(self) -> None:
+        """Ask the worker to end (EOF on its pipe, then SIGTERM), kill it if it does not."""
+        try:
+            self.conn.close()
+            if self.process.is_alive():
+                self.process.join(0.2)
+            if self.process.is_alive():
+                self.process.terminate()
+                self.process.join(STOP_GRACE_S)
+        finally:
+            self.kill()
+
+
+def _worker_main(conn, setup, work, settings) -> None:
+    """A worker's loop: set up once, then run each job received until the pipe closes."""
+    from phongref.cpu_ref.tempfiles import Terminated
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the supervisor ends workers
+
+    def terminate(signum, frame):
+        raise Terminated()
+
+    signal.signal(signal.SIGTERM, terminate)  # so that a job's temporary files are removed
+    _die_with_parent()
+    try:
+        state = setup(settings)
+        while True:
+            try:
+                index, job = conn.recv()
+            except EOFError:
+                return
+            try:
+                conn.send(("done", work(job, state, Reporter(conn))))
+            except InputError as exc:
+                conn.send(("input-error", str(exc)))
+            except OSError as exc:  # a full disk, a folder made unwritable: the environment, not a bug
+                conn.send(("input-error", f"{exc.filename or 'a file'}: {exc.strerror or exc}"))
+            except Fault as exc:
+                conn.send(("fault", str(exc)))
+            except MemoryError:  # the job's arrays did not fit; the next job may
+                conn.send(("fault", "out of memory in the worker"))
+    except (Terminated, BrokenPipeError, EOFError):
+        return
+    except InputError as exc:
+        _send(conn, ("input-error", str(exc)))
+    except BaseException:  # a bug: the supervisor shows the traceback
+        _send(conn, ("crash", traceback.format_exc()))
+
+
+def _send(conn, message) -> None:
+    try:
+        conn.send(message)
+    except OSError:
+        pass
+
+
+def _die_with_parent() -> None:
+    """Have the kernel kill this process when its parent dies (Linux; elsewhere the pipe's EOF ends it)."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):
+        pass
