@@ -58,7 +58,12 @@ Options
 ``--phongref-update``: write missing and failing stored references (the GPU
 frame) instead of failing on them, only where the frame agrees with the CPU
 reference (or ``cpu=False``); matching ones are left untouched, and the
-terminal summary lists what was written.
+terminal summary lists what was written, by this process or, under
+pytest-xdist (``-n N``), by every worker (each check that writes records
+the property ``phongref.reference_written``, which reaches the controller
+with the test's report).  Workers updating one folder take its lock
+(:func:`phongref.validate.references.check_reference`): two tests of the same
+reference never refuse or clobber each other's file.
 ``--phongref-report DIR``: write the diff images of failing checks under DIR,
 one folder per test, and at the end of the session ``DIR/index.html``: the
 self-contained HTML report of ``phongref check --report``
@@ -95,7 +100,9 @@ if TYPE_CHECKING:
 
 UPDATE_OPTION = "--phongref-update"
 REPORT_OPTION = "--phongref-report"
-_WRITTEN = pytest.StashKey[list]()  # describe() lines of the references written this session
+# The user property of a check that wrote a stored reference (its describe() line).  It travels
+# with the test's report, so the controller of a pytest-xdist run sees what each worker wrote.
+WRITTEN_PROPERTY = "phongref.reference_written"
 _RESULTS = pytest.StashKey[list]()  # CaseResult of every check against the CPU reference, for the report
 _PAGE = pytest.StashKey[Path]()  # the report written
 
@@ -110,7 +117,6 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    config.stash[_WRITTEN] = []
     config.stash[_RESULTS] = []
     report = config.getoption(REPORT_OPTION, None)
     if report is not None:
@@ -133,7 +139,7 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus) -> None:
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config: pytest.Config) -> None:
-    written = config.stash.get(_WRITTEN, [])
+    written = written_references(terminalreporter.stats)
     page = config.stash.get(_PAGE, None)
     if written or page:
         terminalreporter.section("phongref")
@@ -143,6 +149,14 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config: pytest.Config)
             terminalreporter.write_line(f"  {line}")
     if page:
         terminalreporter.write_line(f"phongref report: {page}")
+
+
+def written_references(stats: dict[str, list]) -> list[str]:
+    """The references written this session, from the tests' reports (this process's or, under
+    pytest-xdist, the workers'), in the order the tests were reported."""
+    reports = sorted((r for rs in stats.values() for r in rs if getattr(r, "when", None) == "call"),
+                     key=lambda r: getattr(r, "start", 0.0))
+    return [value for r in reports for name, value in getattr(r, "user_properties", ()) if name == WRITTEN_PROPERTY]
 
 
 @dataclass(frozen=True)
@@ -309,7 +323,7 @@ class Phongref:
         result = check_reference(r.gpu, location, r.edge, threshold, update=self.update and trusted,
                                  attributes=r.gpu_attributes, bounds=bounds)
         if result.status == "written":
-            self._request.config.stash[_WRITTEN].append(result.describe(UPDATE_OPTION))
+            self._request.node.user_properties.append((WRITTEN_PROPERTY, result.describe(UPDATE_OPTION)))
         if result.passed:
             return result, None
         refused = None

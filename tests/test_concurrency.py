@@ -1,0 +1,178 @@
+"""Several processes updating one reference folder, and runs killed at random points.
+
+Real processes: ``phongref check`` subprocesses started together, pytest-xdist
+workers, and runs sent SIGKILL, SIGTERM or SIGINT after random delays.
+"""
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from phongref.cpu_ref import tempfiles
+from phongref.cpu_ref.errors import InputError
+from phongref.cpu_ref.output import Frame, read_image, write_image
+from phongref.validate import check, references
+
+pytest_plugins = ["pytester"]
+
+SCENE = "[image]\nwidth = 16\nheight = 16\n[model]\nrotate = [{r}, {r}, 0]\n"
+NAME = "s{i}.phong.perspective.phong.16x16.exr"
+
+
+def _scenes(folder: Path, count: int) -> list[Path]:
+    folder.mkdir(exist_ok=True)
+    paths = []
+    for i in range(count):
+        path = folder / f"s{i}.toml"
+        path.write_text(SCENE.format(r=7 * i))
+        paths.append(path)
+    return paths
+
+
+def _check(*argv) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-P", "-m", "phongref.cli", "check", *map(str, argv)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _valid_references(refs: Path) -> list[str]:
+    """The folder's references, each loaded whole (InputError if any is not a usable reference);
+    temporaries are not references."""
+    names = sorted(p.name for p in refs.iterdir() if not tempfiles.is_temporary(p.name))
+    for name in names:
+        references.load_reference(refs / name, (16, 16))
+    return names
+
+
+def _altered(path: Path) -> None:
+    """Make a stored reference valid but failing: its R channel brightened."""
+    pixels, channels = read_image(path)
+    rgb = pixels[..., :3].copy()
+    rgb[..., 0] += 0.25
+    write_image(Frame(rgb, pixels[..., 3], pixels[..., 4]), path)
+
+
+@pytest.mark.parametrize("processes", [2, 3])
+def test_concurrent_updates_write_each_reference_once_and_none_refuses(tmp_path, processes):
+    scenes = _scenes(tmp_path / "scenes", 5)
+    for round_ in range(3):
+        refs = tmp_path / f"refs{round_}"
+        if round_ == 2:  # a valid, failing reference that every process wants to replace
+            refs.mkdir()
+            first = _check(scenes[0], "--references", refs, "--update")
+            assert first.wait(timeout=300) == 0, first.communicate()[1]
+            _altered(refs / NAME.format(i=0))
+        runs = [_check(*scenes, "--references", refs, "--update", "--json") for _ in range(processes)]
+        docs = []
+        for proc in runs:
+            out, err = proc.communicate(timeout=300)
+            assert proc.returncode == 0 and "reference exists" not in err, err
+            docs.append(json.loads(out))
+        statuses = [[c["reference"]["status"] for c in doc["cases"]] for doc in docs]
+        assert all(s in ("written", "matched") for run in statuses for s in run), statuses
+        # Each reference is written by exactly one process (under the lock the others find it matching).
+        for i in range(len(scenes)):
+            assert sum(run[i] == "written" for run in statuses) == 1, (round_, i, statuses)
+        assert _valid_references(refs) == sorted(NAME.format(i=i) for i in range(len(scenes)))
+        assert not [p for p in refs.iterdir() if tempfiles.is_temporary(p.name)]
+
+
+def test_one_update_alone_writes_every_missing_reference(tmp_path):
+    """The nearby normal case: a single process writes them all and reports each."""
+    scenes = _scenes(tmp_path / "scenes", 3)
+    proc = _check(*scenes, "--references", tmp_path / "refs", "--update")
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    assert out.count("written (was missing)") == 3 and "references: 3 written" in out
+
+
+# pytest-xdist workers ------------------------------------------------------------
+
+XDIST_TESTS = """
+import pytest
+
+@pytest.mark.parametrize("i", range(4))
+def test_own(phongref, i):
+    phongref.check("scene.toml", reference="refs", name=f"own{i}", model={"rotate": [9.0 * i, 0.0, 0.0]})
+
+@pytest.mark.parametrize("i", range(4))
+def test_shared(phongref, i):
+    phongref.check("scene.toml", reference="refs", name="shared")
+"""
+
+
+def test_xdist_workers_report_every_reference_they_write(pytester, monkeypatch):
+    monkeypatch.delenv("PYTEST_DISABLE_PLUGIN_AUTOLOAD", raising=False)
+    pytester.makefile(".toml", scene="[image]\nwidth = 16\nheight = 16\n")
+    pytester.makepyfile(test_refs=XDIST_TESTS)
+    refs = pytester.path / "refs"
+    expected = sorted([f"own{i}.phong.perspective.phong.16x16.exr" for i in range(4)]
+                      + ["shared.phong.perspective.phong.16x16.exr"])
+    for _ in range(3):
+        result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "-n", "2", "--phongref-update")
+        result.assert_outcomes(passed=8)
+        lines = [line.strip() for line in result.outlines]
+        written = [line for line in lines if line.startswith("reference ") and "written (was missing)" in line]
+        assert "5 stored reference(s) written:" in lines, result.outlines
+        assert sorted(Path(line.split(": ")[0].split(" ", 1)[1]).name for line in written) == expected
+        assert _valid_references(refs) == expected
+        for path in refs.iterdir():
+            path.unlink()
+
+
+def test_without_update_the_summary_lists_nothing_written(pytester, monkeypatch):
+    monkeypatch.delenv("PYTEST_DISABLE_PLUGIN_AUTOLOAD", raising=False)
+    pytester.makefile(".toml", scene="[image]\nwidth = 16\nheight = 16\n")
+    pytester.makepyfile(test_refs=XDIST_TESTS)
+    result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "-n", "2")
+    result.assert_outcomes(failed=8)
+    assert not any("stored reference(s) written" in line for line in result.outlines)
+
+
+# Runs killed at random points ------------------------------------------------------
+
+def _wait_for_staging(folder: Path, proc: subprocess.Popen, limit_s: float = 120.0) -> None:
+    """Until the run's report staging folder appears in ``folder`` (or the run ends)."""
+    end = time.monotonic() + limit_s
+    while time.monotonic() < end and proc.poll() is None:
+        if any(tempfiles.is_temporary(p.name) and p.name.startswith(".report.") for p in folder.iterdir()):
+            return
+        time.sleep(0.05)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM, signal.SIGINT])
+def test_a_run_killed_at_a_random_point_leaves_nothing_half_written_that_is_trusted(tmp_path, sig):
+    scenes = _scenes(tmp_path / "scenes", 6)
+    refs, report = tmp_path / "refs", tmp_path / "report"
+    rng = random.Random(sig)
+    for attempt in range(3):
+        proc = _check(*scenes, "--references", refs, "--update", "--report", report, "--jobs", "2")
+        _wait_for_staging(tmp_path, proc)  # past start-up: the run is rendering and writing
+        time.sleep(rng.uniform(0.0, 4.0))
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=120)
+        expected = {signal.SIGKILL: -9, signal.SIGTERM: 143, signal.SIGINT: 130}[sig]
+        assert proc.returncode in (expected, 0), (proc.returncode, err)  # 0: it finished first
+        assert "Traceback" not in err, err
+        if proc.returncode != -9:  # SIGTERM and SIGINT: the run cleaned up after itself
+            leftovers = [p for folder in (tmp_path, refs) if folder.exists()
+                         for p in folder.iterdir() if tempfiles.is_temporary(p.name)]
+            assert leftovers == []
+        if refs.exists():
+            _valid_references(refs)  # every reference that exists is whole
+        if report.exists():  # a report is complete or absent, never partial
+            assert (report / "index.html").is_file() and (report / check.REPORT_MARK).is_file()
+    # The next run ignores and removes whatever the killed ones left, and finishes.
+    proc = _check(*scenes, "--references", refs, "--update", "--report", report)
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    assert [p for folder in (tmp_path, refs) for p in folder.iterdir() if tempfiles.is_temporary(p.name)] == []
+    assert _valid_references(refs) == sorted(NAME.format(i=i) for i in range(6))
+    assert (report / "index.html").read_text().count('<section class="case') == 6
