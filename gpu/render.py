@@ -179,6 +179,23 @@ def cached_targets(ctx: moderngl.Context) -> list[tuple[int, int]]:
     return [] if resources is None else list(resources.targets)
 
 
+def gl_object_counts(ctx: moderngl.Context, names: int = 4096) -> dict[str, int]:
+    """Live GL objects of this context by kind, probing the names 1 .. ``names`` with glIs*.
+
+    Mesa hands out the lowest free names, so in a process that keeps a few
+    hundred objects at most this counts them all; for leak checks (the soak
+    script, the tests) rather than for every frame.
+    """
+    kinds = {"textures": "glIsTexture", "framebuffers": "glIsFramebuffer", "buffers": "glIsBuffer",
+             "vertex_arrays": "glIsVertexArray", "programs": "glIsProgram"}
+    counts = {}
+    with ctx:
+        for kind, name in kinds.items():
+            probe = gl_function(ctx, name, ctypes.c_ubyte, ctypes.c_uint)
+            counts[kind] = sum(bool(probe(i)) for i in range(1, names + 1))
+    return counts
+
+
 GL_TEXTURE_2D, GL_DEPTH_COMPONENT, GL_FLOAT, GL_DEPTH_COMPONENT32F = 0x0DE1, 0x1902, 0x1406, 0x8CAC
 
 

@@ -303,3 +303,21 @@ def test_worker_processes_give_the_same_results(capsys):
     two = json.loads(run(capsys, "check", VECTORS, "--json", "--jobs", "2")[1])
     for a, b in zip(one["cases"], two["cases"]):
         assert a["scene"] == b["scene"] and a["max_abs"] == b["max_abs"] and a["nfail"] == b["nfail"]
+
+
+def test_the_batch_keeps_each_cases_metrics_not_its_images(tmp_path):
+    """A case's outcome is a few kilobytes whatever the image size (its frames are 20 bytes a pixel)."""
+    import pickle
+
+    from phongref.cpu_ref.pipeline import CpuOptions
+    from phongref.cpu_ref.scene import load_scene
+    from phongref.validate import check
+
+    scenes = [load_scene(VECTORS / "seed_phong.toml").with_overrides(image={"width": s, "height": s})
+              for s in (64, 256)]
+    jobs = [check.Job(i, Path(f"s{i}.toml"), s) for i, s in enumerate(scenes, 1)]
+    settings = check.Settings(None, CpuOptions(), None, None, compare.DEFAULT_THRESHOLD, 1, None, None, "--threads")
+    outcomes = check.run_jobs(jobs, settings, 1, None, "llvmpipe")
+    sizes = [len(pickle.dumps(o)) for o in outcomes]
+    assert all(o.case.comparison.passed and o.case.comparison.covered > 0 for o in outcomes)
+    assert max(sizes) < 4096 and abs(sizes[1] - sizes[0]) < 64, sizes  # not growing with the 16x pixels

@@ -188,6 +188,35 @@ def test_models_sharing_a_mesh_share_its_vertex_array(gl_context):
     assert sum(g.mesh is box for g in cache.values()) == 1
 
 
+def test_framebuffers_of_many_image_sizes_stay_bounded(gl_context):
+    from phongref.gpu.render import MAX_CACHED_TARGETS, cached_targets, gl_object_counts
+
+    scene = _scene({}, "gouraud", "perspective")
+    counts = []
+    for k in range(4 * MAX_CACHED_TARGETS):
+        sized = scene.with_overrides(image={"width": 8 + 3 * k, "height": 9 + 3 * k})
+        gpu_render(prepare(sized), gl_context)
+        assert len(cached_targets(gl_context)) <= MAX_CACHED_TARGETS
+        counts.append(gl_object_counts(gl_context))
+    assert cached_targets(gl_context)[-1] == (8 + 3 * k, 9 + 3 * k)
+    # Once the cache is full, each new size releases the oldest: no GL object count grows.
+    assert all(c == counts[MAX_CACHED_TARGETS] for c in counts[MAX_CACHED_TARGETS:]), counts
+    assert gl_context.error == "GL_NO_ERROR"
+
+
+def test_a_cached_size_renders_again_into_the_same_framebuffer(gl_context):
+    from phongref.gpu import render as gpu_module
+    from phongref.gpu.render import gl_object_counts
+
+    prepared = prepare(_scene({}, "gouraud", "perspective").with_overrides(image={"width": 11, "height": 7}))
+    first = gpu_render(prepared, gl_context)
+    fbo = gpu_module._RESOURCES[gl_context].targets[11, 7].fbo
+    before = gl_object_counts(gl_context)
+    second = gpu_render(prepared, gl_context)
+    assert gpu_module._RESOURCES[gl_context].targets[11, 7].fbo is fbo and gl_object_counts(gl_context) == before
+    assert np.array_equal(first.rgb, second.rgb)
+
+
 SCREEN_LINEAR_GOURAUD_VERT = """#version 330 core
 // Gouraud with I interpolated screen-linearly through a smooth varying:
 // perspective-correct interpolation of I * w, times the interpolated 1/w.
