@@ -179,20 +179,28 @@ def cached_targets(ctx: moderngl.Context) -> list[tuple[int, int]]:
     return [] if resources is None else list(resources.targets)
 
 
-def gl_object_counts(ctx: moderngl.Context, names: int = 4096) -> dict[str, int]:
-    """Live GL objects of this context by kind, probing the names 1 .. ``names`` with glIs*.
+def gl_object_counts(ctx: moderngl.Context) -> dict[str, int]:
+    """Live GL objects of this context by kind: textures, framebuffers, buffers, vertex arrays, programs.
 
-    Mesa hands out the lowest free names, so in a process that keeps a few
-    hundred objects at most this counts them all; for leak checks (the soak
-    script, the tests) rather than for every frame.
+    Each kind's names are probed with glIs* from 1 up to a name generated
+    for the purpose (and deleted again): Mesa hands out names upwards, so that
+    bounds every live one.  For leak checks (the soak script, the tests),
+    not for every frame: it costs a call per name ever handed out.
     """
-    kinds = {"textures": "glIsTexture", "framebuffers": "glIsFramebuffer", "buffers": "glIsBuffer",
-             "vertex_arrays": "glIsVertexArray", "programs": "glIsProgram"}
+    c_uint, c_int, c_ubyte, p_uint = ctypes.c_uint, ctypes.c_int, ctypes.c_ubyte, ctypes.POINTER(ctypes.c_uint)
     counts = {}
     with ctx:
-        for kind, name in kinds.items():
-            probe = gl_function(ctx, name, ctypes.c_ubyte, ctypes.c_uint)
-            counts[kind] = sum(bool(probe(i)) for i in range(1, names + 1))
+        for kind, noun in (("textures", "Texture"), ("framebuffers", "Framebuffer"), ("buffers", "Buffer"),
+                           ("vertex_arrays", "VertexArray")):
+            name = c_uint()
+            gl_function(ctx, f"glGen{noun}s", None, c_int, p_uint)(1, ctypes.byref(name))
+            gl_function(ctx, f"glDelete{noun}s", None, c_int, p_uint)(1, ctypes.byref(name))
+            probe = gl_function(ctx, f"glIs{noun}", c_ubyte, c_uint)
+            counts[kind] = sum(bool(probe(i)) for i in range(1, name.value))
+        top = gl_function(ctx, "glCreateProgram", c_uint)()
+        gl_function(ctx, "glDeleteProgram", None, c_uint)(top)
+        probe = gl_function(ctx, "glIsProgram", c_ubyte, c_uint)
+        counts["programs"] = sum(bool(probe(i)) for i in range(1, top))
     return counts
 
 

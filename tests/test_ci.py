@@ -158,7 +158,7 @@ def test_an_unusable_junit_path_exits_2_before_rendering_and_writes_nothing(wher
     def no_render(*args, **kwargs):
         raise AssertionError("rendered")
 
-    monkeypatch.setattr(check, "run_cases", no_render)
+    monkeypatch.setattr(check, "run_jobs", no_render)
     target = tmp_path / "nowhere" / "j.xml" if where == "missing folder" else tmp_path
     report = tmp_path / "report"
     before = sorted(tmp_path.rglob("*"))

@@ -5,7 +5,6 @@ workers, and runs sent SIGKILL, SIGTERM or SIGINT after random delays.
 """
 
 import json
-import os
 import random
 import signal
 import subprocess
@@ -13,11 +12,9 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from phongref.cpu_ref import tempfiles
-from phongref.cpu_ref.errors import InputError
 from phongref.cpu_ref.output import Frame, read_image, write_image
 from phongref.validate import check, references
 

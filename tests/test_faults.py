@@ -5,6 +5,7 @@ import errno
 import json
 import os
 import time
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
@@ -81,9 +82,11 @@ def test_without_a_fault_every_case_passes_in_workers(tmp_path, capsys):
 def test_a_killed_case_is_listed_with_its_reason_in_the_summary_and_the_report(tmp_path, capsys, monkeypatch):
     scenes = _scenes(tmp_path, 10, 10)
     monkeypatch.setenv(check.FAULT_ENV, "kill:1")
-    code, out, err = run(capsys, "check", *scenes, "--report", tmp_path / "report")
+    code, out, err = run(capsys, "check", *scenes, "--report", tmp_path / "report", "--junit-xml", tmp_path / "j.xml")
     assert code == 1, err
     assert f"FAIL {scenes[0]} [phong/perspective/phong 24x24]: worker died: signal 9 (SIGKILL)" in out
+    failures = [f.get("message") for f in ET.parse(tmp_path / "j.xml").getroot().iter("failure")]
+    assert failures == ["worker died: signal 9 (SIGKILL)"]
     page = (tmp_path / "report" / "index.html").read_text()
     assert "worker died: signal 9" in page and page.count('<section class="case') == 2
     assert not [p for p in (tmp_path / "report").iterdir() if p.is_dir()]  # no images of the killed case
@@ -192,3 +195,17 @@ def test_stale_temporaries_are_removed_and_live_or_foreign_ones_are_kept(tmp_pat
     removed = tempfiles.remove_stale(tmp_path)
     assert sorted(removed) == sorted([dead, old, legacy_old])
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(p.name for p in (live, legacy_new, users))
+
+
+def test_demos_removes_the_staging_folders_of_killed_runs_and_keeps_a_live_ones(tmp_path, capsys):
+    out = tmp_path / "demos"
+    out.mkdir()
+    dead = out / f".demos.tmp-{2**22 + 4321}-abcdefgh"  # a process id above the default pid_max: gone
+    live = out / f".demos.tmp-{os.getpid()}-abcdefgh"  # a run still going: left alone
+    for folder in (dead, live):
+        folder.mkdir()
+        (folder / "demo_A_phong_cpu.png").write_bytes(b"partial")
+    code, _, err = run(capsys, "demos", "-o", out, "--size", "16x16", "--backend", "cpu")
+    assert code == 0, err
+    assert not dead.exists() and live.is_dir()
+    assert not [p for p in out.iterdir() if tempfiles.is_temporary(p.name) and p != live]

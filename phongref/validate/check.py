@@ -210,9 +210,11 @@ def run_cases(paths: list[Path], scenes: list[Scene], ctx, options: pipeline.Cpu
 
 
 # ``--timeout``: the seconds a case's GPU work (shader compile, warm-up and timed
-# frame) may take.  llvmpipe draws the built-in programs at 8192x8192 in about
-# 2 s a frame on 2 cores; a minute leaves a loaded CI runner room and still
-# ends a runaway shader well inside a CI job's own limit.  0: no limit.
+# frame) may take.  llvmpipe draws the seed's scene with Phong shading at
+# 4096x4096 in 2.0 s a frame on this project's 2-core machine (measured), so
+# about 8 s at the 8192 cap and 16 s for the two frames; a minute leaves a
+# loaded CI runner room and still ends a runaway shader well inside a CI
+# job's own limit.  0: no limit.
 DEFAULT_TIMEOUT_S = 60.0
 FAULT_ENV = "PHONGREF_TEST_FAULT"  # test-only fault injection, see _inject_fault
 

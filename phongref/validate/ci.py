@@ -41,7 +41,7 @@ from phongref.cpu_ref.output import replaced_atomically
 from .references import ReferenceResult, format_metrics
 
 if TYPE_CHECKING:  # check.py imports this module
-    from .check import CaseResult
+    from .check import Outcome
 
 SUITE = "phongref check"
 CLASSNAME = "phongref.check"
@@ -49,16 +49,18 @@ METRICS = ("covered", "coverage_mismatch", "nonfinite", "max_abs", "mean_abs", "
            "threshold", "relative_threshold", "scale_threshold", "min_coverage")
 
 
-def case_name(result: CaseResult) -> str:
+def case_name(result: Outcome) -> str:
     """``<scene> [<variant>]``: the testcase name in JUnit XML."""
     return f"{result.case.scene} [{result.case.variant}]"
 
 
-def failure_lines(result: CaseResult, reference: ReferenceResult | None) -> list[str]:
+def failure_lines(result: Outcome, reference: ReferenceResult | None) -> list[str]:
     """Why a case failed, one line per comparison that failed; empty when it passed."""
     lines = []
     c = result.case.comparison
-    if not c.passed:
+    if c.fault is not None:  # not rendered: there are no metrics to give
+        lines.append(c.fault)
+    elif not c.passed:
         lines.append(f"{'; '.join(c.reasons)}: {format_metrics(c)}")
     if reference is not None and not reference.passed:
         lines.append(reference.describe())
@@ -83,7 +85,7 @@ def check_junit_path(path: str | Path) -> Path:
     return path
 
 
-def junit_xml(results: Sequence[CaseResult], references: Sequence[ReferenceResult | None],
+def junit_xml(results: Sequence[Outcome], references: Sequence[ReferenceResult | None],
               elapsed_s: float) -> str:
     """The JUnit XML document of a run (see the module docstring)."""
     failures = sum(bool(failure_lines(r, ref)) for r, ref in zip(results, references))
@@ -115,7 +117,7 @@ def junit_xml(results: Sequence[CaseResult], references: Sequence[ReferenceResul
     return ET.tostring(root, encoding="unicode", xml_declaration=True) + "\n"
 
 
-def write_junit_xml(path: Path, results: Sequence[CaseResult], references: Sequence[ReferenceResult | None],
+def write_junit_xml(path: Path, results: Sequence[Outcome], references: Sequence[ReferenceResult | None],
                     elapsed_s: float) -> Path:
     """Write :func:`junit_xml` to ``path`` atomically."""
     text = junit_xml(results, references, elapsed_s)
@@ -137,7 +139,7 @@ def escape_property(text: str) -> str:
     return escape_data(text).replace(":", "%3A").replace(",", "%2C")
 
 
-def github_annotations(results: Sequence[CaseResult], references: Sequence[ReferenceResult | None],
+def github_annotations(results: Sequence[Outcome], references: Sequence[ReferenceResult | None],
                        workspace: str | None = None) -> list[str]:
     """One ``::error file=...,title=phongref check::...`` line per failing case."""
     lines = []
