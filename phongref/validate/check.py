@@ -1,8 +1,17 @@
 """``phongref check``: render scenes with both backends and compare them.
 
 Exit status: 0 every case passed, 1 some case failed, 2 the input or the
-environment was unusable.  Every scene is loaded and validated before
-anything is rendered, and one GL context serves all of them.
+environment was unusable.  Every scene is loaded and validated, every
+program compiled and every stored reference read before anything is
+rendered.  The cases then run in ``--jobs`` worker processes
+(:mod:`phongref.validate.workers`), each keeping one GL context: a worker
+renders a case on both backends, compares, writes the case's failure images,
+stored reference and report section at once, and hands back only its
+metrics (:class:`Outcome`), so memory does not grow with the number of
+cases.  A case whose worker dies or whose GPU work overruns ``--timeout``
+fails with the reason (``Comparison.fault``) and the batch goes on.  The
+report is built in a staging folder and swapped in at the end
+(:func:`staged_report`).
 
 A case fails when a pixel differs by more than its threshold: the absolute
 floor ``--threshold`` (default compare.DEFAULT_THRESHOLD) plus, unless
