@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import OpenImageIO  # noqa: F401 - imported before pytester's module snapshots: its bindings do not survive a re-import
 import pytest
 
 from phongref.cpu_ref import tempfiles
@@ -105,15 +106,16 @@ def test_shared(phongref, i):
 """
 
 
-def test_xdist_workers_report_every_reference_they_write(pytester, monkeypatch):
+@pytest.mark.parametrize("workers", ["2", "4"])
+def test_xdist_workers_report_every_reference_they_write(pytester, monkeypatch, workers):
     monkeypatch.delenv("PYTEST_DISABLE_PLUGIN_AUTOLOAD", raising=False)
     pytester.makefile(".toml", scene="[image]\nwidth = 16\nheight = 16\n")
     pytester.makepyfile(test_refs=XDIST_TESTS)
     refs = pytester.path / "refs"
     expected = sorted([f"own{i}.phong.perspective.phong.16x16.exr" for i in range(4)]
                       + ["shared.phong.perspective.phong.16x16.exr"])
-    for _ in range(3):
-        result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "-n", "2", "--phongref-update")
+    for _ in range(2):
+        result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "-n", workers, "--phongref-update")
         result.assert_outcomes(passed=8)
         lines = [line.strip() for line in result.outlines]
         written = [line for line in lines if line.startswith("reference ") and "written (was missing)" in line]
