@@ -158,9 +158,11 @@ def test_a_run_killed_at_a_random_point_leaves_nothing_half_written_that_is_trus
         proc.send_signal(sig)
         _, err = proc.communicate(timeout=120)
         expected = {signal.SIGKILL: -9, signal.SIGTERM: 143, signal.SIGINT: 130}[sig]
-        assert proc.returncode in (expected, 0), (proc.returncode, err)  # 0: it finished first
+        # 0: it finished first; -sig: it had finished and was exiting (the interpreter's own
+        # handlers are gone by then, so the signal's default action ends it, silently).
+        assert proc.returncode in (expected, 0, -sig), (proc.returncode, err)
         assert "Traceback" not in err, err
-        if proc.returncode != -9:  # SIGTERM and SIGINT: the run cleaned up after itself
+        if sig != signal.SIGKILL:  # SIGTERM and SIGINT: the run cleaned up after itself
             leftovers = [p for folder in (tmp_path, refs) if folder.exists()
                          for p in folder.iterdir() if tempfiles.is_temporary(p.name)]
             assert leftovers == []

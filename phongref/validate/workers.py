@@ -40,6 +40,7 @@ from phongref.cpu_ref.errors import InputError
 # How long a worker asked to stop may take before it is killed.
 STOP_GRACE_S = 2.0
 PR_SET_PDEATHSIG = 1
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
 
 class Fault(Exception):
@@ -151,7 +152,14 @@ class _Worker:
         parent, child = multiprocessing.get_context("spawn").Pipe()
         process = multiprocessing.get_context("spawn").Process(
             target=_worker_main, args=(child, setup, work, settings), daemon=True)
-        process.start()
+        # SIGINT and SIGTERM wait until the new process has its start-up data: interrupted
+        # between the two, it would print the bootstrap's traceback (EOFError) after we are gone.
+        # The child inherits the mask and lifts it in _worker_main.
+        previous = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+        try:
+            process.start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
         child.close()
         return cls(process, parent)
 
@@ -217,28 +225,36 @@ def _worker_main(conn, setup, work, settings) -> None:
     signal.signal(signal.SIGTERM, terminate)  # so that a job's temporary files are removed
     _die_with_parent()
     try:
-        state = setup(settings)
-        while True:
-            try:
-                index, job = conn.recv()
-            except EOFError:
-                return
-            try:
-                conn.send(("done", work(job, state, Reporter(conn))))
-            except InputError as exc:
-                conn.send(("input-error", str(exc)))
-            except OSError as exc:  # a full disk, a folder made unwritable: the environment, not a bug
-                conn.send(("input-error", f"{exc.filename or 'a file'}: {exc.strerror or exc}"))
-            except Fault as exc:
-                conn.send(("fault", str(exc)))
-            except MemoryError:  # the job's arrays did not fit; the next job may
-                conn.send(("fault", "out of memory in the worker"))
+        try:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)  # blocked by _Worker.start; may raise Terminated
+            _serve(conn, setup(settings), work)
+        finally:  # from here on a SIGTERM just ends the process (no Terminated in the exit handlers)
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
     except (Terminated, BrokenPipeError, EOFError):
         return
     except InputError as exc:
         _send(conn, ("input-error", str(exc)))
     except BaseException:  # a bug: the supervisor shows the traceback
         _send(conn, ("crash", traceback.format_exc()))
+
+
+def _serve(conn, state, work) -> None:
+    """Run each job received until the pipe closes, sending back its result or why it has none."""
+    while True:
+        try:
+            index, job = conn.recv()
+        except EOFError:
+            return
+        try:
+            conn.send(("done", work(job, state, Reporter(conn))))
+        except InputError as exc:
+            conn.send(("input-error", str(exc)))
+        except OSError as exc:  # a full disk, a folder made unwritable: the environment, not a bug
+            conn.send(("input-error", f"{exc.filename or 'a file'}: {exc.strerror or exc}"))
+        except Fault as exc:
+            conn.send(("fault", str(exc)))
+        except MemoryError:  # the job's arrays did not fit; the next job may
+            conn.send(("fault", "out of memory in the worker"))
 
 
 def _send(conn, message) -> None:
