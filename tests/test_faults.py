@@ -209,3 +209,40 @@ def test_demos_removes_the_staging_folders_of_killed_runs_and_keeps_a_live_ones(
     assert code == 0, err
     assert not dead.exists() and live.is_dir()
     assert not [p for p in out.iterdir() if tempfiles.is_temporary(p.name) and p != live]
+
+
+def test_a_worker_killed_from_outside_mid_frame_fails_that_case_only(tmp_path):
+    """A real SIGKILL from another process, while the worker is inside a slow GPU frame."""
+    import subprocess
+    import sys
+
+    frag = _endless_frag(tmp_path)
+    slow, fast = _scenes(tmp_path, 100, 10)
+    slow.write_text(slow.read_text().replace("24", "96"))
+    proc = subprocess.Popen([sys.executable, "-P", "-m", "phongref.cli", "check", str(slow), str(fast),
+                             "--frag", str(frag), "--timeout", "0", "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        worker = _spawned_child(proc.pid)
+        time.sleep(3.0)  # into the slow frame (minutes long)
+        os.kill(worker, 9)
+        out, err = proc.communicate(timeout=300)
+    finally:
+        proc.kill()
+    assert proc.returncode == 1 and "Traceback" not in err, err
+    killed, passed = _cases(out)
+    assert killed["reasons"] == ["worker died: signal 9 (SIGKILL)"] and passed["passed"]
+
+
+def _spawned_child(pid: int, limit_s: float = 120.0) -> int:
+    """The pid of a process's multiprocessing worker (spawn), once it exists."""
+    end = time.monotonic() + limit_s
+    while time.monotonic() < end:
+        for child in Path(f"/proc/{pid}/task/{pid}/children").read_text().split():
+            try:
+                if b"spawn_main" in Path(f"/proc/{child}/cmdline").read_bytes():
+                    return int(child)
+            except OSError:
+                continue
+        time.sleep(0.05)
+    raise AssertionError("no worker process started")
