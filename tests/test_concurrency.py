@@ -98,7 +98,7 @@ import pytest
 
 @pytest.mark.parametrize("i", range(4))
 def test_own(phongref, i):
-    phongref.check("scene.toml", reference="refs", name=f"own{i}", model={"rotate": [9.0 * i, 0.0, 0.0]})
+    phongref.check("scene.toml", reference="refs", name=f"own{i}", material={"kd": 0.2 + 0.1 * i})
 
 @pytest.mark.parametrize("i", range(4))
 def test_shared(phongref, i):
