@@ -203,9 +203,9 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
     measured 2x slower.
 
     Defined values (README "Conventions"): a light at the shaded point
-    (|light - P| <= TINY * the points' magnitude, L = 0/0) contributes
-    nothing, and so does a light in the tangent plane (N.(light - P) <=
-    TINY * that magnitude); the eye at the point gives no specular; a zero N gives N.L = 0,
+    (|light - P| <= TINY * the points' magnitude relative to the eye, L = 0/0)
+    contributes nothing, and so does a light in the tangent plane
+    (N.(light - P) <= TINY * that magnitude); the eye at the point gives no specular; a zero N gives N.L = 0,
     so no diffuse and no specular; n = 0 gives 1 where R.V > 0 (the limit
     n -> 0+), 0 where R.V <= 0.
 
@@ -214,16 +214,18 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
     the seed's pow(max(R.V, 0), n).
     """
     rgb = len(u_Ka) == 3  # tuples: known when compiling, so a grey scene's kernel has no G or B
-    # V = normalize(u_eye - P), scaled first
-    Vx, Vy, Vz, has_V = _unit(u_eye[0] - Px, u_eye[1] - Py, u_eye[2] - Pz,
-                              max(_magnitude(u_eye[0], u_eye[1], u_eye[2]), _magnitude(Px, Py, Pz)), ft)
+    # V = normalize(u_eye - P), scaled first; zero only with the eye exactly at P
+    Vx, Vy, Vz, has_V = _unit(u_eye[0] - Px, u_eye[1] - Py, u_eye[2] - Pz, ft(0), ft)
     r = g = b = u_Ia[0] * u_Ka[0]  # ambient term (eq. 1.4)
     if rgb:
         g, b = u_Ia[1] * u_Ka[1], u_Ia[2] * u_Ka[2]
     for i in range(u_light_position.shape[0]):
         # L = normalize(light - P), scaled first; a light at P contributes nothing
         Qx, Qy, Qz = u_light_position[i, 0], u_light_position[i, 1], u_light_position[i, 2]
-        ref = max(_magnitude(Qx, Qy, Qz), _magnitude(Px, Py, Pz))
+        # TINY is taken against the points' eye-relative magnitude, so that the
+        # rule does not depend on where the origin is (relative mode agrees).
+        ref = max(_magnitude(Qx - u_eye[0], Qy - u_eye[1], Qz - u_eye[2]),
+                  _magnitude(Px - u_eye[0], Py - u_eye[1], Pz - u_eye[2]))
         Lx, Ly, Lz, has_L = _unit(Qx - Px, Qy - Py, Qz - Pz, ref, ft)
         if not has_L:
             continue

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from . import raster, threads
+from . import raster, representable, threads
 from .clip import clip, clip_planes
 from .geometry import Primitives, VertexInputs, vertex_inputs
 from .lighting import LightingUniforms
@@ -101,6 +101,10 @@ class PreparedScene:
     @property
     def lighting(self) -> LightingUniforms:
         return self._only().lighting
+
+    def require_float32(self) -> None:
+        """Raise InputError when float32 cannot represent this scene (see :mod:`cpu_ref.representable`)."""
+        representable.require_float32(self.scene, self.models)
 
     @property
     def channels(self) -> int:
@@ -276,6 +280,8 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
     for this thread, the BLAS pools as they are): for callers that set them."""
     scene = prepared.scene
     dtype = np.dtype(options.precision)
+    if dtype == np.float32:
+        prepared.require_float32()
     ft = dtype.type
     W, H = scene.image.width, scene.image.height
     prog = program(scene.shading.model, prepared.channels)

@@ -114,9 +114,11 @@ def render(prepared: PreparedScene, ctx: moderngl.Context | None = None,
     Raises
     ------
     InputError
-        A shader that cannot be read, compiled or linked, or that leaves the
+        A scene float32 cannot represent (:mod:`phongref.cpu_ref.representable`),
+        or a shader that cannot be read, compiled or linked, or that leaves the
         documented interface.
     """
+    prepared.require_float32()
     ctx = ctx if ctx is not None else get_context()
     with ctx:
         prog = program_for(ctx, prepared.scene, vert, frag)

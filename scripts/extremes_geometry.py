@@ -3,23 +3,48 @@
 For each case of tests/test_extremes_geometry.py and each shading model: what
 the renderers do, max |GPU - CPU float64| over the pixels both cover,
 coverage mismatches (all at edge pixels when the case passes) and check's
-derived bound; then the refused and the failing scenes.
+derived bound; then the refused scenes.  "Before" is the same case with this
+project's extreme-scene measures off where they can be turned off: the seed's
+specular form, standard depth, absolute coordinates, and no float32 refusal.
 
     .venv/bin/python -P scripts/extremes_geometry.py
 """
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # python -P leaves the script's folder out
 
 import numpy as np  # noqa: E402
 
 import phongref  # noqa: E402
 from phongref.cpu_ref.errors import InputError  # noqa: E402
 import test_extremes_geometry as cases  # noqa: E402
+from unchecked import refusals_off  # noqa: E402
+
+# The coplanar case's fix (depth as z0 + b1 (z1 - z0) + b2 (z2 - z0)) cannot be
+# turned off; its "before" was measured on the code it replaced.
+COPLANAR_BEFORE = "CPU: the later square won 34 px (depth as b0 z0 + b1 z1 + b2 z2)"
+
+
+def before(scene):
+    """The scene with the seed's specular form, standard depth and absolute coordinates."""
+    return dataclasses.replace(scene, camera=dataclasses.replace(scene.camera, depth="standard", relative=False),
+                               shading=dataclasses.replace(scene.shading, specular_eval="naive"))
+
+
+def _before_cell(scenes) -> str:
+    cells, mism = [], 0
+    with refusals_off():
+        for scene in scenes:
+            m = cases.measure(before(scene))
+            cells.append(f"{m.result.max_abs:.1e}" + ("" if m.result.passed else " fails"))
+            mism += m.result.coverage_mismatch
+    return " / ".join(cells) + f" [{mism}]"
 
 
 def _md(text):
@@ -27,15 +52,10 @@ def _md(text):
     return text.replace("|", "\\|")
 
 
-def _row(name, shading, does, m):
-    r = m.result
-    print(f"| {name} ({shading}) | {m.cpu.width}x{m.cpu.height} | {does} | {r.max_abs:.1e} | "
-          f"{r.coverage_mismatch} ({m.edge_mismatches}) | {_md(r.rule)} |")
-
-
 def main() -> int:
-    print("| case | size | renderers | max abs GPU - CPU, Phong / Gouraud / flat | coverage mismatches (at edges) | bound |")
-    print("|---|---|---|---|---|---|")
+    print("| case | size | renderers | max abs GPU - CPU, Phong / Gouraud / flat | coverage mismatches (at edges) "
+          "| bound | before: max abs [coverage mismatches] |")
+    print("|---|---|---|---|---|---|---|")
     for case in cases.CASES:
         maxes, mism, edge, does, rules = [], 0, 0, set(), set()
         for shading in case.shadings:
@@ -47,21 +67,25 @@ def main() -> int:
             edge += m.edge_mismatches
             rules.add(m.bound)
         size = f"{m.cpu.width}x{m.cpu.height}"
+        was = COPLANAR_BEFORE if case.name.startswith("coplanar") else _before_cell(
+            [case.build(shading) for shading in case.shadings])
         print(f"| {case.name} | {size} | {', '.join(sorted(does))} | {' / '.join(maxes)} | {mism} ({edge}) | "
-              f"{_md('; '.join(sorted(rules)))} |")
-    try:
-        phongref.load_scene(cases._doc(128, 128, camera={"fov": 1e-6}))
-        print("| fov 1e-6 | 128x128 | rendered (not refused!) | | | |")
-    except InputError as exc:
-        print(f"| fov 1e-6 | 128x128 | refused, exit 2: {str(exc).split(': ', 1)[1]} | - | - | - |")
-    for name, scene in [
-        ("near/far 1e-7, standard", cases._load(cases._doc(camera={"near": 1e-6, "far": 10.0}), "phong")),
-        ("model at 1e8, absolute", cases._far(1e8, False)("phong")),
-    ]:
-        m = cases.measure(scene)
-        does = "check fails it" if not m.result.passed else "passes"
-        does += f" ({m.result.nfail} px fail; GPU covers {int(m.gpu.coverage.sum())}, CPU {int(m.cpu.coverage.sum())})"
-        _row(name, "phong", does, m)
+              f"{_md('; '.join(sorted(rules)))} | {was} |")
+    narrow = phongref.load_scene(cases._doc(128, 128))
+    narrow = dataclasses.replace(narrow, camera=dataclasses.replace(narrow.camera, fov=1e-6))
+    refused = [("fov 1e-6", "128x128", lambda: cases._load(cases._doc(128, 128, camera={"fov": 1e-6}), "phong"),
+                narrow),
+               ("near/far 1e-7, standard", "48x48",
+                lambda: cases._load(cases._doc(camera={"near": 1e-6, "far": 10.0}), "phong"), None),
+               ("model at 1e8, absolute", "48x48", lambda: cases._far(1e8, False)("phong"), None)]
+    for name, size, build, unchecked in refused:
+        try:
+            scene = build()
+            phongref.render(scene, "gpu")
+            does = "rendered (not refused!)"
+        except InputError as exc:
+            does = f"refused, exit 2: {_md(str(exc).split(': ', 1)[1])}"
+        print(f"| {name} (phong) | {size} | {does} | - | - | - | {_before_cell([unchecked or build()])} |")
     maxes = []
     for shading in cases.SHADINGS:
         scene = cases._long_spans(shading)
@@ -71,7 +95,7 @@ def main() -> int:
         maxes.append(f"{diff:.1e}")
         assert np.array_equal(i.coverage, d.coverage)
     print(f"| 8192-pixel spans, CPU float32 incremental against direct | 8192x2 | CPU only | {' / '.join(maxes)} | "
-          f"0 | {8192 * 2.0 ** -24 * 1.2:.1e} (8192 u max I) |")
+          f"0 | {8192 * 2.0 ** -24 * 1.2:.1e} (8192 u max I) | - |")
     return 0
 
 

@@ -4,19 +4,26 @@ and the error far from the origin with and without camera-relative coordinates.
     .venv/bin/python -P scripts/measure_depth.py [--size N]
 
 Prints the tables of the README's "Depth and distance" (Mesa llvmpipe as the
-GPU; the CPU reference in float64 and in float32).
+GPU; the CPU reference in float64 and in float32).  A cell marked * is a scene
+the float32 renderers refuse (``phongref.cpu_ref.representable``), rendered
+with the refusal off to show what it prevents.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
+from pathlib import Path
 
 import numpy as np
 
 import phongref
 from phongref.cpu_ref.allocator import reuse_freed_memory
 from phongref.cpu_ref.scene import Camera, Image, Lights, Model, PointLight, Scene, Shading
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # python -P leaves the script's folder out
+from unchecked import render  # noqa: E402
 
 RENDERERS = (("GPU", "gpu", {}), ("CPU f64", "cpu", {"precision": "float64"}),
              ("CPU f32", "cpu", {"precision": "float32"}))
@@ -57,8 +64,9 @@ def z_fighting(size: int) -> None:
                 for depth in ("standard", "reversed"):
                     scene = Scene(image=Image(size, size), models=two_quads(gap),
                                   camera=Camera(near=ratio * FAR, far=FAR, depth=depth))
-                    cells.append(order_errors(phongref.render(scene, backend, **options), truth[gap]))
-            print(f"{gap:8.0e} {ratio:9.0e} " + " ".join(f"{c:16d}" for c in cells))
+                    image, refused = render(scene, backend, **options)
+                    cells.append(f"{order_errors(image, truth[gap])}{'*' if refused else ''}")
+            print(f"{gap:8.0e} {ratio:9.0e} " + " ".join(f"{c:>16}" for c in cells))
     print(f"(the near square covers {int(truth[gaps[0]].coverage.sum())} pixels)")
 
 
@@ -76,8 +84,9 @@ def back_faces(size: int) -> None:
                 for depth in ("standard", "reversed"):
                     scene = Scene(image=Image(size, size), camera=Camera(near=ratio * FAR, far=FAR, depth=depth),
                                   shading=Shading(cull=cull))
-                    r = phongref.compare(phongref.render(scene, backend, **options), truth)
-                    cells.append(f"{r.nfail} [{r.coverage_mismatch}] {r.max_abs:.2g}")
+                    image, refused = render(scene, backend, **options)
+                    r = phongref.compare(image, truth)
+                    cells.append(f"{r.nfail} [{r.coverage_mismatch}] {r.max_abs:.2g}{'*' if refused else ''}")
             print(f"{ratio:9.0e} " + " ".join(f"{c:>18}" for c in cells))
 
 
@@ -89,11 +98,11 @@ def report_case(size: int) -> None:
     for cull in (True, False):
         for depth in ("standard", "reversed"):
             scene = Scene(image=Image(size, size), camera=Camera(near=1e-6, depth=depth), shading=Shading(cull=cull))
-            gpu = phongref.render(scene, "gpu")
+            gpu, refused = render(scene, "gpu")
             cells = []
             for ref in (phongref.render(scene, "cpu"), truth):
                 r = phongref.compare(gpu, ref)
-                cells.append(f"{r.nfail} [{r.coverage_mismatch}] {r.max_abs:.2g}")
+                cells.append(f"{r.nfail} [{r.coverage_mismatch}] {r.max_abs:.2g}{'*' if refused else ''}")
             print(f"cull = {str(cull).lower():5} {depth:9} vs CPU: {cells[0]:>18}   vs truth: {cells[1]:>18}")
 
 
@@ -120,13 +129,13 @@ def distance(size: int) -> None:
             cells = []
             for _, backend, options in RENDERERS:
                 for rel in (False, True):
-                    image = phongref.render(translated(offset, rel, shading, size), backend, **options)
+                    image, refused = render(translated(offset, rel, shading, size), backend, **options)
                     both = image.coverage & truth.coverage
                     finite = np.isfinite(image.rgba).all(axis=-1)
                     diff = np.abs(image.rgba[..., :3].astype(np.float64) - truth.rgba[..., :3])[both & finite]
                     worst = diff.max() if diff.size else float("nan")
                     cells.append(f"{worst:.1e} [{int(np.sum(image.coverage != truth.coverage))}] "
-                                 f"({int(np.sum(~finite))})")
+                                 f"({int(np.sum(~finite))}){'*' if refused else ''}")
             print(f"{offset:6.0e} " + " ".join(f"{c:>22}" for c in cells))
 
 

@@ -15,9 +15,9 @@
 //                    form exp(n * log(1 - d)), d = 1 - R.V formed as |R - V|^2 / 2
 //
 // Defined values (README "Conventions"): a light at the shaded point
-// (|light - P| <= TINY * the points' magnitude, L = 0/0) contributes nothing, and
-// so does a light in the tangent plane (N.(light - P) <= TINY * that magnitude);
-// the eye at the point gives no specular; a zero N (interpolated normals that
+// (|light - P| <= TINY * the points' magnitude relative to the eye, L = 0/0)
+// contributes nothing, and so does a light in the tangent plane
+// (N.(light - P) <= TINY * that magnitude); the eye at the point gives no specular; a zero N (interpolated normals that
 // cancel) gives no diffuse and no specular; n = 0 gives 1 where R.V > 0.
 
 uniform vec3 u_eye;  // eye position, world space
@@ -85,15 +85,17 @@ float log1m(float d)
 // I (R, G, B) at world position P with unit world normal N; not clamped.
 vec3 intensity(vec3 P, vec3 N)
 {
-    // V = normalize(u_eye - P), scaled first
-    vec3 V = unit_or_zero(u_eye - P, max(magnitude(u_eye), magnitude(P)));
+    // V = normalize(u_eye - P), scaled first; zero only with the eye exactly at P
+    vec3 V = unit_or_zero(u_eye - P, 0.0);
     bool has_V = V != vec3(0.0);
     vec3 I = u_Ia * u_Ka;  // ambient term (eq. 1.4)
 #if NUM_LIGHTS > 0
     for (int i = 0; i < NUM_LIGHTS; ++i) {
         // L = normalize(light - P), scaled first; a light at P contributes nothing
         vec3 Q = u_light_position[i];
-        float ref = max(magnitude(Q), magnitude(P));
+        // TINY is taken against the points' eye-relative magnitude, so that the
+        // rule does not depend on where the origin is (relative mode agrees).
+        float ref = max(magnitude(Q - u_eye), magnitude(P - u_eye));
         vec3 L = unit_or_zero(Q - P, ref);
         if (L == vec3(0.0))
             continue;

@@ -14,7 +14,7 @@ from phongref.cpu_ref.pipeline import prepare
 from phongref.cpu_ref.scene import Camera, Image, Lights, Model, PointLight, Scene, Shading, parse_scene
 from phongref.cpu_ref.transforms import model_matrix
 from test_gpu_render import AGREEMENT_TOL, DEPTH_TOL
-from tolerances import DEPTH_ORDER_MIN_WRONG_FRACTION, FAR_FROM_ORIGIN_MIN_DIFF, RELATIVE_F64_TOL
+from tolerances import DEPTH_ORDER_MIN_WRONG_FRACTION, FAR_F64_TOL, FAR_FROM_ORIGIN_MIN_DIFF, RELATIVE_F64_TOL
 
 SIZE = 96
 # Far from the origin: components that float64 rounds when the eye is subtracted.
@@ -103,16 +103,35 @@ def _wrong_order(image, truth) -> tuple[int, int]:
 
 @pytest.mark.parametrize("backend, precision", [("gpu", None), ("cpu", "float32")])
 def test_reversed_depth_removes_the_depth_order_errors_of_a_tiny_near_plane(backend, precision):
-    """Two squares 1e-4 apart at distance 6, near/far = 1e-7: standard depth cannot
-    order them in float32; reversed orders every pixel."""
+    """Two squares 1e-4 apart at distance 6, near/far = 1e-6: standard depth cannot
+    order them in float32 (its step there is 0.2 of distance); reversed orders
+    every pixel, and does at 1e-7 too, where standard depth is refused."""
     options = {"precision": precision} if precision else {}
     truth = phongref.render(_two_squares(1e-4), "cpu")  # float64, near/far fitted
     assert _wrong_order(truth, truth)[1] > 1000
-    standard = phongref.render(_two_squares(1e-4, near=1e-7 * FAR, far=FAR), backend, **options)
-    reversed_ = phongref.render(_two_squares(1e-4, near=1e-7 * FAR, far=FAR, depth="reversed"), backend, **options)
+    standard = phongref.render(_two_squares(1e-4, near=1e-6 * FAR, far=FAR), backend, **options)
     wrong, total = _wrong_order(standard, truth)
     assert wrong >= DEPTH_ORDER_MIN_WRONG_FRACTION * total
-    assert _wrong_order(reversed_, truth) == (0, total)
+    for ratio in (1e-6, 1e-7):
+        reversed_ = phongref.render(_two_squares(1e-4, near=ratio * FAR, far=FAR, depth="reversed"),
+                                    backend, **options)
+        assert _wrong_order(reversed_, truth) == (0, total)
+
+
+@pytest.mark.parametrize("backend, precision", [("gpu", None), ("cpu", "float32")])
+def test_standard_depth_that_crowds_a_model_onto_the_cleared_value_is_refused_in_float32(backend, precision):
+    """Near/far = 1e-7: the squares' window depth is 1 - 6.7e-8, about one float32
+    step below the cleared 1, so LESS would pass or fail by rounding."""
+    options = {"precision": precision} if precision else {}
+    with pytest.raises(InputError) as err:
+        phongref.render(_two_squares(1e-4, near=1e-7 * FAR, far=FAR), backend, **options)
+    assert str(err.value) == (
+        "<defaults>: [camera] near: [models[0]] lies 6 from the eye, at standard window depth 1 - 6.7e-08, "
+        "within 4 float32 steps (2.4e-07) of the cleared far value (near/far = 1e-07); "
+        "set depth = \"reversed\", or near >= 3.58e-06")
+    # The near plane it names is enough; the float64 reference renders the scene as asked.
+    phongref.render(_two_squares(1e-4, near=3.6e-6, far=FAR), backend, **options)
+    assert phongref.render(_two_squares(1e-4, near=1e-7 * FAR, far=FAR), "cpu").coverage.sum() > 1000
 
 
 @pytest.mark.parametrize("backend", ["gpu", "cpu"])
@@ -162,16 +181,19 @@ def test_float64_reference_orders_the_squares_in_both_depth_modes():
 
 
 def test_reversed_depth_keeps_back_faces_behind_at_a_tiny_near_plane():
-    """The report's case: near/far 1e-7 with cull = false lets back faces win in
-    standard depth on the GPU (measured 1008 failing pixels at 128x128, max 0.44);
-    reversed passes check's rules against the float64 reference with culling."""
+    """The report's case: a tiny near plane with cull = false lets back faces win in
+    standard depth on the GPU (near/far 1e-6, the smallest not refused: measured
+    137 failing pixels at 128x128); reversed passes check's rules against the
+    float64 reference with culling, at 1e-6 and at 1e-7."""
     truth = phongref.render(_scene(), "cpu")
-    def drawn(depth):
-        scene = dataclasses.replace(_scene(near=1e-7 * FAR, far=FAR, depth=depth), shading=Shading(cull=False))
+    def drawn(depth, ratio):
+        scene = dataclasses.replace(_scene(near=ratio * FAR, far=FAR, depth=depth), shading=Shading(cull=False))
         return phongref.compare(phongref.render(scene, "gpu"), truth)
-    standard, reversed_ = drawn("standard"), drawn("reversed")
-    assert not standard.passed and standard.nfail > 100 and standard.max_abs > FAR_FROM_ORIGIN_MIN_DIFF
-    assert reversed_.passed, reversed_.reasons
+    standard = drawn("standard", 1e-6)
+    assert not standard.passed and standard.nfail > 10 and standard.max_abs > FAR_FROM_ORIGIN_MIN_DIFF
+    for ratio in (1e-6, 1e-7):
+        reversed_ = drawn("reversed", ratio)
+        assert reversed_.passed, reversed_.reasons
 
 
 # --- camera-relative coordinates -----------------------------------------------------
@@ -229,13 +251,21 @@ def test_relative_mode_agrees_far_from_the_origin_where_absolute_does_not(shadin
     assert phongref.compare(gpu, cpu).passed
     _assert_same_image(gpu, at_origin)
     _assert_same_image(cpu, at_origin, RELATIVE_F64_TOL)
-    # Without it the GPU is far off: the mode must keep mattering.
-    absolute = phongref.render(_moved(1e6, False, shading), "gpu")
-    result = phongref.compare(absolute, phongref.render(_moved(1e6, False, shading), "cpu"))
-    assert not result.passed
-    both = absolute.coverage & at_origin.coverage
-    worst = np.abs(absolute.rgba[..., :3].astype(np.float64) - at_origin.rgba[..., :3])[both].max()
-    assert result.coverage_mismatch > 100 and worst > FAR_FROM_ORIGIN_MIN_DIFF * (0.3 if shading == "gouraud" else 1)
+    # Without it float32 cannot place the vertices: refused on both float32
+    # renderers, while the float64 reference renders the scene as asked.
+    for backend, options in (("gpu", {}), ("cpu", {"precision": "float32"})):
+        with pytest.raises(InputError, match=r"\[camera\] relative: absolute coordinates up to 1e\+06"):
+            phongref.render(_moved(1e6, False, shading), backend, **options)
+
+
+@pytest.mark.parametrize("shading", ["phong", "gouraud", "flat"])
+@pytest.mark.parametrize("offset", [1e4, 1e6, 1e8])
+def test_the_float64_reference_gives_the_origins_image_in_absolute_coordinates_far_away(offset, shading):
+    """The defined-value rules are taken against magnitudes measured from the eye:
+    before, against absolute ones, a light within 2^-22 * 1e8 = 24 units of a point
+    counted as at it, and the float64 reference at 1e8 lost its light (0.97 off)."""
+    at_origin = phongref.render(_moved(0.0, False, shading), "cpu")
+    _assert_same_image(phongref.render(_moved(offset, False, shading), "cpu"), at_origin, FAR_F64_TOL)
 
 
 @pytest.mark.parametrize("offset", [1e4, 1e8])
@@ -243,7 +273,16 @@ def test_relative_mode_holds_from_1e4_to_1e8(offset):
     at_origin = phongref.render(_moved(0.0, False), "cpu")
     gpu = phongref.render(_moved(offset, True), "gpu")
     _assert_same_image(gpu, at_origin)
-    # Without it: off by more than check allows at 1e4 (measured 3.6e-3 at 128x128),
-    # nothing drawn at 1e8 (the model collapses to a point in float32).
-    absolute = phongref.compare(phongref.render(_moved(offset, False), "gpu"), at_origin)
-    assert not absolute.passed
+    # Without it the scene is refused (at 1e4 the GPU was 3.6e-3 off at 128x128,
+    # at 1e8 it drew nothing: the model collapses to a point in float32).
+    with pytest.raises(InputError, match="set relative = true"):
+        phongref.render(_moved(offset, False), "gpu")
+
+
+def test_absolute_coordinates_within_the_placement_limit_still_render_and_agree():
+    """At 300 units float32 rounds a vertex by 0.0014 px, under the 1/512 px limit:
+    the absolute scene renders and passes check's rules on both float32 renderers."""
+    scene = _moved(300.0, False)
+    cpu = phongref.render(scene, "cpu")
+    assert phongref.compare(phongref.render(scene, "gpu"), cpu, scene=scene).passed
+    assert phongref.compare(phongref.render(scene, "cpu", precision="float32"), cpu, scene=scene).passed

@@ -268,22 +268,37 @@ def test_fov_refusal_exits_2_on_the_command_line(tmp_path, capsys):
     assert err.count("\n") == 1 and "narrow.toml: [camera] fov: a pixel spans" in err
 
 
-# --- beyond float32 and not refused: check reports them failing -------------------
+# --- beyond float32: refused up front, with the mode that removes the failure ----------
 
 
-@pytest.mark.parametrize("scene, why", [
+@pytest.mark.parametrize("scene, message", [
     (lambda: _load(_doc(camera={"near": 1e-6, "far": 10.0}), "phong"),
-     "standard depth at near/far 1e-7: window z within float32 steps of 1"),
-    (lambda: _far(1e8, False)("phong"), "absolute coordinates at 1e8: float32 steps of 8"),
+     'within 4 float32 steps (2.4e-07) of the cleared far value (near/far = 1e-07); set depth = "reversed"'),
+    (lambda: _far(1e8, False)("phong"), "[camera] relative: absolute coordinates up to 1e+08"),
 ])
-def test_scenes_the_gpu_cannot_represent_fail_check_visibly(scene, why, gl_context):
-    # Both have a mode that removes the failure (reversed depth; relative = true,
-    # in the matrix above); without it check fails the case, never silently.
+def test_scenes_float32_cannot_represent_are_refused_before_drawing(scene, message, gl_context):
+    # Standard depth at near/far 1e-7 put window z within a float32 step of the
+    # cleared 1 (26 of 604 pixels dropped at 48x48); absolute coordinates at 1e8
+    # drew nothing.  Both float32 renderers refuse; the float64 reference renders.
     scene = scene()
-    gpu, cpu = phongref.render(scene, "gpu"), phongref.render(scene, "cpu")
-    _assert_finite(gpu, cpu)
-    result = phongref.compare(gpu, cpu)
-    assert not result.passed and result.coverage_mismatch > 0, why
+    for backend, options in (("gpu", {}), ("cpu", {"precision": "float32"})):
+        with pytest.raises(InputError) as err:
+            phongref.render(scene, backend, **options)
+        assert message in str(err.value)
+    assert phongref.render(scene, "cpu").coverage.sum() > 500
+
+
+def test_check_refuses_a_scene_float32_cannot_represent_before_rendering(tmp_path, capsys):
+    from phongref.cli import main
+    scene = tmp_path / "crowded.toml"
+    scene.write_text("[image]\nwidth = 48\nheight = 48\n[camera]\nnear = 1e-6\nfar = 10.0\n")
+    report = tmp_path / "report"
+    assert main(["check", str(scene), "--report", str(report)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and 'crowded.toml: [camera] near: [model] lies 6 from the eye' in err
+    assert not report.exists()
+    scene.write_text("[image]\nwidth = 48\nheight = 48\n[camera]\nnear = 1e-6\nfar = 10.0\ndepth = \"reversed\"\n")
+    assert main(["check", str(scene)]) == 0
 
 
 # --- the seed's incremental evaluation over 8192-pixel spans ------------------------

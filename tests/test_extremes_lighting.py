@@ -85,13 +85,15 @@ def hand(scene: dict, point=FACE_CENTRE, normal=FACE_NORMAL) -> np.ndarray:
     for light in points:
         Q = mpmath.matrix([mpmath.mpf(c) for c in light["position"]])
         d = Q - P
-        # a light within TINY of the point (against the points' largest component) is at it: nothing
-        if max(abs(x) for x in d) <= TINY * max(max(abs(x) for x in Q), max(abs(x) for x in P)):
+        # a light within TINY of the point (against the points' largest component relative to the
+        # eye) is at it: nothing
+        magnitude = max(max(abs(x) for x in Q - E), max(abs(x) for x in P - E))
+        if max(abs(x) for x in d) <= TINY * magnitude:
             continue
         L = d / mpmath.norm(d)
         NL = sum(N[i] * L[i] for i in range(3))
         # behind the surface, or within TINY of its plane (N.d against the same magnitude): nothing
-        if NL <= 0 or sum(N[i] * d[i] for i in range(3)) <= TINY * max(max(abs(x) for x in Q), max(abs(x) for x in P)):
+        if NL <= 0 or sum(N[i] * d[i] for i in range(3)) <= TINY * magnitude:
             continue
         R = 2 * NL * N - L
         RV = sum(R[i] * V[i] for i in range(3))
@@ -194,13 +196,18 @@ CASES = [
     Case("off_plane_1e-9_n_1", _with({"model": CUBE}, material={"n": 1.0},
                                      lights={"points": [{"position": [3.0, 0.5, HALF + 1e-9]}]}),
          "light 1e-9 off the face's plane, 3 away, n = 1 (within TINY: in it)", expected=hand, expected_models=MODELS),
-    Case("off_plane_1e-6_n_1", _with({"model": CUBE}, material={"n": 1.0},
-                                     lights={"points": [{"position": [3.0, 0.5, HALF + 1e-6]}]}),
-         "light 1e-6 off the face's plane, 3 away, n = 1", expected=hand, expected_models=("flat",)),
+    Case("off_plane_1e-5_n_1", _with({"model": CUBE}, material={"n": 1.0},
+                                     lights={"points": [{"position": [3.0, 0.5, HALF + 1e-5]}]}),
+         "light 1e-5 off the face's plane, 3 away, n = 1 (beyond TINY: lit)", expected=hand,
+         expected_models=("flat",)),
     Case("off_plane_1e-9", _with({"model": CUBE}, lights={"points": [{"position": [0.0, 0.0, HALF + 1e-9]}]}),
          "light 1e-9 above the face centre (within TINY: at the point)", expected=hand, expected_models=("flat",)),
     Case("above_1e-6", _with({"model": CUBE}, lights={"points": [{"position": [0.0, 0.0, HALF + 1e-6]}]}),
-         "light 1e-6 above the face centre", expected=hand, expected_models=("flat",)),
+         "light 1e-6 above the face centre (within TINY of the eye-relative magnitude, 1.3e-6: at it)",
+         expected=hand, expected_models=("flat",)),
+    Case("above_1e-5", _with({"model": CUBE}, lights={"points": [{"position": [0.0, 0.0, HALF + 1e-5]}]}),
+         "light 1e-5 above the face centre (beyond TINY: lit along the normal)", expected=hand,
+         expected_models=("flat",)),
     Case("at_vertex", _vertex_light, "light on the tilted cube's nearest vertex",
          expected=ambient, expected_models=("gouraud", "flat")),
     Case("inside", _with(SEED, lights={"points": [{"position": [0.1, 0.2, -0.1]}]}),

@@ -81,6 +81,39 @@ def test_naive_specular_breaks_the_bound_on_the_zoomed_highlight(n, gl_context):
     assert worst(phongref.render(zoomed_highlight(n, "naive"), "cpu"), reference) <= 2e-7
 
 
+def _around_the_highlight(n, eye, light, count, rng):
+    """float32 points and unit normals with R within a few 1/sqrt(n) of V: where the
+    specular factor is most sensitive to rounding (t = n d near 1/2)."""
+    P = rng.uniform(-1, 1, size=(count, 3))
+    L = light - P
+    V = eye - P
+    H = L / np.linalg.norm(L, axis=1, keepdims=True) + V / np.linalg.norm(V, axis=1, keepdims=True)
+    N = H / np.linalg.norm(H, axis=1, keepdims=True) + rng.normal(size=(count, 3)) / np.sqrt(n)
+    N /= np.linalg.norm(N, axis=1, keepdims=True)
+    return P.astype(np.float32), N.astype(np.float32)
+
+
+@pytest.mark.parametrize("n", [1.0, 1e2, 1e4, 1e6, 1e8])
+def test_the_float32_specular_factor_stays_within_the_counted_ulps_around_any_highlight(n):
+    """The bound counts 16 u per component of R - V from the GLSL precision rules;
+    here the CPU's float32 kernel is held to it against float64 on the same float32
+    inputs over 20000 random geometries near the highlight, eye and light 3 to 100
+    away in random directions (measured worst: see the README's "Numerical stability")."""
+    rng = np.random.default_rng(int(np.log10(n)))
+    worst_seen = 0.0
+    for _ in range(10):
+        eye, light = (rng.normal(size=3) * rng.uniform(3, 100) for _ in range(2))
+        eye, light = (np.float32(x).astype(np.float64) for x in (eye, light))
+        P, N = _around_the_highlight(n, eye, light, 2000, rng)
+        u = LightingUniforms(eye, light[None], np.ones((1, 3)), *(np.zeros(3),) * 3, np.ones(3), n, channels=1)
+        got = intensity(P, N, u)[:, 0].astype(np.float64)
+        exact = intensity(P.astype(np.float64), N.astype(np.float64), u)[:, 0]
+        assert np.isfinite(got).all() and exact.max() > 0.5  # the highlight's peak was sampled
+        worst_seen = max(worst_seen, float(np.abs(got - exact).max()))
+    assert worst_seen <= specular_bound(n)
+    print(f"n = {n:g}: worst {worst_seen:.2e}, bound {specular_bound(n):.2e}, ratio {worst_seen / specular_bound(n):.2f}")
+
+
 def test_specular_eval_key_selects_the_glsl_define_and_defaults_to_stable():
     default = phongref.load_scene({})
     naive = phongref.load_scene({"shading": {"specular_eval": "naive"}})
@@ -144,10 +177,11 @@ def test_a_light_at_the_shaded_point_contributes_nothing(ft):
 
 
 def test_a_light_within_tiny_of_the_point_contributes_nothing_and_one_beyond_does():
-    # the rule: |light - P| <= TINY * the points' largest component counts as at the point
+    # the rule: |light - P| <= TINY * the points' largest component measured from the eye
+    # counts as at the point; the eye at (0, 0, 5) makes that 4 TINY here
     P = np.array([[0.0, 0.0, 1.0]])
-    inside = uniforms([(0.0, 0.0, 1.0 + 0.5 * TINY)])
-    outside = uniforms([(0.0, 0.0, 1.0 + 4 * TINY)], eye=(0.0, 0.0, 5.0))
+    inside = uniforms([(0.0, 0.0, 1.0 + 3.5 * TINY)], eye=(0.0, 0.0, 5.0))
+    outside = uniforms([(0.0, 0.0, 1.0 + 8 * TINY)], eye=(0.0, 0.0, 5.0))
     assert intensity(P, UP, inside)[0, 0] == pytest.approx(0.2, abs=EXACT_TOL)
     assert intensity(P, UP, outside)[0, 0] == pytest.approx(1.2, abs=1e-9)
 

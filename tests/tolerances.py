@@ -50,6 +50,12 @@ FAR_FROM_ORIGIN_MIN_DIFF = 0.1
 # in the CPU reference (eye - P against (eye - o) - (P - o)), ~1e-16 per
 # operation times n = 100 through the specular power: measured 0.
 RELATIVE_F64_TOL = 1e-12
+# The float64 reference in absolute coordinates at 1e4 to 1e8 from the origin
+# against the same scene at the origin: float64 rounding at d (d * 1.1e-16,
+# 1.1e-8 at 1e8, against distances of 6) through n = 100, and the float32
+# output's rounding step (6e-8 at 0.5).  Measured 0 at 1e4, 1.5e-8 at 1e6 and
+# 1.2e-7 at 1e8 (Phong): two output steps at 1 bound it.
+FAR_F64_TOL = 2.4e-7
 # The stable specular form on the zoomed highlight (fov 0.016 deg), float32
 # (GPU and CPU) against the CPU reference in float64: Ks Ip times
 # cpu_ref.lighting.specular_bound(n) = (sqrt(3) 16 e^-1/2 sqrt(n) + 7) u,

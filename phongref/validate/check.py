@@ -348,7 +348,8 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
     min_coverage = coverage_rule(args.min_coverage, args.allow_empty)
     junit = ci.check_junit_path(args.junit_xml) if args.junit_xml else None
     ctx = context.get_context(args.gl)
-    for scene in scenes:  # every scene's light count against the context's limits, before compiling
+    for scene in scenes:  # every scene against float32's and the context's limits, before compiling
+        pipeline.prepare(scene).require_float32()
         programs.check_light_count(ctx, scene, args.vert, args.frag)
     report = _report_dir(args.report) if args.report else None
     locations = None
