@@ -23,7 +23,8 @@ from .geometry import Primitives, VertexInputs, vertex_inputs
 from .lighting import LightingUniforms
 from .mesh import Mesh, fan_triangles
 from .output import Frame
-from .programs import Program, Uniforms, link, program
+from .errors import InputError
+from .programs import Program, Uniforms, link, program, uniform_values
 from .scene import Scene, loaded_models
 from .transforms import Transforms, model_transforms, standard_depth, viewport
 
@@ -131,16 +132,21 @@ def _relative_lighting(light: LightingUniforms, t: Transforms) -> LightingUnifor
     return dataclasses.replace(light, u_light_position=light.u_light_position - t.origin)
 
 
-def uniforms(prepared: PreparedModel, dtype) -> Uniforms:
-    """A model's program uniforms in the given precision."""
+def uniforms(prepared: PreparedModel, dtype, channels: int | None = None,
+             values: dict | None = None) -> Uniforms:
+    """A model's program uniforms in the given precision, for a program computing
+    ``channels`` (default: the lighting's) with its own uniforms ``values``."""
     t = prepared.transforms
     light = prepared.lighting
+    if channels is not None and channels != light.channels:
+        light = dataclasses.replace(light, channels=channels)
     cast = lambda a: np.asarray(a, dtype=dtype)  # noqa: E731
     return Uniforms(
         u_model=cast(t.model),
         u_normal_matrix=cast(t.normal),
         u_view_projection=cast(t.view_projection),
         lighting=light,
+        values=values or {},
     )
 
 
@@ -240,7 +246,7 @@ def render_with_geometry(prepared: PreparedScene, options: CpuOptions = CpuOptio
 
 
 def _model_primitives(prepared: PreparedModel, prog: Program, qual: np.ndarray, options: CpuOptions,
-                      inputs: VertexInputs | None, dtype: np.dtype, planes: np.ndarray):
+                      inputs: VertexInputs | None, dtype: np.dtype, planes: np.ndarray, values: dict):
     """Vertex stage and clipping of one model: gl_Position (C, 4), varyings (C, K), primitives."""
     # 1. Vertex inputs: per-corner attributes and the primitives over them.
     if inputs is None:
@@ -248,8 +254,8 @@ def _model_primitives(prepared: PreparedModel, prog: Program, qual: np.ndarray, 
     attrs = {k: v.astype(dtype) for k, v in inputs.attributes.items()}
 
     # 2. Vertex stage: gl_Position and the varyings, packed (C, K) in declaration order.
-    u = uniforms(prepared, dtype)
-    gl_Position, outputs = prog.vertex(attrs, u)
+    u = uniforms(prepared, dtype, prog.channels, values)
+    gl_Position, outputs = _vertex_stage(prog, attrs, u)
     var = np.concatenate([outputs[v.name].reshape(len(gl_Position), v.size) for v in prog.vertex_outputs], axis=1)
 
     # 3. Clip against near, far and the guard band; fan-split again what clipping produced.
@@ -257,6 +263,38 @@ def _model_primitives(prepared: PreparedModel, prog: Program, qual: np.ndarray, 
     if options.primitive == "triangles" and np.any(np.diff(prims.offsets) != 3):
         prims = Primitives.triangles(prims.indices[fan_triangles(prims.indices, prims.offsets)])
     return gl_Position, var, prims, u
+
+
+def _stage_error(prog: Program, stage: str, what: str) -> InputError:
+    return InputError(f"{prog.source or prog.name}: {type(prog).__name__}.{stage}: {what}")
+
+
+def _vertex_stage(prog: Program, attrs: dict, u: Uniforms):
+    """The program's vertex stage, its results checked against its declarations:
+    gl_Position (C, 4) and every declared varying (C, size), in the frame's dtype."""
+    corners = len(next(iter(attrs.values())))
+    gl_Position, outputs = prog.vertex(attrs, u)
+    dtype = attrs["in_position"].dtype
+    gl_Position = np.asarray(gl_Position)
+    if gl_Position.shape != (corners, 4):
+        raise _stage_error(prog, "vertex", f"gl_Position has shape {gl_Position.shape}, expected ({corners}, 4)")
+    checked = {}
+    for v in prog.vertex_outputs:
+        if v.name not in outputs:
+            raise _stage_error(prog, "vertex", f"does not write the declared varying {v.name}")
+        value = np.asarray(outputs[v.name])
+        if value.reshape(corners, -1).shape != (corners, v.size):
+            raise _stage_error(prog, "vertex", f"varying {v.name} has shape {value.shape}, expected ({corners}, {v.size})")
+        checked[v.name] = value.astype(dtype, copy=False)
+    return gl_Position.astype(dtype, copy=False), checked
+
+
+def _fragment_stage(prog: Program, fragments: dict, u: Uniforms, count: int, dtype) -> np.ndarray:
+    """The program's fragment stage, its colour checked to be (count, channels)."""
+    colour = np.asarray(prog.fragment(fragments, u))
+    if colour.shape != (count, prog.channels):
+        raise _stage_error(prog, "fragment", f"returned shape {colour.shape}, expected ({count}, {prog.channels})")
+    return colour.astype(dtype, copy=False)
 
 
 def _concatenate(parts) -> tuple[np.ndarray, np.ndarray, Primitives]:
@@ -278,7 +316,8 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
     dtype = np.dtype(options.precision)
     ft = dtype.type
     W, H = scene.image.width, scene.image.height
-    prog = program(scene.shading.model, prepared.channels)
+    prog = program(scene, prepared.channels)
+    values = uniform_values(type(prog), scene, dtype)
     qual = qualifiers(prog, scene.shading.interpolation)
     if inputs is None or isinstance(inputs, VertexInputs):
         inputs = [inputs] * len(prepared.models)
@@ -288,7 +327,8 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
     # 1 to 3 per model, each with its own matrices and material: vertex stage, clipping.
     depth_mode = scene.camera.depth
     planes = clip_planes(W, H, dtype, depth_mode)
-    parts = [_model_primitives(m, prog, qual, options, i, dtype, planes) for m, i in zip(prepared.models, inputs)]
+    parts = [_model_primitives(m, prog, qual, options, i, dtype, planes, values)
+             for m, i in zip(prepared.models, inputs)]
     if len(parts) == 1:
         gl_Position, var, prims, _ = parts[0]
     else:
@@ -328,7 +368,7 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
         owner = np.searchsorted(prim_ends, prim_id.reshape(-1)[visible], side="right")
         won = [visible[owner == k] for k in range(len(parts))]
     flat_out = out.reshape(-1, len(qual))
-    channels = prepared.channels
+    channels = prog.channels
     image = np.zeros((H * W, channels), dtype)
     for pixels, part in zip(won, parts):
         if len(pixels) == 0:
@@ -338,7 +378,7 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
             fragments[v.name] = target.fragments(v.name, len(pixels), v.size, dtype)
             raster.gather(flat_out, pixels, start, fragments[v.name])
             start += v.size
-        raster.scatter(prog.fragment(fragments, part[3]), pixels, image)
+        raster.scatter(_fragment_stage(prog, fragments, part[3], len(pixels), dtype), pixels, image)
     image = image.reshape(H, W, channels)
     covered = prim_id >= 0
 

@@ -13,13 +13,19 @@ attributes), read back with ``oiiotool --info -v`` or
                             CPU frames only
 ``phongref:image``          what the file holds when it is not a frame: ``|gpu - cpu|``,
                             ``|gpu - reference|``
+``phongref:checked_against`` a stored reference: ``cpu reference`` when the GPU frame was
+                            written because it agreed with the CPU reference, ``none (gpu frame
+                            stored without a CPU check)`` when written with ``--no-cpu`` /
+                            ``cpu=False``
 ``Software``                ``phongref <version>``
 
 The canonical form of a scene is its fields as JSON (keys sorted, floats in
 Python's shortest round-trip form), without ``source`` (where it was read
-from), with each loaded mesh replaced by the SHA-256 of its arrays and each
-OBJ path not yet loaded by the SHA-256 of the file's bytes: the same scene
-gives the same digest wherever its files lie, and an edited OBJ gives another.
+from), with each loaded mesh replaced by the SHA-256 of its arrays, each
+OBJ path not yet loaded by the SHA-256 of the file's bytes and a user shading
+model's ``file.py:Class`` by the SHA-256 of the file and the class name: the
+same scene gives the same digest wherever its files lie, and an edited OBJ or
+model file gives another.
 """
 
 from __future__ import annotations
@@ -33,10 +39,12 @@ from typing import Any
 
 import numpy as np
 
-from .scene import Scene
+from .scene import MODEL_SPEC, Scene
 
 PREFIX = "phongref:"
 CPU_RENDERER = "phongref CPU reference"
+CHECKED_AGAINST = PREFIX + "checked_against"
+CHECKED_BY_CPU, NOT_CHECKED = "cpu reference", "none (gpu frame stored without a CPU check)"
 
 
 def _canonical(value: Any, key: str | None = None) -> Any:
@@ -51,6 +59,12 @@ def _canonical(value: Any, key: str | None = None) -> Any:
         return {k: _canonical(v, k) for k, v in value.items() if k != "source"}
     if isinstance(value, (list, tuple)):
         return [_canonical(v) for v in value]
+    if key == "model" and isinstance(value, str) and MODEL_SPEC.match(value):
+        match = MODEL_SPEC.match(value)
+        try:
+            return f"model sha256:{hashlib.sha256(Path(match['path']).read_bytes()).hexdigest()}:{match['cls']}"
+        except OSError:
+            return value
     if key == "mesh" and isinstance(value, str) and value.lower().endswith(".obj"):
         try:
             return "obj sha256:" + hashlib.sha256(Path(value).read_bytes()).hexdigest()
@@ -87,6 +101,11 @@ def cpu_attributes(scene: Scene, options) -> dict[str, str]:
     """The metadata of a CPU reference frame rendered with ``options`` (a pipeline.CpuOptions)."""
     return attributes(scene, CPU_RENDERER,
                       cpu_options=f"{options.primitive}/{options.precision}/{options.evaluation}")
+
+
+def reference_attributes(gpu: dict[str, str], checked: bool) -> dict[str, str]:
+    """The metadata of a GPU frame stored as a reference: says whether the CPU reference vouched for it."""
+    return {**gpu, CHECKED_AGAINST: CHECKED_BY_CPU if checked else NOT_CHECKED}
 
 
 def difference_attributes(of: dict[str, str], image: str) -> dict[str, str]:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +27,14 @@ Vec3 = tuple[float, float, float]
 Colour = float | tuple[float, float, float]
 
 SHADING_MODELS = ("phong", "gouraud", "flat")
+# A user shading model: "path/to/toon.py:Toon", the path relative to the scene file
+# (cpu_ref.programs loads it); once loaded, the path is absolute.
+MODEL_SPEC = re.compile(r"^(?P<path>.+\.py):(?P<cls>[A-Za-z_]\w*)$")
+IDENTIFIER = re.compile(r"^[A-Za-z_]\w*$")
+# Set by the renderer or from the scene: a scene may not give them again.
+BUILTIN_UNIFORMS = ("u_model", "u_normal_matrix", "u_view_projection", "u_eye", "u_light_position", "u_light_ip",
+                    "u_Ia", "u_Ka", "u_Kd", "u_Ks", "u_n")
+BUILTIN_DEFINES = ("NUM_LIGHTS", "INTERP", "SPECULAR_BLINN", "SPECULAR_NAIVE")
 INTERPOLATIONS = ("perspective", "screen")
 SPECULARS = ("phong", "blinn")
 DEPTH_MODES = ("standard", "reversed")
@@ -101,7 +110,7 @@ class Lights:
 
 @dataclass(frozen=True)
 class Shading:
-    model: str = "phong"  # "phong" | "gouraud" | "flat"
+    model: str = "phong"  # "phong" | "gouraud" | "flat" | "path/to/model.py:Class" (absolute once loaded)
     interpolation: str = "perspective"  # "perspective" (smooth) | "screen" (noperspective)
     specular: str = "phong"  # "phong": (R.V)^n | "blinn": (N.H)^n
     specular_eval: str = "stable"  # "stable": no cancellation in 1 - R.V | "naive": the seed's pow(R.V, n)
@@ -116,6 +125,11 @@ class Scene:
     material: Material = field(default_factory=Material)  # every model's, unless it overrides keys
     lights: Lights = field(default_factory=Lights)
     shading: Shading = field(default_factory=Shading)
+    # The shading model's own uniforms ([uniforms], -u): (name, value) pairs, value a
+    # number, a bool or a tuple of numbers; typed by the program's declarations.
+    uniforms: tuple[tuple[str, Any], ...] = ()
+    # Program defines ([defines], -D): (NAME, value) pairs, inserted after the scene's.
+    defines: tuple[tuple[str, str], ...] = ()
     source: str = "<defaults>"  # where the scene came from, for messages
 
     @property
@@ -132,13 +146,17 @@ class Scene:
     def with_overrides(self, **sections: dict[str, Any]) -> "Scene":
         """A copy with fields of the named sections replaced, e.g. ``shading={"model": "flat"}``.
 
-        ``model={...}`` replaces fields of the only model of a one-model scene.
+        ``model={...}`` replaces fields of the only model of a one-model scene;
+        ``uniforms={...}`` and ``defines={...}`` add to or replace the scene's pairs.
         """
         changes = {
             name: dataclasses.replace(getattr(self, name), **values)
             for name, values in sections.items()
-            if values and name != "model"
+            if values and name not in ("model", "uniforms", "defines")
         }
+        for name in ("uniforms", "defines"):
+            if sections.get(name):
+                changes[name] = tuple({**dict(getattr(self, name)), **dict(sections[name])}.items())
         if sections.get("model"):
             changes["models"] = (dataclasses.replace(self.model, **sections["model"]),)
         return dataclasses.replace(self, **changes)
@@ -149,19 +167,21 @@ class Scene:
 # ---------------------------------------------------------------------------
 
 
-class _Where:
-    """Formats ``file: [section] key: ...`` messages."""
+class Where:
+    """Formats ``file: [section] key: ...`` messages (section None: ``option: key: ...``)."""
 
-    def __init__(self, source: str, section: str) -> None:
+    def __init__(self, source: str, section: str | None) -> None:
         self.source, self.section = source, section
 
     def error(self, key: str | None, what: str) -> InputError:
+        if self.section is None:  # a command-line option: ``-u: u_bands: ...``
+            return InputError(f"{self.source}: {key}: {what}" if key else f"{self.source}: {what}")
         at = f"[{self.section}]" if self.section else "top level"
         at += f" {key}" if key else ""
         return InputError(f"{self.source}: {at}: {what}")
 
 
-def _check_keys(table: dict, allowed: tuple[str, ...], where: _Where) -> None:
+def _check_keys(table: dict, allowed: tuple[str, ...], where: Where) -> None:
     for key in table:
         if key not in allowed:
             near = difflib.get_close_matches(key, allowed, n=1)
@@ -169,7 +189,7 @@ def _check_keys(table: dict, allowed: tuple[str, ...], where: _Where) -> None:
             raise where.error(None, f"unknown key '{key}'{hint}")
 
 
-def _number(value: Any, key: str, where: _Where) -> float:
+def _number(value: Any, key: str, where: Where) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise where.error(key, f"expected a number, got {_describe(value)}")
     if not math.isfinite(value):
@@ -177,20 +197,20 @@ def _number(value: Any, key: str, where: _Where) -> float:
     return float(value)
 
 
-def _integer(value: Any, key: str, where: _Where) -> int:
+def _integer(value: Any, key: str, where: Where) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
         raise where.error(key, f"expected an integer, got {_describe(value)}")
     return value
 
 
-def _vec3(value: Any, key: str, where: _Where) -> Vec3:
+def _vec3(value: Any, key: str, where: Where) -> Vec3:
     if not isinstance(value, list) or len(value) != 3:
         raise where.error(key, f"expected an array of 3 numbers, got {_describe(value)}")
     x, y, z = (_number(v, key, where) for v in value)
     return (x, y, z)
 
 
-def _colour(value: Any, key: str, what: str, where: _Where) -> Colour:
+def _colour(value: Any, key: str, what: str, where: Where) -> Colour:
     """A scalar or an [r, g, b] triple of finite numbers >= 0 (``what`` names the quantity)."""
     if isinstance(value, list):
         if len(value) != 3:
@@ -214,7 +234,7 @@ def _colour(value: Any, key: str, what: str, where: _Where) -> Colour:
     return x
 
 
-def _float32(x: float, key: str, where: _Where) -> None:
+def _float32(x: float, key: str, where: Where) -> None:
     """Refuse a value finite in float64 but not in float32, which the GPU computes in."""
     _require(abs(x) <= FLOAT32_MAX, key, f"expected at most {FLOAT32_MAX:.4g} (float32's largest), got {x:g}", where)
 
@@ -229,7 +249,7 @@ def rgb(c: Colour) -> Vec3:
     return c if isinstance(c, tuple) else (c, c, c)
 
 
-def _choice(value: Any, key: str, choices: tuple[str, ...], where: _Where) -> str:
+def _choice(value: Any, key: str, choices: tuple[str, ...], where: Where) -> str:
     if not isinstance(value, str) or value not in choices:
         raise where.error(key, f"expected one of {', '.join(repr(c) for c in choices)}, got {_describe(value)}")
     return value
@@ -247,13 +267,13 @@ def _describe(value: Any) -> str:
     return f"{type(value).__name__} {value!r}"
 
 
-def _require(ok: bool, key: str, what: str, where: _Where) -> None:
+def _require(ok: bool, key: str, what: str, where: Where) -> None:
     if not ok:
         raise where.error(key, what)
 
 
-def _section(doc: dict, name: str, source: str) -> tuple[dict, _Where]:
-    where = _Where(source, name)
+def _section(doc: dict, name: str, source: str) -> tuple[dict, Where]:
+    where = Where(source, name)
     table = doc.get(name, {})
     if not isinstance(table, dict):
         raise InputError(f"{source}: [{name}]: expected a table, got {_describe(table)}")
@@ -315,12 +335,12 @@ def _models(doc: dict, source: str, base_dir: Path | None) -> tuple[Model, ...]:
                              f"with mesh = ..., once per model), got {_describe(tables)}")
         if not tables:
             raise InputError(f"{source}: [[models]]: expected at least one model")
-        return tuple(_model(t, _Where(source, f"models[{i}]"), base_dir) for i, t in enumerate(tables))
+        return tuple(_model(t, Where(source, f"models[{i}]"), base_dir) for i, t in enumerate(tables))
     table, where = _section(doc, "model", source)
     return (_model(table, where, base_dir),)
 
 
-def _model(t: dict, where: _Where, base_dir: Path | None) -> Model:
+def _model(t: dict, where: Where, base_dir: Path | None) -> Model:
     _check_keys(t, MODEL_KEYS, where)
     values: dict[str, Any] = {}
     for k, v in t.items():
@@ -343,7 +363,7 @@ def _resolve_mesh(mesh: str, base_dir: Path | None) -> str:
     return str((base_dir / mesh).resolve())
 
 
-def _normals(value: Any, where: _Where) -> Normals:
+def _normals(value: Any, where: Where) -> Normals:
     expected = (f"expected {' or '.join(repr(m) for m in NORMALS_MODES)}, or a crease angle in degrees "
                 f"(0 to {MAX_CREASE_DEGREES:g})")
     if isinstance(value, str):
@@ -356,7 +376,7 @@ def _normals(value: Any, where: _Where) -> Normals:
     return angle
 
 
-def _model_material(value: Any, where: _Where) -> dict[str, Any]:
+def _model_material(value: Any, where: Where) -> dict[str, Any]:
     """The keys a model's material table gives, validated as [material] is."""
     name = f"{where.section}.material"
     if not isinstance(value, dict):
@@ -374,10 +394,10 @@ def loaded_models(scene: Scene) -> tuple[Model, ...]:
         ``source: [model] mesh: ...`` (``[models[i]]`` with several models).
     """
     names = ["model"] if len(scene.models) == 1 else [f"models[{i}]" for i in range(len(scene.models))]
-    return _load_meshes(scene.models, [_Where(scene.source, name) for name in names])
+    return _load_meshes(scene.models, [Where(scene.source, name) for name in names])
 
 
-def _load_meshes(models: tuple[Model, ...], where: list[_Where]) -> tuple[Model, ...]:
+def _load_meshes(models: tuple[Model, ...], where: list[Where]) -> tuple[Model, ...]:
     """Each model with its Mesh loaded; models naming the same mesh and normals share one."""
     loaded: dict[tuple[str, Normals], Mesh] = {}
     result = []
@@ -420,7 +440,7 @@ def _lights(doc: dict, source: str) -> Lights:
 
 
 def _point_light(table: Any, index: int, source: str) -> PointLight:
-    where = _Where(source, f"lights.points[{index}]")
+    where = Where(source, f"lights.points[{index}]")
     if not isinstance(table, dict):
         raise where.error(None, f"expected a table {{ position = [x, y, z], ip = 1.0 }}, got {_describe(table)}")
     _check_keys(table, _fields(PointLight), where)
@@ -433,7 +453,7 @@ def _point_light(table: Any, index: int, source: str) -> PointLight:
                       ip=_colour(table.get("ip", 1.0), "ip", "an intensity", where))
 
 
-def _shading(doc: dict, source: str) -> Shading:
+def _shading(doc: dict, source: str, base_dir: Path | None = None) -> Shading:
     t, where = _section(doc, "shading", source)
     _check_keys(t, _fields(Shading), where)
     values: dict[str, Any] = {}
@@ -443,9 +463,81 @@ def _shading(doc: dict, source: str) -> Shading:
         if k == "cull":
             _require(isinstance(v, bool), k, f"expected true or false, got {_describe(v)}", where)
             values[k] = v
+        elif k == "model":
+            try:
+                values[k] = shading_model(v, base_dir)
+            except InputError as exc:
+                raise where.error(k, str(exc)) from None
         else:
             values[k] = _choice(v, k, choices[k], where)
     return Shading(**values)
+
+
+def shading_model(value: Any, base_dir: Path | None = None) -> str:
+    """A built-in model's name, or a user model ``file.py:Class`` with the file resolved
+    against ``base_dir`` (the scene's folder; the current one if None) and required to exist.
+
+    Raises
+    ------
+    InputError
+        What is wrong, without saying where (the caller knows).
+    """
+    if isinstance(value, str) and value in SHADING_MODELS:
+        return value
+    match = MODEL_SPEC.match(value) if isinstance(value, str) else None
+    if match is None:
+        raise InputError(f"expected one of {', '.join(repr(c) for c in SHADING_MODELS)} or "
+                         f"'file.py:Class' (a user model), got {_describe(value)}")
+    path = (Path(base_dir) if base_dir is not None else Path.cwd()) / match["path"]
+    if not path.is_file():
+        raise InputError(f"model file {path} does not exist")
+    return f"{path.resolve()}:{match['cls']}"
+
+
+def _uniforms(doc: dict, source: str) -> tuple[tuple[str, Any], ...]:
+    """[uniforms]: NAME = number | bool | [numbers]; typed later by the program's declarations."""
+    t, where = _section(doc, "uniforms", source)
+    return tuple(uniform_value(k, v, where) for k, v in t.items())
+
+
+def uniform_value(name: str, value: Any, where: "Where") -> tuple[str, Any]:
+    """One user uniform as (name, value): a finite number, a bool, or a tuple of 2 to 4 numbers."""
+    _require(bool(IDENTIFIER.match(name)), name, "expected a GLSL identifier as the uniform's name", where)
+    _require(name not in BUILTIN_UNIFORMS, name, "is set by the renderer from the scene; it cannot be given", where)
+    if isinstance(value, bool):
+        return name, value
+    if isinstance(value, list):
+        _require(2 <= len(value) <= 4, name, f"expected a number or an array of 2 to 4 numbers, got {_describe(value)}",
+                 where)
+        return name, tuple(_integer_or_number(v, name, where) for v in value)
+    return name, _integer_or_number(value, name, where)
+
+
+def _integer_or_number(value: Any, key: str, where: "Where") -> int | float:
+    """An int stays an int (for int uniforms), anything else must be a finite number."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        return value
+    return _number(value, key, where)
+
+
+def _defines(doc: dict, source: str) -> tuple[tuple[str, str], ...]:
+    """[defines]: NAME = value (a string, a number, or true for a bare 1)."""
+    t, where = _section(doc, "defines", source)
+    return tuple(define_value(k, v, where) for k, v in t.items())
+
+
+def define_value(name: str, value: Any, where: "Where") -> tuple[str, str]:
+    """One program define as (NAME, text)."""
+    _require(bool(IDENTIFIER.match(name)), name, "expected an identifier as the define's name", where)
+    _require(name not in BUILTIN_DEFINES, name, "is set from the scene ([lights], [shading]); it cannot be given",
+             where)
+    if value is True:
+        return name, "1"
+    if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+        raise where.error(name, f"expected a string, a number or true, got {_describe(value)}")
+    text = str(value)
+    _require("\n" not in text, name, "a define's value must fit on one line", where)
+    return name, text
 
 
 def _length(v: Vec3) -> float:
@@ -460,7 +552,7 @@ def _parallel(a: Vec3, b: Vec3) -> bool:
     return math.sqrt(cx * cx + cy * cy + cz * cz) <= 1e-9 * _length(a) * _length(b)
 
 
-SECTIONS = ("image", "camera", "model", "models", "material", "lights", "shading")
+SECTIONS = ("image", "camera", "model", "models", "material", "lights", "shading", "uniforms", "defines")
 
 
 # The narrowest pixel float32 can place: a pixel spans 2 tan(fov/2) / height of
@@ -477,7 +569,7 @@ def min_fov_degrees(height: int) -> float:
     return math.degrees(2.0 * math.atan(height * FLOAT32_STEP / 2.0))
 
 
-def _require_resolvable_pixels(fov: float, height: int, where: "_Where") -> None:
+def _require_resolvable_pixels(fov: float, height: int, where: "Where") -> None:
     lowest = min_fov_degrees(height)
     _require(fov >= lowest, "fov",
              f"a pixel spans 2 tan(fov/2)/height = {2.0 * math.tan(math.radians(fov) / 2.0) / height:.3g} "
@@ -492,7 +584,7 @@ def parse_scene(doc: dict, source: str = "<scene>", base_dir: Path | None = None
     (OBJ paths relative to `base_dir`), so a mesh error names the file and
     the model's key too: ``scene.toml: [models[1]] mesh: ...``.
     """
-    _check_keys(doc, SECTIONS, _Where(source, ""))
+    _check_keys(doc, SECTIONS, Where(source, ""))
     models = _models(doc, source, base_dir)
     scene = Scene(
         image=_image(doc, source),
@@ -500,12 +592,14 @@ def parse_scene(doc: dict, source: str = "<scene>", base_dir: Path | None = None
         models=models,
         material=_material(doc, source),
         lights=_lights(doc, source),
-        shading=_shading(doc, source),
+        shading=_shading(doc, source, base_dir),
+        uniforms=_uniforms(doc, source),
+        defines=_defines(doc, source),
         source=source,
     )
-    _require_resolvable_pixels(scene.camera.fov, scene.image.height, _Where(source, "camera"))
+    _require_resolvable_pixels(scene.camera.fov, scene.image.height, Where(source, "camera"))
     sections = ["model"] if "models" not in doc else [f"models[{i}]" for i in range(len(models))]
-    where = [_Where(source, name) for name in sections]
+    where = [Where(source, name) for name in sections]
     return dataclasses.replace(scene, models=_load_meshes(models, where))
 
 

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .scene import Camera, Model, Scene, _Where, _require_resolvable_pixels
+from .scene import Camera, Model, Scene, Where, _require_resolvable_pixels
 
 # Fitted near/far planes keep this fraction of the bounding sphere's radius as
 # slack, so that geometry on the bounds is never clipped by rounding.
@@ -193,7 +193,7 @@ def model_transforms(scene: Scene, object_positions: Sequence[np.ndarray]) -> tu
             far = fit_far if fit_far > near else near * 2.0
     width, height = scene.image.width, scene.image.height
     # A size given after loading (render(size=...)) is held to the loader's rule.
-    _require_resolvable_pixels(cam.fov, height, _Where(scene.source, "camera"))
+    _require_resolvable_pixels(cam.fov, height, Where(scene.source, "camera"))
     # Camera-relative: the programs' origin is the eye, subtracted here in float64.
     origin = basis.eye.copy() if cam.relative else np.zeros(3)
     local = dataclasses.replace(basis, eye=basis.eye - origin)

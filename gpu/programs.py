@@ -71,16 +71,16 @@ from pathlib import Path
 
 import moderngl
 
+from phongref.cpu_ref import programs as twins
 from phongref.cpu_ref.errors import InputError
+from phongref.cpu_ref.programs import INTERPOLATION_QUALIFIERS, scene_defines  # noqa: F401 - part of this API
 from phongref.cpu_ref.scene import Scene
 
+from . import interface
+
 SHADER_PACKAGE = "phongref.shaders"
-PROGRAM_FILES = {
-    "phong": ("phong.vert", "phong.frag"),
-    "gouraud": ("gouraud.vert", "gouraud.frag"),
-    "flat": ("flat.vert", "flat.frag"),
-}
-INTERPOLATION_QUALIFIERS = {"perspective": "smooth", "screen": "noperspective"}
+# The built-in models' files, as their CPU twins (cpu_ref.programs) name them.
+PROGRAM_FILES = {name: (cls.vertex_shader, cls.fragment_shader) for name, cls in twins.PROGRAMS.items()}
 
 ATTRIBUTES = ("in_position", "in_normal", "in_face_center")
 UNIFORMS = (
@@ -154,7 +154,8 @@ class GpuProgram:
     program : moderngl.Program
     vert, frag : Source
     attributes : tuple of str   the active attributes, in ATTRIBUTES order
-    uniforms : frozenset of str the active uniforms
+    uniforms : frozenset of str the active uniforms the renderer sets
+    user_uniforms : {name: GLSL type}  the active uniforms of the program's own, set from the scene
     """
 
     program: moderngl.Program
@@ -162,6 +163,7 @@ class GpuProgram:
     frag: Source
     attributes: tuple[str, ...]
     uniforms: frozenset[str]
+    user_uniforms: dict[str, str] = dataclasses.field(default_factory=dict)
 
 
 # Compiled programs per context, keyed by the expanded texts (which hold the
@@ -193,19 +195,6 @@ def _read(resource: Traversable, directory: Traversable) -> ShaderFile:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
         raise InputError(f"{resource}: cannot read shader file: {reason}") from None
     return ShaderFile(str(resource), text, directory)
-
-
-def scene_defines(scene: Scene) -> tuple[tuple[str, str], ...]:
-    """The defines that specialize a program for a scene, as (name, value) pairs."""
-    defines = [
-        ("NUM_LIGHTS", str(len(scene.lights.points))),
-        ("INTERP", INTERPOLATION_QUALIFIERS[scene.shading.interpolation]),
-    ]
-    if scene.shading.specular == "blinn":
-        defines.append(("SPECULAR_BLINN", "1"))
-    if scene.shading.specular_eval == "naive":
-        defines.append(("SPECULAR_NAIVE", "1"))
-    return tuple(defines)
 
 
 def expand(file: ShaderFile, defines: tuple[tuple[str, str], ...]) -> Source:
@@ -281,7 +270,7 @@ def compile_program(ctx: moderngl.Context, vert: ShaderFile, frag: ShaderFile,
             program = ctx.program(vertex_shader=vs.text, fragment_shader=fs.text)
         except moderngl.Error as error:
             raise compile_error(str(error), vs, fs) from None
-        cache[key] = _checked(program, vs, fs)
+        cache[key] = _checked(program, vs, fs, interface.user_uniforms_declared(vs, fs, UNIFORMS))
     return cache[key]
 
 
@@ -298,11 +287,30 @@ def _expand_package(file: ShaderFile, defines: tuple[tuple[str, str], ...]) -> S
 
 def stage_files(scene: Scene, vert: str | Path | None = None,
                 frag: str | Path | None = None) -> tuple[ShaderFile, ShaderFile]:
-    """The vertex and fragment files for a scene: its shading model's pair, or user files."""
-    vert_name, frag_name = PROGRAM_FILES[scene.shading.model]
-    vs = user_file(vert) if vert is not None else package_file(vert_name)
-    fs = user_file(frag) if frag is not None else package_file(frag_name)
+    """The vertex and fragment files for a scene: its shading model's pair, or user files.
+
+    A model's files are those its CPU twin names (cpu_ref.programs): for a user
+    model, next to its .py file first, then in ``shaders/``.
+    """
+    cls = twins.program_class(scene.shading.model)
+    vs = user_file(vert) if vert is not None else model_file(cls, "vertex_shader", "vert")
+    fs = user_file(frag) if frag is not None else model_file(cls, "fragment_shader", "frag")
     return vs, fs
+
+
+def model_file(cls: type, attribute: str, suffix: str) -> ShaderFile:
+    """A shading model's stage file: ``cls.<attribute>``, by default ``<module>.<suffix>`` next to it."""
+    name = getattr(cls, attribute)
+    if not cls.source:  # a built-in model: a package file
+        return package_file(name)
+    here = Path(cls.source).parent
+    name = name if name is not None else f"{Path(cls.source).stem}.{suffix}"
+    if (here / name).is_file():
+        return user_file(here / name)
+    if (importlib.resources.files(SHADER_PACKAGE) / name).is_file():
+        return package_file(name)
+    raise InputError(f"{cls.source}: {cls.__name__}.{attribute}: {name} is neither next to it ({here}) "
+                     f"nor a built-in shader")
 
 
 def program_for(ctx: moderngl.Context, scene: Scene, vert: str | Path | None = None,
@@ -313,11 +321,31 @@ def program_for(ctx: moderngl.Context, scene: Scene, vert: str | Path | None = N
     ------
     InputError
         As compile_program; or, before compiling, more lights than the program takes
-        (:func:`check_light_count`).
+        (:func:`check_light_count`) or an interface mismatch (:func:`check_interface`).
     """
     check_light_count(ctx, scene, vert, frag)
     vs, fs = stage_files(scene, vert, frag)
-    return compile_program(ctx, vs, fs, scene_defines(scene))
+    defines = scene_defines(scene)
+    try:
+        check_interface(scene, _expand_stage(vs, defines), _expand_stage(fs, defines), vert is None and frag is None)
+    except InputError:
+        compile_program(ctx, vs, fs, defines)  # a compile error, if any, is the first thing to fix
+        raise
+    return compile_program(ctx, vs, fs, defines)
+
+
+def check_interface(scene: Scene, vs: Source, fs: Source, own_stages: bool = True) -> dict[str, str]:
+    """The rules of :mod:`gpu.interface` for a scene's program; returns its own uniforms' types.
+
+    ``own_stages`` False (``--vert``/``--frag`` replace a stage): the program is
+    no longer the model's twin; its stages still have to match each other, and
+    its own uniforms' types are the GLSL ones.
+    """
+    cls = twins.program_class(scene.shading.model)
+    outputs = interface.check_stages(vs, fs, scene.shading.interpolation)
+    if own_stages:
+        interface.check_twin(cls, outputs, scene.shading.interpolation, vs.files[0].path)
+    return interface.user_uniforms(vs, fs, cls if own_stages else None, UNIFORMS, scene)
 
 
 # The per-stage limits on default-block uniforms, in float components.  Mesa
@@ -437,11 +465,14 @@ def compile_error(log: str, vert: Source, frag: Source) -> InputError:
     return InputError(f"{both}: error: {' '.join(t for t in lines if t and not t.startswith('==='))}")
 
 
-def _checked(program: moderngl.Program, vert: Source, frag: Source) -> GpuProgram:
-    """Wrap a linked program, refusing members outside the documented interface."""
+def _checked(program: moderngl.Program, vert: Source, frag: Source, own: dict[str, str]) -> GpuProgram:
+    """Wrap a linked program, refusing members outside the documented interface
+    (the renderer's uniforms and the program's own, ``own``: {name: GLSL type})."""
     members = {name: program[name] for name in program}
     attributes = {n for n, m in members.items() if isinstance(m, moderngl.Attribute)}
     uniforms = {n for n, m in members.items() if isinstance(m, moderngl.Uniform)}
+    user = {n: t for n, t in own.items() if n in uniforms}
+    uniforms -= set(user)
     unknown_attributes, unknown_uniforms = sorted(attributes - set(ATTRIBUTES)), sorted(uniforms - set(UNIFORMS))
     if unknown_attributes or unknown_uniforms:
         program.release()
@@ -458,4 +489,5 @@ def _checked(program: moderngl.Program, vert: Source, frag: Source) -> GpuProgra
             raise InputError(f"{vert.files[0].path}, {frag.files[0].path}: error: uniform {name} has "
                              f"{declared} component{'s' if declared != 1 else ''}; the renderer sets {glsl} {name}"
                              + (" (R, G, B)" if name in ("u_light_ip", "u_Ia", "u_Ka", "u_Kd", "u_Ks") else ""))
-    return GpuProgram(program, vert, frag, tuple(a for a in ATTRIBUTES if a in attributes), frozenset(uniforms))
+    return GpuProgram(program, vert, frag, tuple(a for a in ATTRIBUTES if a in attributes), frozenset(uniforms),
+                      user)

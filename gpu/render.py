@@ -52,6 +52,7 @@ from phongref.cpu_ref.geometry import vertex_inputs
 from phongref.cpu_ref.mesh import Mesh
 from phongref.cpu_ref.output import Frame
 from phongref.cpu_ref.pipeline import PreparedModel, PreparedScene
+from phongref.cpu_ref.programs import typed_uniform
 
 from .context import get_context, gl_function
 from .programs import GpuProgram, program_for
@@ -125,6 +126,7 @@ def render(prepared: PreparedScene, ctx: moderngl.Context | None = None,
         _set_state(ctx, prepared.scene.shading.cull, reversed_z)
         target.fbo.use()
         target.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=0.0 if reversed_z else 1.0)
+        _set_user_uniforms(prog, prepared.scene)
         for model in prepared.models:
             vao = _geometry(ctx, prog, model.mesh).vao
             _set_uniforms(prog, model)
@@ -212,6 +214,15 @@ def _set_uniforms(prog: GpuProgram, prepared: PreparedModel) -> None:
     }
     for name in prog.uniforms:
         prog.program[name].write(values[name].tobytes())
+
+
+def _set_user_uniforms(prog: GpuProgram, scene) -> None:
+    """Upload the program's own uniforms from the scene, as their declared GLSL types
+    (floats rounded to float32 as the CPU twin's float32 frames are)."""
+    given = dict(scene.uniforms)
+    for name, glsl in prog.user_uniforms.items():
+        value = typed_uniform(name, glsl, given[name], np.float32, f"{scene.source}: uniform {name}")
+        prog.program[name].value = value.tolist() if isinstance(value, np.generic | np.ndarray) else value
 
 
 GL_LOWER_LEFT, GL_NEGATIVE_ONE_TO_ONE, GL_ZERO_TO_ONE = 0x8CA1, 0x935E, 0x935F

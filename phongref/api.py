@@ -170,6 +170,8 @@ def _scene(scene: Scene | str | Path | Mapping[str, Any]) -> Scene:
 
 
 def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", *,
+           model: str | Path | None = None, uniforms: Mapping[str, Any] | None = None,
+           defines: Mapping[str, Any] | None = None,
            vert: str | Path | None = None, frag: str | Path | None = None,
            size: tuple[int, int] | None = None, mesh: Mesh | Any | None = None,
            precision: str = "float64", primitive: str = "triangles", evaluation: str = "direct",
@@ -180,6 +182,14 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
     ----------
     scene : Scene, or anything :func:`load_scene` takes
     backend : "gpu" | "cpu"
+    model : str, optional
+        The shading model: a built-in name, or your own as ``"path/to/toon.py:Toon"``
+        (relative to the current folder): its GLSL program on the GPU, its CPU
+        twin (:mod:`phongref.cpu_ref.programs`) on the CPU.
+    uniforms : mapping, optional
+        The model's own uniforms, ``{"u_bands": 4}``, added to the scene's ``[uniforms]``.
+    defines : mapping, optional
+        Program defines, ``{"BANDS": 4}`` (``True``: 1), added to the scene's ``[defines]``.
     vert, frag : path, optional
         Your own GLSL stages replacing the shading model's (GPU only); the
         interface is documented in :mod:`phongref.gpu.programs`.
@@ -211,7 +221,7 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
 
     if backend not in BACKENDS:
         raise ValueError(f"render: backend must be one of {BACKENDS}, got {backend!r}")
-    scene = _scene(scene)
+    scene = with_model(_scene(scene), model, uniforms, defines)
     if size is not None:
         width, height = _size(size)
         scene = scene.with_overrides(image={"width": width, "height": height})
@@ -236,6 +246,28 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
     ctx = context.get_context(gl)
     frame = gpu_render.render(prepared, ctx, vert=vert, frag=frag)
     return _image(frame, "gpu", ctx.info["GL_RENDERER"], scene, None, {"vert": vert, "frag": frag})
+
+
+def with_model(scene: Scene, model: str | Path | None = None, uniforms: Mapping[str, Any] | None = None,
+               defines: Mapping[str, Any] | None = None, base_dir: Path | None = None) -> Scene:
+    """The scene with another shading model (a user model's file relative to ``base_dir``,
+    default the current folder) and more uniforms and defines, validated as in a scene file."""
+    from phongref.cpu_ref.scene import Where, define_value, shading_model, uniform_value
+
+    shading = {}
+    if model is not None:
+        try:
+            shading["model"] = shading_model(str(model), base_dir)
+        except InputError as exc:
+            raise InputError(f"model={str(model)!r}: {exc}") from None
+    for name, values in (("uniforms", uniforms), ("defines", defines)):
+        if values is not None and not isinstance(values, Mapping):
+            raise ValueError(f"render: {name}= must be a mapping of names to values, got {type(values).__name__}")
+    where = Where("render", None)
+    given = {k: v for k, v in (uniform_value(k, list(v) if isinstance(v, tuple) else v, where)
+                                for k, v in (uniforms or {}).items())}
+    defined = dict(define_value(k, v, where) for k, v in (defines or {}).items())
+    return scene.with_overrides(shading=shading, uniforms=given, defines=defined)
 
 
 def _size(size: Any) -> tuple[int, int]:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tomllib
 from pathlib import Path
 
 from phongref import __version__
@@ -17,7 +18,8 @@ from phongref.cpu_ref import threads
 from phongref.cpu_ref.allocator import reuse_freed_memory
 from phongref.cpu_ref.errors import InputError
 from phongref.cpu_ref.pipeline import EVALUATIONS, PRECISIONS, PRIMITIVES, CpuOptions
-from phongref.cpu_ref.scene import INTERPOLATIONS, SHADING_MODELS, SPECULAR_EVALS, SPECULARS, Scene, load_scene
+from phongref.cpu_ref.scene import (INTERPOLATIONS, SHADING_MODELS, SPECULAR_EVALS, SPECULARS, Scene, Where,
+                                    define_value, load_scene, shading_model, uniform_value)
 
 EXIT_OK, EXIT_FAILED, EXIT_UNUSABLE = 0, 1, 2
 
@@ -46,7 +48,13 @@ def parse_size(text: str) -> tuple[int, int]:
 
 def _scene_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("scene overrides")
-    g.add_argument("--shading", choices=SHADING_MODELS, help="shading model")
+    g.add_argument("--shading", choices=SHADING_MODELS, help="built-in shading model")
+    g.add_argument("--model", metavar="FILE.py:CLASS",
+                   help="shading model: a built-in name or your own (GLSL pair + CPU twin), relative to the current folder")
+    g.add_argument("-u", "--uniform", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a uniform of the model's own (a number, true/false or [x, y, z]); repeatable")
+    g.add_argument("-D", "--define", action="append", default=[], metavar="NAME[=VALUE]",
+                   help="insert #define NAME VALUE (default 1) after #version in both stages; repeatable")
     g.add_argument("--interpolation", choices=INTERPOLATIONS, help="perspective (smooth) or screen (noperspective)")
     g.add_argument("--specular", choices=SPECULARS, help="phong (R.V)^n or blinn (N.H)^n")
     g.add_argument("--specular-eval", choices=SPECULAR_EVALS, help="stable exp(n log(1 - |R - V|^2/2)) or the seed's naive pow")
@@ -82,12 +90,39 @@ def _render_options(p: argparse.ArgumentParser) -> None:
 def apply_overrides(scene: Scene, args: argparse.Namespace) -> Scene:
     """Command-line options override the scene file."""
     shading = {k: getattr(args, k) for k in ("interpolation", "specular", "specular_eval") if getattr(args, k, None)}
+    if getattr(args, "shading", None) and getattr(args, "model", None):
+        raise InputError("--shading and --model: give one of them (--model takes built-in names too)")
     if getattr(args, "shading", None):
         shading["model"] = args.shading
+    if getattr(args, "model", None):
+        try:
+            shading["model"] = shading_model(args.model)
+        except InputError as exc:
+            raise InputError(f"--model {args.model}: {exc}") from None
     image = {}
     if getattr(args, "size", None):
         image["width"], image["height"] = parse_size(args.size)
-    return scene.with_overrides(shading=shading, image=image)
+    uniforms = dict(parse_uniform(text) for text in getattr(args, "uniform", []))
+    defines = dict(parse_define(text) for text in getattr(args, "define", []))
+    return scene.with_overrides(shading=shading, image=image, uniforms=uniforms, defines=defines)
+
+
+def parse_uniform(text: str) -> tuple[str, object]:
+    """``-u NAME=VALUE``: VALUE as in a scene's [uniforms] (TOML: 4, 0.5, true, [1, 0.5, 0])."""
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip():
+        raise InputError(f"-u {text}: expected NAME=VALUE, such as -u u_bands=4")
+    try:
+        parsed = tomllib.loads(f"v = {value.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        raise InputError(f"-u {text}: {value!r} is not a number, true/false or an array [x, y, z]") from None
+    return uniform_value(name.strip(), parsed, Where(f"-u {text}", None))
+
+
+def parse_define(text: str) -> tuple[str, str]:
+    """``-D NAME[=VALUE]``: VALUE as written (default 1)."""
+    name, sep, value = text.partition("=")
+    return define_value(name.strip(), value if sep else True, Where(f"-D {text}", None))
 
 
 def cpu_options(args: argparse.Namespace) -> CpuOptions:
@@ -114,6 +149,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also compare the GPU images with stored EXR references (DIR/<renderer>/ first)")
     c.add_argument("--update", action="store_true",
                    help="with --references: write missing and failing references, and say which")
+    c.add_argument("--no-cpu", action="store_true",
+                   help="with --references: judge the GPU frames by the stored references alone; --update then "
+                        "stores them without a CPU check (for a shader the CPU reference does not model), "
+                        "saying so in their metadata")
     c.add_argument("--jobs", type=int, default=1, metavar="N",
                    help="render CPU references in N worker processes (timings are then measured there, under load)")
     c.add_argument("--threshold", metavar="T",

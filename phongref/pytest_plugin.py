@@ -10,19 +10,24 @@ stored reference image::
 
 Fixture ``phongref``
 --------------------
-``phongref.check(scene, *, vert=None, frag=None, reference=None, cpu=True,
+``phongref.check(scene, *, model=None, vert=None, frag=None, reference=None, cpu=True,
 threshold=None, relative=None, min_coverage=None, allow_empty=False, name=None,
 options=None, **overrides) -> Checked``
 
 - ``scene``: a scene file (TOML) or a :class:`cpu_ref.scene.Scene`;
   ``overrides`` replace fields per section, as ``Scene.with_overrides``:
   ``shading={"model": "gouraud"}``, ``image={"width": 64, "height": 64}``.
+- ``model``: the shading model, a built-in name or your own ``"toon.py:Toon"``
+  (its GLSL pair on the GPU, its CPU twin on the CPU; see :mod:`cpu_ref.programs`);
+  its uniforms as ``uniforms={"u_bands": 4}``, defines as ``defines={"BANDS": 4}``.
 - ``vert``, ``frag``: user shader files (the interface of :mod:`gpu.programs`).
 - ``reference``: a folder of stored references (named and looked up per
   renderer as :mod:`phongref.validate.references` describes; the name's stem is ``name``,
   else the scene file's stem, else the test's name), or one ``.exr`` file.
 - ``cpu``: also compare with the CPU reference (the default).  Without it
-  the CPU reference still runs: its geometry gives the edge pixels.
+  the CPU reference still runs: its geometry gives the edge pixels; a
+  reference written then says so in its metadata
+  (``phongref:checked_against``, :mod:`cpu_ref.provenance`).
 - ``threshold``, ``relative``: as ``phongref check --threshold T --relative R``.
   By default a channel fails above
   :data:`phongref.validate.compare.DEFAULT_THRESHOLD` (1e-3) plus the scene's
@@ -203,7 +208,8 @@ class Phongref:
     def update(self) -> bool:
         return bool(self._request.config.getoption(UPDATE_OPTION))
 
-    def check(self, scene: str | Path | Scene, *, vert: str | Path | None = None, frag: str | Path | None = None,
+    def check(self, scene: str | Path | Scene, *, model: str | None = None,
+              vert: str | Path | None = None, frag: str | Path | None = None,
               reference: str | Path | None = None, cpu: bool = True, threshold: float | None = None,
               relative: float | None = None, min_coverage: int | None = None, allow_empty: bool = False,
               name: str | None = None, options: CpuOptions | None = None, **overrides: dict) -> Checked:
@@ -229,6 +235,10 @@ class Phongref:
             name = name or Path(scene).stem
             scene = load_scene(self._path(scene))
         scene = scene.with_overrides(**overrides)
+        if model is not None:
+            from phongref.api import with_model
+
+            scene = with_model(scene, model, base_dir=self._base)
         name = name or re.sub(r"[^A-Za-z0-9._-]+", "_", self._request.node.name)
 
         from phongref.validate.check import scene_bounds
@@ -302,12 +312,13 @@ class Phongref:
         An update writes only a trusted frame: one the CPU reference accepted
         (or any with cpu=False).
         """
-        from phongref.cpu_ref.provenance import difference_attributes
+        from phongref.cpu_ref.provenance import difference_attributes, reference_attributes
         from phongref.validate.references import check_reference, stored_attributes
 
         trusted = cpu_result is None or cpu_result.passed
         result = check_reference(r.gpu, location, r.edge, threshold, update=self.update and trusted,
-                                 attributes=r.gpu_attributes, bounds=bounds)
+                                 attributes=reference_attributes(r.gpu_attributes, cpu_result is not None),
+                                 bounds=bounds)
         if result.status == "written":
             self._request.config.stash[_WRITTEN].append(result.describe(UPDATE_OPTION))
         if result.passed:

@@ -135,10 +135,11 @@ def test_link_error_is_one_line_naming_both_files(gl_context, tmp_path):
                        "output `v_normal' declared as type `vec3', but fragment shader input declared as type `vec2'")
 
 
-def test_uniform_outside_the_interface_is_refused(gl_context, tmp_path):
+def test_uniform_outside_the_interface_and_not_given_is_refused(gl_context, tmp_path):
     message = _error(gl_context, tmp_path, "#version 330 core\nuniform float u_gamma;\nout vec4 frag_color;\n"
                                            "void main() { frag_color = vec4(u_gamma); }\n")
-    assert "unknown uniform u_gamma" in message
+    assert message == (f"{tmp_path / 'user.frag'}:2: error: uniform float u_gamma is not given; set it in the "
+                       "scene's [uniforms] or with -u u_gamma=VALUE")
 
 
 @pytest.mark.parametrize("declaration, expected", [

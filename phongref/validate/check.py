@@ -20,11 +20,13 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
+import dataclasses
 import glob
 import json
 import math
 import multiprocessing
 import os
+import re
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -35,6 +37,7 @@ import numpy as np
 from phongref.cpu_ref import pipeline, provenance, threads
 from phongref.cpu_ref.errors import InputError
 from phongref.cpu_ref.output import Frame
+from phongref.cpu_ref.programs import model_label, program_class, uniform_values
 from phongref.cpu_ref.scene import Scene
 
 from phongref.gpu import context, programs
@@ -57,6 +60,12 @@ class Case:
     specular: str = "phong"
     vert: str | None = None  # user shader files as given; None: the built-in stage
     frag: str | None = None
+    cpu_checked: bool = True  # False (--no-cpu): the comparison is shown, not applied
+
+    @property
+    def cpu_ok(self) -> bool:
+        """Nothing against the case from the CPU side: it agreed, or was not checked."""
+        return not self.cpu_checked or self.comparison.passed
 
     @property
     def variant(self) -> str:
@@ -74,7 +83,8 @@ class Case:
         doc["max_at"] = self.comparison.max_at  # the worst pixel and channel, as idiff prints it
         doc.update({k: c[k] for k in ("nfail", "threshold", "relative_threshold", "scale_threshold", "min_coverage")})
         doc.update({"passed": self.comparison.passed, "reasons": self.comparison.reasons,
-                    "gpu_ms": round(self.gpu_ms, 3), "cpu_ms": round(self.cpu_ms, 3)})
+                    "gpu_ms": round(self.gpu_ms, 3), "cpu_ms": round(self.cpu_ms, 3),
+                    "cpu_checked": self.cpu_checked})
         return doc
 
 
@@ -180,7 +190,7 @@ def compare_case(path: Path, scene: Scene, renderer: str, gpu: Frame, gpu_ms: fl
     result, diff = compare.compare(gpu, cpu.frame, cpu.edge, threshold, min_coverage, relative=rel, scale=scale)
     case = Case(
         scene=str(path),
-        shading=scene.shading.model,
+        shading=model_label(scene.shading.model),
         interpolation=scene.shading.interpolation,
         renderer=renderer,
         comparison=result,
@@ -243,7 +253,7 @@ def _report_dir(report: Path) -> Path:
 def write_failure(report: Path, index: int, result: CaseResult) -> Path:
     """GPU and CPU images, the difference and its heat map of a failing case, in its own folder."""
     case = result.case
-    folder = report / f"{index:03d}_{Path(case.scene).stem}_{case.shading}_{case.interpolation}"
+    folder = report / re.sub(r"[^\w.-]", "_", f"{index:03d}_{Path(case.scene).stem}_{case.shading}_{case.interpolation}")
     attributes = {"gpu": result.gpu_attributes, "cpu": result.cpu_attributes,
                   "diff": provenance.difference_attributes(result.gpu_attributes, "|gpu - cpu|")}
     references.write_comparison_images(folder, result.diff, threshold=case.comparison.threshold,
@@ -334,6 +344,20 @@ def coverage_rule(min_coverage: int | None, allow_empty: bool) -> int:
     return min_coverage
 
 
+def check_programs(ctx, scenes: list[Scene], vert: Path | None, frag: Path | None) -> None:
+    """Load, compile and check every scene's program and CPU twin before anything is drawn:
+    the interface between the stages and with the twin, and the uniforms' types and values.
+
+    Raises
+    ------
+    InputError
+        The first problem, in one line naming the files.
+    """
+    for scene in scenes:
+        programs.program_for(ctx, scene, vert, frag)
+        uniform_values(program_class(scene.shading.model), scene)
+
+
 def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], options: pipeline.CpuOptions) -> int:
     """``phongref check`` on scenes the command line has loaded, validated and overridden."""
     started = time.perf_counter()
@@ -347,9 +371,13 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
         None if args.threshold is None else 0.0)
     min_coverage = coverage_rule(args.min_coverage, args.allow_empty)
     junit = ci.check_junit_path(args.junit_xml) if args.junit_xml else None
+    if args.no_cpu and not args.references:
+        raise InputError("--no-cpu: needs --references DIR; without the CPU reference only stored references "
+                         "check anything")
     ctx = context.get_context(args.gl)
     for scene in scenes:  # every scene's light count against the context's limits, before compiling
         programs.check_light_count(ctx, scene, args.vert, args.frag)
+    check_programs(ctx, scenes, args.vert, args.frag)
     report = _report_dir(args.report) if args.report else None
     locations = None
     if args.references:  # every stored reference is checked before anything is rendered
@@ -357,17 +385,23 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
                                           ctx.info["GL_RENDERER"], args.update)
     results = run_cases(paths, scenes, ctx, options, args.vert, args.frag, threshold,
                         jobs=args.jobs, progress=sys.stderr.isatty(), min_coverage=min_coverage, relative=relative)
+    cpu_checked = not args.no_cpu
+    if not cpu_checked:
+        results = [dataclasses.replace(r, case=dataclasses.replace(r.case, cpu_checked=False)) for r in results]
+    cpu_ok = [r.case.cpu_ok for r in results]
     stored = [None] * len(results)
     if locations is not None:
-        # An update records only GPU frames that agree with the CPU reference.
+        # An update records only GPU frames that agree with the CPU reference (all of them with --no-cpu).
         stored = references.check_references([r.gpu for r in results], locations, [r.edge for r in results],
                                              threshold,
-                                             update=[args.update and r.case.comparison.passed for r in results],
-                                             attributes=[r.gpu_attributes for r in results],
+                                             update=[args.update and ok for ok in cpu_ok],
+                                             attributes=[provenance.reference_attributes(r.gpu_attributes,
+                                                                                         cpu_checked)
+                                                         for r in results],
                                              bounds=[scene_bounds(s, relative) for s in scenes])
     if report is not None:
         for index, (result, ref) in enumerate(zip(results, stored), 1):
-            if not result.case.comparison.passed:
+            if not result.case.cpu_ok:
                 write_failure(report, index, result)
             if ref is not None and ref.status == "failed":
                 write_reference_failure(report, index, result, ref)
@@ -375,7 +409,7 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
                                                    "relative_threshold": "derived" if relative is None else relative,
                                                    "min_coverage": min_coverage,
                                                    "edge_margin": compare.EDGE_MARGIN})
-    passed = all(r.case.comparison.passed and (ref is None or ref.passed) for r, ref in zip(results, stored))
+    passed = all(ok and (ref is None or ref.passed) for ok, ref in zip(cpu_ok, stored))
     if junit is not None:
         ci.write_junit_xml(junit, results, stored, time.perf_counter() - started)
     if args.json:
@@ -387,7 +421,10 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
             docs.append(doc)
         print(json.dumps({"cases": docs, "passed": passed}, indent=2))
     else:
-        print(summary_table([r.case for r in results], threshold, min_coverage, relative))
+        if cpu_checked:
+            print(summary_table([r.case for r in results], threshold, min_coverage, relative))
+        else:
+            print(f"check: {len(results)} GPU frames rendered, not compared with the CPU reference (--no-cpu)")
         refs = [(r, ref) for r, ref in zip(results, stored) if ref is not None]
         for result, ref in refs:
             if ref.status != "matched":

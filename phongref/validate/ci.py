@@ -58,7 +58,7 @@ def failure_lines(result: CaseResult, reference: ReferenceResult | None) -> list
     """Why a case failed, one line per comparison that failed; empty when it passed."""
     lines = []
     c = result.case.comparison
-    if not c.passed:
+    if not result.case.cpu_ok:
         lines.append(f"{'; '.join(c.reasons)}: {format_metrics(c)}")
     if reference is not None and not reference.passed:
         lines.append(reference.describe())

@@ -80,16 +80,18 @@ def _fmt(value) -> str:
 
 
 def _status(result: CaseResult) -> str:
+    if not result.case.cpu_checked:
+        return "UNCHECKED"  # --no-cpu: the CPU comparison is shown, not applied
     return "PASS" if result.case.comparison.passed else "FAIL"
 
 
 def _counts_text(results: list[CaseResult]) -> str:
-    failed = sum(not r.case.comparison.passed for r in results)
+    failed = sum(not r.case.cpu_ok for r in results)
     return f"phongref check: {failed} failed, {len(results) - failed} passed"
 
 
 def _counts_html(results: list[CaseResult]) -> str:
-    failed = sum(not r.case.comparison.passed for r in results)
+    failed = sum(not r.case.cpu_ok for r in results)
     return (f'<span class="FAIL">{failed} failed</span>, <span class="PASS">{len(results) - failed} passed</span>'
             f" of {len(results)} case{'' if len(results) == 1 else 's'}")
 
