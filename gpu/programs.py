@@ -107,6 +107,10 @@ _INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"\s*(//.*)?$')
 _LOG_LOCATION = re.compile(r"^(\d+):(\d+)\(\d+\): ((?:preprocessor )?error): (.*)$")
 
 
+class LinkError(InputError):
+    """Both stages compiled, the program did not link."""
+
+
 @dataclass(frozen=True)
 class ShaderFile:
     """One GLSL file as read.
@@ -328,8 +332,11 @@ def program_for(ctx: moderngl.Context, scene: Scene, vert: str | Path | None = N
     defines = scene_defines(scene)
     try:
         check_interface(scene, _expand_stage(vs, defines), _expand_stage(fs, defines), vert is None and frag is None)
-    except InputError:
-        compile_program(ctx, vs, fs, defines)  # a compile error, if any, is the first thing to fix
+    except InputError as mismatch:
+        try:
+            compile_program(ctx, vs, fs, defines)  # a compile error, if any, is the first thing to fix
+        except LinkError:
+            raise mismatch from None  # the interface's message names both sides' lines
         raise
     return compile_program(ctx, vs, fs, defines)
 
@@ -461,7 +468,7 @@ def compile_error(log: str, vert: Source, frag: Source) -> InputError:
     both = f"{vert.files[0].path}, {frag.files[0].path}"
     if "Linker failed" in log:
         detail = next((t for t in lines if "error" in t.lower() and "failed" not in t), "link failed")
-        return InputError(f"{both}: link error: {detail.removeprefix('error: ')}")
+        return LinkError(f"{both}: link error: {detail.removeprefix('error: ')}")
     return InputError(f"{both}: error: {' '.join(t for t in lines if t and not t.startswith('==='))}")
 
 

@@ -225,3 +225,30 @@ def test_the_fixture_takes_checks_scale_aware_rule(suite):
                 phongref.check("bright.toml", relative=-1)
     """)
     run(suite).assert_outcomes(passed=3)
+
+
+EXAMPLES = Path(__file__).parent.parent / "examples"
+
+
+def test_a_user_model_is_checked_by_the_fixture_and_a_twinless_golden_image_says_so(suite):
+    for name in ("toon.py", "toon.frag"):
+        (suite.path / name).write_text((EXAMPLES / "toon" / name).read_text())
+    uniforms = '{"u_bands": 3.0, "u_softness": 0.1, "u_highlight": 0.97}'
+    suite.makepyfile(test_user=f"""
+        def test_twin(phongref):
+            checked = phongref.check("scene.toml", model="toon.py:Toon", uniforms={uniforms})
+            assert checked.cpu.passed and checked.cpu.covered > 0
+
+        def test_golden(phongref):
+            # toon.frag over the built-in phong model: the CPU reference does not model it.
+            checked = phongref.check("scene.toml", frag="toon.frag", uniforms={uniforms}, cpu=False,
+                                     reference="refs")
+            assert checked.reference.status in ("matched", "written")
+    """)
+    run(suite, "--phongref-update").assert_outcomes(passed=2)
+    code = ("import sys; from phongref.validate.references import stored_attributes; "
+            "print(stored_attributes(sys.argv[1])['phongref:checked_against'])")
+    out = subprocess.run([sys.executable, "-P", "-c", code, str(suite.path / "refs" / REFERENCE)],
+                         capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "none (gpu frame stored without a CPU check)"
+    run(suite).assert_outcomes(passed=2)

@@ -127,12 +127,19 @@ def test_syntax_error_in_a_user_vert_is_reported_against_it(gl_context, tmp_path
         program_for(gl_context, _scene(), vert=vert)
 
 
-def test_link_error_is_one_line_naming_both_files(gl_context, tmp_path):
-    # phong.vert writes vec3 v_normal; this reads it as a vec2.
+def test_a_varying_of_another_type_is_one_line_naming_both_files_and_lines(gl_context, tmp_path):
+    # phong.vert writes vec3 v_normal; this reads it as a vec2 (the linker refuses it too, less precisely).
     message = _error(gl_context, tmp_path, "#version 330 core\nsmooth in vec2 v_normal;\nout vec4 frag_color;\n"
                                            "void main() { frag_color = vec4(v_normal, 0.0, 1.0); }\n")
-    assert message == (f"{package_file('phong.vert').path}, {tmp_path / 'user.frag'}: link error: vertex shader "
-                       "output `v_normal' declared as type `vec3', but fragment shader input declared as type `vec2'")
+    assert message == (f"{tmp_path / 'user.frag'}:2: error: fragment input smooth vec2 v_normal does not match the "
+                       f"vertex output smooth vec3 v_normal at {package_file('phong.vert').path}:12")
+
+
+def test_link_error_is_one_line_naming_both_files(gl_context, tmp_path):
+    # Each stage compiles; the program has no fragment main.
+    message = _error(gl_context, tmp_path, "#version 330 core\nout vec4 frag_color;\n"
+                                           "void shade() { frag_color = vec4(1.0); }\n")
+    assert message.startswith(f"{package_file('phong.vert').path}, {tmp_path / 'user.frag'}: link error: ")
 
 
 def test_uniform_outside_the_interface_and_not_given_is_refused(gl_context, tmp_path):

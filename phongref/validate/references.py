@@ -73,6 +73,7 @@ import numpy as np
 
 from phongref.cpu_ref.errors import InputError
 from phongref.cpu_ref.output import Frame, read_image, write_image, write_pixels
+from phongref.cpu_ref.programs import model_label
 from phongref.cpu_ref.scene import Scene
 
 from . import compare
@@ -81,9 +82,11 @@ REQUIRED_CHANNELS = ("R", "G", "B", "A")
 
 
 def reference_name(stem: str, scene: Scene) -> str:
-    """The file name of a case's reference: ``<stem>.<shading>.<interpolation>.<specular>.<W>x<H>.exr``."""
+    """The file name of a case's reference: ``<stem>.<shading>.<interpolation>.<specular>.<W>x<H>.exr``;
+    a user model's ``<shading>`` is ``<module>.<Class>`` (``toon.Toon``)."""
     s = scene.shading
-    return f"{stem}.{s.model}.{s.interpolation}.{s.specular}.{scene.image.width}x{scene.image.height}.exr"
+    model = re.sub(r"[^\w.-]+", "_", model_label(s.model).replace(".py:", "."))
+    return f"{stem}.{model}.{s.interpolation}.{s.specular}.{scene.image.width}x{scene.image.height}.exr"
 
 
 def variant_name(renderer: str) -> str:
