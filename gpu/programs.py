@@ -1,7 +1,11 @@
 """GLSL programs: loading, specialization, ``#include``, error mapping and caching.
 
-The shading models' programs are package files in ``shaders/``; a user may
-replace either stage with a file of their own (``--vert`` / ``--frag``).
+Each shading model's program is the pair of files its CPU twin names
+(:mod:`cpu_ref.programs`): package files in ``shaders/`` for the built-in
+models, files next to a user model's ``.py``; either stage may be replaced
+by a file of the user's own (``--vert`` / ``--frag``).  The interface
+between the stages and with the twin is checked before compiling
+(:mod:`gpu.interface`).
 
 Interface of a program (built-in or user)
 -----------------------------------------
@@ -17,6 +21,7 @@ Defines, set from the scene:
   instead of exp(n log(1 - d)) with d = |R - V|^2 / 2.
 - ``INTERP``: ``smooth`` for ``interpolation = "perspective"``, ``noperspective``
   for ``"screen"``; put it on the varyings: ``INTERP out vec3 v_normal;``.
+- then the scene's ``[defines]`` and ``-D NAME[=VALUE]``, in that order.
 
 ``#include "file.glsl"`` is resolved by the loader, first next to the including
 file, then in ``shaders/``; so a user shader can ``#include "lighting.glsl"``
@@ -51,9 +56,12 @@ Output: ``out vec4 frag_color = vec4(rgb, 1.0)``.  The renderer reads R, G and
 B, all three compared with the CPU reference, and coverage from alpha, so
 alpha must be 1.
 
-A program that reads an attribute or declares a uniform not listed here, or
-declares one with another type (``float u_Ka`` where the renderer sets a
-``vec3``), is refused, as is a file that does not compile or link: the error is one line,
+A program may declare uniforms of its own (``float``, ``int``, ``bool``,
+``vec2``..``vec4``), set from the scene's ``[uniforms]`` and ``-u``; one that
+is not given is refused.  A program that reads an attribute not listed here,
+or declares one of the renderer's uniforms with another type (``float u_Ka``
+where the renderer sets a ``vec3``), is refused, as is a file that does not
+compile or link: the error is one line,
 ``file:LINE: error: message: offending source line``.
 """
 

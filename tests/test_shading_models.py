@@ -386,3 +386,32 @@ def test_a_twins_stage_that_returns_other_than_it_declares_is_refused(tint, chan
     (tint.parent / "tint.py").write_text(TINT_PY.replace(*change))
     with pytest.raises(InputError, match=expected):
         phongref.render(phongref.load_scene(tint), "cpu")
+
+
+def _walkthrough_blocks() -> dict[str, str]:
+    """The README walk-through's GLSL, Python and TOML blocks, as a user copies them."""
+    readme = (EXAMPLES.parent / "README.md").read_text()
+    section = readme.split("### Walk-through", 1)[1].split("\n### ", 1)[0]
+    blocks = {}
+    for language in ("glsl", "python", "toml"):
+        body = section.split(f"```{language}\n", 1)[1].split("```", 1)[0]
+        blocks[language] = textwrap.dedent(body)
+    return blocks
+
+
+def test_the_readme_walkthrough_from_phong_frag_to_a_passing_check(capsys, tmp_path):
+    blocks = _walkthrough_blocks()
+    (tmp_path / "my_toon.frag").write_text(blocks["glsl"])
+    (tmp_path / "my_toon.py").write_text(blocks["python"])
+    (tmp_path / "scene.toml").write_text(blocks["toml"])
+    # The edit keeps phong.frag's interface: its inputs and output, line for line.
+    phong = (SHADERS / "phong.frag").read_text()
+    for line in ("INTERP in vec3 v_position;", "INTERP in vec3 v_normal;", "out vec4 frag_color;"):
+        assert line in phong and line in blocks["glsl"]
+    for argv in ([], ["-u", "u_bands=2.5"]):
+        code, (case,) = check_json(capsys, tmp_path / "scene.toml", "--size", "128x128", *argv)
+        assert code == 0 and case["passed"] and case["shading"] == "my_toon.py:MyToon"
+    # The bands are there: most pixels lie on one of the levels k / u_bands, not Phong's continuum.
+    image = phongref.render(phongref.load_scene(tmp_path / "scene.toml", image={"width": 128, "height": 128}), "gpu")
+    levels = image.rgb[image.coverage][:, 0] * 4.0
+    assert np.mean(np.abs(levels - np.round(levels)) < 1e-3) > 0.75
