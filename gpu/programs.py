@@ -436,7 +436,7 @@ def check_light_count(ctx: moderngl.Context, scene: Scene, vert: str | Path | No
     limit, budget = max_lights(ctx, scene, vert, frag)
     if limit is not None and lights > limit:
         raise InputError(
-            f"{scene.source}: {lights} lights, more than the {limit} the {scene.shading.model} program takes here "
+            f"{scene.source}: {lights} lights, more than the {limit} the {twins.model_label(scene.shading.model)} program takes here "
             f"({STAGE_LIMITS[budget.stage]} = {budget.limit}: {budget.per_light} per light, "
             f"{budget.fixed} for the other uniforms)")
 

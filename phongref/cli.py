@@ -1,4 +1,4 @@
-"""The ``phongref`` command line: render, check, demos, doctor.
+"""The ``phongref`` command line: render, check, watch, demos, doctor.
 
 Unusable input or environment prints one line on stderr and exits 2 (a
 traceback only with ``--debug``); ``check`` exits 1 when a case fails.
@@ -167,6 +167,15 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--junit-xml", type=Path, metavar="FILE", help="write a JUnit XML file, one testcase per case")
     _render_options(c)
 
+    w = sub.add_parser("watch", help="render and check a scene again whenever it, a shader or the CPU twin changes")
+    w.add_argument("scene", type=Path)
+    w.add_argument("-o", "--output", type=Path, default=Path("phongref-watch"), metavar="DIR",
+                   help="where the latest gpu, cpu and diff_heat images go (default: ./phongref-watch)")
+    w.add_argument("--sweep", metavar="NAME=LO:HI:log|lin:N",
+                   help="also render NAME (u_n, a uniform of the model's or a define) at N values, with a contact sheet")
+    w.add_argument("--once", action="store_true", help="run once and exit (status as check's)")
+    _render_options(w)
+
     d = sub.add_parser("demos", help="the seed's demos A to H, Phong and Gouraud")
     d.add_argument("-o", "--output", type=Path, required=True, metavar="DIR")
     d.add_argument("--backend", choices=("cpu", "gpu", "both"), default="both")
@@ -204,6 +213,17 @@ def cmd_check(args: argparse.Namespace) -> int:
     return check.main(args, paths, scenes, cpu_options(args))
 
 
+def cmd_watch(args: argparse.Namespace) -> int:
+    from phongref import watch
+
+    load = lambda: apply_overrides(load_scene(args.scene), args)  # noqa: E731 - read again on every run
+    apply_overrides(Scene(), args)  # the options themselves are checked before anything runs
+    sweep = watch.Sweep.parse(args.sweep) if args.sweep else None
+    session = watch.Session(args.scene, load, args.output, args.vert, args.frag, cpu_options(args), args.gl, sweep,
+                            echo=lambda line: print(line, flush=True))
+    return watch.watch(session, runs=1 if args.once else None)
+
+
 def cmd_demos(args: argparse.Namespace) -> int:
     from phongref.seed import demos
 
@@ -219,7 +239,7 @@ def cmd_doctor(args: argparse.Namespace) -> int:
     return EXIT_OK if ok else EXIT_UNUSABLE
 
 
-COMMANDS = {"render": cmd_render, "check": cmd_check, "demos": cmd_demos, "doctor": cmd_doctor}
+COMMANDS = {"render": cmd_render, "check": cmd_check, "watch": cmd_watch, "demos": cmd_demos, "doctor": cmd_doctor}
 
 
 def main(argv: list[str] | None = None) -> int:
