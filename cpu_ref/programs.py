@@ -236,7 +236,10 @@ def program_class(model: str) -> type[Program]:
         raise InputError(f"{path}: model file does not exist") from None
     key = (str(path), name, stat.st_mtime_ns, stat.st_size)
     if key not in _LOADED:
-        _LOADED[key] = _checked_class(_import(path), name, path)
+        cls = _checked_class(_import(path), name, path)
+        for old in [k for k in _LOADED if k[:2] == key[:2]]:  # an earlier save of the file
+            del _LOADED[old]
+        _LOADED[key] = cls
     return _LOADED[key]
 
 

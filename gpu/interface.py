@@ -16,8 +16,8 @@ compiled: keep the interface outside them.
 Rules:
 
 1. every fragment input is a vertex output of the same type and qualifier;
-2. the CPU twin's varyings are the vertex outputs, name for name, with the
-   same component count and qualifier;
+2. the CPU twin's attributes are the vertex shader's inputs, and its varyings
+   the vertex outputs, name for name, with the same component count and qualifier;
 3. a uniform outside the renderer's set is declared by the twin with the same
    type (for a program without a twin, ``--frag`` over a built-in model, the
    GLSL declaration gives the type) and given by the scene (``[uniforms]``, ``-u``).
@@ -29,7 +29,7 @@ import re
 from dataclasses import dataclass
 
 from phongref.cpu_ref.errors import InputError
-from phongref.cpu_ref.programs import UNIFORM_TYPES, Program
+from phongref.cpu_ref.programs import INTERPOLATION_QUALIFIERS, UNIFORM_TYPES, Program
 from phongref.cpu_ref.scene import Scene
 
 GLSL_SIZES = {"float": 1, "vec2": 2, "vec3": 3, "vec4": 4}
@@ -63,8 +63,6 @@ class Declaration:
 def declarations(source, interpolation: str) -> list[Declaration]:
     """The in/out/uniform declarations of a stage (a gpu.programs.Source), with ``INTERP``
     read as the scene's qualifier for ``interpolation``."""
-    from phongref.cpu_ref.programs import INTERPOLATION_QUALIFIERS
-
     found = []
     for file in source.files:
         code = _COMMENT.sub(lambda m: re.sub(r"[^\n]", " ", m.group(0)), file.text)  # keep line numbers
@@ -91,8 +89,8 @@ def _by_name(decls: list[Declaration], storage: str) -> dict[str, Declaration]:
     return out
 
 
-def check_stages(vert, frag, interpolation: str) -> dict[str, Declaration]:
-    """Rule 1; returns the vertex outputs by name.
+def check_stages(vert, frag, interpolation: str) -> None:
+    """Rule 1.
 
     Raises
     ------
@@ -110,18 +108,29 @@ def check_stages(vert, frag, interpolation: str) -> dict[str, Declaration]:
         if (written.type, written.qualifier) != (d.type, d.qualifier):
             raise InputError(f"{d.where}: error: fragment input {d.describe()} does not match the vertex output "
                              f"{written.describe()} at {written.where}")
-    return outputs
 
 
-def check_twin(twin: type[Program], outputs: dict[str, Declaration], interpolation: str, vpath: str) -> None:
-    """Rule 2: the CPU twin declares the vertex shader's outputs.
+def check_twin(twin: type[Program], vert, interpolation: str) -> None:
+    """Rule 2: the CPU twin declares the vertex shader's attributes and outputs.
 
     Raises
     ------
     InputError
-        Naming the varying, the GLSL file and the twin's file.
+        Naming the attribute or varying, the GLSL file and the twin's file.
     """
     where = twin.source or f"the built-in {twin.name} model (phongref.cpu_ref.programs.{twin.__name__})"
+    vpath = vert.files[0].path
+    decls = declarations(vert, interpolation)
+    outputs = _by_name(decls, "out")
+    inputs = _by_name(decls, "in")
+    for name, d in inputs.items():
+        if name not in twin.attributes:
+            raise InputError(f"{d.where}: error: attribute {d.type} {name} is not among the CPU twin's attributes "
+                             f"{', '.join(twin.attributes)} ({where})")
+    for name in twin.attributes:
+        if name not in inputs:
+            raise InputError(f"{where}: error: the CPU twin reads attribute {name}, which the vertex shader "
+                             f"{vpath} does not declare")
     declared = {v.name: v for v in twin.varyings}
     for name, d in outputs.items():
         v = declared.get(name)

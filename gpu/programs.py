@@ -357,9 +357,9 @@ def check_interface(scene: Scene, vs: Source, fs: Source, own_stages: bool = Tru
     its own uniforms' types are the GLSL ones.
     """
     cls = twins.program_class(scene.shading.model)
-    outputs = interface.check_stages(vs, fs, scene.shading.interpolation)
+    interface.check_stages(vs, fs, scene.shading.interpolation)
     if own_stages:
-        interface.check_twin(cls, outputs, scene.shading.interpolation, vs.files[0].path)
+        interface.check_twin(cls, vs, scene.shading.interpolation)
     return interface.user_uniforms(vs, fs, cls if own_stages else None, UNIFORMS, scene)
 
 

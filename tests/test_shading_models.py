@@ -261,6 +261,10 @@ def test_a_varying_whose_qualifiers_differ_between_the_stages_is_refused(capsys,
      "the CPU twin declares varying v_extra, which the vertex shader"),
     (('(Varying("v_normal", 3),)', '(Varying("v_norm", 3),)'), "varying smooth vec3 v_normal is not declared by"),
     (('"u_tint": "vec3"', '"u_tint": "vec4"'), "uniform vec3 u_tint is vec4 u_tint in the CPU twin"),
+    (('varyings = (', 'attributes = ("in_position",)\n    varyings = ('),
+     "attribute vec3 in_normal is not among the CPU twin's attributes in_position"),
+    (('varyings = (', 'attributes = ("in_position", "in_normal", "in_face_center")\n    varyings = ('),
+     "the CPU twin reads attribute in_face_center, which the vertex shader"),
     (('"u_tint": "vec3", ', ''), "uniform vec3 u_tint is not declared by the CPU twin"),
 ])
 def test_a_twin_that_declares_another_interface_than_its_glsl_is_refused(capsys, tint, change, expected):
