@@ -81,7 +81,7 @@ import moderngl
 
 from phongref.cpu_ref import programs as twins
 from phongref.cpu_ref.errors import InputError
-from phongref.cpu_ref.programs import INTERPOLATION_QUALIFIERS, scene_defines  # noqa: F401 - part of this API
+from phongref.cpu_ref.programs import scene_defines
 from phongref.cpu_ref.scene import Scene
 
 from . import interface

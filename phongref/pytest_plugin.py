@@ -247,7 +247,9 @@ class Phongref:
         bounds = scene_bounds(scene, 0.0 if relative is None and threshold_given else relative)
         r = self._render(scene, vert, frag, options)
         shading, image = scene.shading, scene.image
-        label = f"{scene.source} ({shading.model}/{shading.interpolation} {image.width}x{image.height})"
+        from phongref.cpu_ref.programs import model_label
+
+        label = f"{scene.source} ({model_label(shading.model)}/{shading.interpolation} {image.width}x{image.height})"
         problems = []
         cpu_result = None
         if cpu:
@@ -285,6 +287,7 @@ class Phongref:
     def _against_cpu(self, label: str, scene: Scene, r: _Rendered, threshold: float, min_coverage: int,
                      vert, frag, bounds: tuple[float, float] = (0.0, 0.0)):
         """The Comparison, and the failure's line (None when it passed); kept for the report."""
+        from phongref.cpu_ref.programs import model_label
         from phongref.cpu_ref.provenance import difference_attributes
         from phongref.validate.check import Case, CaseResult
         from phongref.validate.compare import compare
@@ -292,7 +295,7 @@ class Phongref:
 
         result, diff = compare(r.gpu, r.cpu, r.edge, threshold, min_coverage, relative=bounds[0], scale=bounds[1])
         s = scene.shading
-        case = Case(scene=str(scene.source), shading=s.model, interpolation=s.interpolation, renderer=r.renderer,
+        case = Case(scene=str(scene.source), shading=model_label(s.model), interpolation=s.interpolation, renderer=r.renderer,
                     comparison=result, gpu_ms=r.gpu_ms, cpu_ms=r.cpu_ms, specular=s.specular,
                     vert=None if vert is None else str(vert), frag=None if frag is None else str(frag))
         self._request.config.stash[_RESULTS].append(
@@ -338,8 +341,10 @@ class Phongref:
 
     def _record(self, scene: Scene, renderer: str, cpu: Comparison | None, ref: ReferenceResult | None) -> None:
         """The check's settings and metrics as the test's user properties (pytest's record_property)."""
+        from phongref.cpu_ref.programs import model_label
+
         s = scene.shading
-        values = {"scene": str(scene.source), "shading": s.model, "interpolation": s.interpolation,
+        values = {"scene": str(scene.source), "shading": model_label(s.model), "interpolation": s.interpolation,
                   "specular": s.specular, "size": f"{scene.image.width}x{scene.image.height}", "renderer": renderer}
         if cpu is not None:
             values.update({k: getattr(cpu, k) for k in ("covered", "coverage_mismatch", "nonfinite", "max_abs",
