@@ -514,10 +514,12 @@ def uniform_value(name: str, value: Any, where: "Where") -> tuple[str, Any]:
 
 
 def _integer_or_number(value: Any, key: str, where: "Where") -> int | float:
-    """An int stays an int (for int uniforms), anything else must be a finite number."""
+    """An int stays an int (for int uniforms), anything else must be a number finite in float32."""
     if isinstance(value, int) and not isinstance(value, bool):
         return value
-    return _number(value, key, where)
+    x = _number(value, key, where)
+    _float32(x, key, where)
+    return x
 
 
 def _defines(doc: dict, source: str) -> tuple[tuple[str, str], ...]:

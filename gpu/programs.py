@@ -82,7 +82,7 @@ import moderngl
 from phongref.cpu_ref import programs as twins
 from phongref.cpu_ref.errors import InputError
 from phongref.cpu_ref.programs import scene_defines
-from phongref.cpu_ref.scene import Scene
+from phongref.cpu_ref.scene import BUILTIN_UNIFORMS, Scene
 
 from . import interface
 
@@ -91,10 +91,7 @@ SHADER_PACKAGE = "phongref.shaders"
 PROGRAM_FILES = {name: (cls.vertex_shader, cls.fragment_shader) for name, cls in twins.PROGRAMS.items()}
 
 ATTRIBUTES = ("in_position", "in_normal", "in_face_center")
-UNIFORMS = (
-    "u_model", "u_normal_matrix", "u_view_projection",
-    "u_eye", "u_light_position", "u_light_ip", "u_Ia", "u_Ka", "u_Kd", "u_Ks", "u_n",
-)  # fmt: skip
+UNIFORMS = BUILTIN_UNIFORMS  # the renderer's, set from the scene
 # The GLSL type the renderer writes to each uniform, and its float components.
 UNIFORM_TYPES = {
     "u_model": ("mat4", 16), "u_normal_matrix": ("mat3", 9), "u_view_projection": ("mat4", 16),
