@@ -63,6 +63,11 @@ class LightingUniforms:
     stable: bool = True
     channels: int = 3
 
+    @property
+    def specular_on(self) -> bool:
+        """Whether the specular term is evaluated: Ks is not 0 in every channel."""
+        return bool(np.any(self.u_Ks[:self.channels] != 0))
+
     def __post_init__(self) -> None:
         if self.channels not in (1, 3):
             raise ValueError(f"channels must be 1 or 3, got {self.channels}")
@@ -115,7 +120,8 @@ def intensity(P: np.ndarray, N: np.ndarray, u: LightingUniforms) -> np.ndarray:
     I = np.empty((len(flat_P), C), dtype=P.dtype)
     _intensity_batch(
         flat_P, flat_N, u.u_eye.astype(P.dtype), u.u_light_position.astype(P.dtype), cast(u.u_light_ip).reshape(-1, C),
-        values(u.u_Ia), values(u.u_Ka), values(u.u_Kd), values(u.u_Ks), ft(u.u_n), u.blinn, u.stable, ft, I,
+        values(u.u_Ia), values(u.u_Ka), values(u.u_Kd), values(u.u_Ks), ft(u.u_n), u.blinn, u.stable,
+        u.specular_on, ft, I,
     )
     return I.reshape(*P.shape[:-1], C)
 
@@ -193,7 +199,7 @@ def interpolated_normal(v: np.ndarray) -> np.ndarray:
 
 @numba.njit(cache=True)
 def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u_Ia, u_Ka, u_Kd, u_Ks, u_n, blinn,
-                  stable, ft, I, k):
+                  stable, specular_on, ft, I, k):
     """The equation at one point into I[k, :C]; the same steps as shaders/lighting.glsl.
 
     u_light_ip : (L, C) array, u_Ia ... u_Ks : C-tuples; the geometry once per
@@ -208,6 +214,9 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
     (N.(light - P) <= TINY * that magnitude); the eye at the point gives no specular; a zero N gives N.L = 0,
     so no diffuse and no specular; n = 0 gives 1 where R.V > 0 (the limit
     n -> 0+), 0 where R.V <= 0.
+
+    specular_on: False when Ks is 0 in every channel: no R (or H) and no power
+    are formed, as the GLSL's NO_SPECULAR (the term is 0 either way).
 
     stable: the specular power as exp(n * log(1 - d)) with d = 1 - R.V formed
     as |R - V|^2 / 2 (1 - N.H as |N - H|^2 / 2), no cancellation; otherwise
@@ -238,15 +247,15 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
                                    > ft(TINY) * (ref / m))
         specular = ft(0)
         Dx = Dy = Dz = s = ft(0)
-        defined = has_V  # the eye at P: no specular
-        if blinn:
+        defined = has_V and specular_on  # the eye at P: no specular; Ks = 0: none evaluated
+        if defined and blinn:
             # H = normalize(L + V); (N.H)^n, the seed's equation 1.7; L = -V: no specular
             Hx, Hy, Hz, has_H = _unit(Lx + Vx, Ly + Vy, Lz + Vz, ft(1), ft)
-            defined = defined and has_H
+            defined = has_H
             Dx, Dy, Dz = Nx - Hx, Ny - Hy, Nz - Hz  # 1 - N.H = |N - H|^2 / 2
             if not stable:
                 s = max(Nx * Hx + Ny * Hy + Nz * Hz, ft(0))
-        else:
+        elif defined:
             # R = 2 (N.L) N - L, the mirror direction of L about N; (R.V) clamped (eq. 1.5)
             Rx, Ry, Rz = ft(2) * NdotL * Nx - Lx, ft(2) * NdotL * Ny - Ly, ft(2) * NdotL * Nz - Lz
             Dx, Dy, Dz = Rx - Vx, Ry - Vy, Rz - Vz  # 1 - R.V = |R - V|^2 / 2
@@ -271,10 +280,11 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
 
 
 @numba.njit(cache=True, parallel=True)
-def _intensity_batch(P, N, u_eye, u_light_position, u_light_ip, u_Ia, u_Ka, u_Kd, u_Ks, u_n, blinn, stable, ft, I):
+def _intensity_batch(P, N, u_eye, u_light_position, u_light_ip, u_Ia, u_Ka, u_Kd, u_Ks, u_n, blinn, stable,
+                     specular_on, ft, I):
     for k in numba.prange(P.shape[0]):
         _intensity_at(P[k, 0], P[k, 1], P[k, 2], N[k, 0], N[k, 1], N[k, 2], u_eye, u_light_position,
-                      u_light_ip, u_Ia, u_Ka, u_Kd, u_Ks, u_n, blinn, stable, ft, I, k)
+                      u_light_ip, u_Ia, u_Ka, u_Kd, u_Ks, u_n, blinn, stable, specular_on, ft, I, k)
 
 
 @numba.njit(cache=True, parallel=True)

@@ -309,6 +309,8 @@ def scene_defines(scene: Scene) -> tuple[tuple[str, str], ...]:
         defines.append(("SPECULAR_BLINN", "1"))
     if scene.shading.specular_eval == "naive":
         defines.append(("SPECULAR_NAIVE", "1"))
+    if not any(np.any(np.asarray(scene.material_of(m).ks) != 0) for m in scene.models):
+        defines.append(("NO_SPECULAR", "1"))  # only what the scene uses: Ks = 0 everywhere
     return (*defines, *scene.defines)
 
 

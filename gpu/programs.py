@@ -19,6 +19,8 @@ Defines, set from the scene:
 - ``SPECULAR_BLINN``: defined when ``specular = "blinn"``: (N.H)^n instead of (R.V)^n.
 - ``SPECULAR_NAIVE``: defined when ``specular_eval = "naive"``: the seed's pow(R.V, n)
   instead of exp(n log(1 - d)) with d = |R - V|^2 / 2.
+- ``NO_SPECULAR``: defined when Ks is 0 for every model: the specular term (R or
+  H, the power) is not evaluated; a user shader may use it the same way.
 - ``INTERP``: ``smooth`` for ``interpolation = "perspective"``, ``noperspective``
   for ``"screen"``; put it on the varyings: ``INTERP out vec3 v_normal;``.
 - then the scene's ``[defines]`` and ``-D NAME[=VALUE]``, in that order.

@@ -13,6 +13,7 @@
 //   SPECULAR_BLINN   defined: (N.H)^n, the seed's equation 1.7, H = normalize(L + V)
 //   SPECULAR_NAIVE   defined: the seed's pow(max(R.V, 0), n); otherwise the stable
 //                    form exp(n * log(1 - d)), d = 1 - R.V formed as |R - V|^2 / 2
+//   NO_SPECULAR      defined when Ks is 0 for every model: no R (or H), no power
 //
 // Defined values (README "Conventions"): a light at the shaded point
 // (|light - P| <= TINY * the points' magnitude relative to the eye, L = 0/0)
@@ -106,6 +107,7 @@ vec3 intensity(vec3 P, vec3 N)
         float m = magnitude(Q - P);
         bool above = NdotL > 0.0 && dot(N, (Q - P) / m) > TINY * (ref / m);
         float specular = 0.0;
+#ifndef NO_SPECULAR
         bool defined = has_V;  // the eye at P: no specular
 #ifdef SPECULAR_BLINN
         // H = normalize(L + V); (N.H)^n, the seed's equation 1.7; L = -V: no specular
@@ -128,6 +130,7 @@ vec3 intensity(vec3 P, vec3 N)
             specular = d < 1.0 ? exp(u_n * log1m(d)) : 0.0;
 #endif
         }
+#endif
         vec3 lit = u_light_ip[i] * (u_Kd * NdotL + u_Ks * specular);
         // A light behind the surface, or in its plane, contributes neither diffuse nor specular.
         I += above ? lit : vec3(0.0);

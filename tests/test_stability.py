@@ -262,3 +262,40 @@ def test_a_value_finite_in_float64_but_not_float32_is_refused_with_exit_2(tmp_pa
     # must pass: the largest float32 is accepted
     scene.write_text("[material]\nn = 3.4e38\n")
     assert phongref.load_scene(scene).material.n == 3.4e38
+
+
+# --- only what the scene uses ------------------------------------------------------------
+
+def _with_exponent(prepared, n):
+    import dataclasses
+    models = tuple(dataclasses.replace(m, lighting=dataclasses.replace(m.lighting, u_n=n)) for m in prepared.models)
+    return dataclasses.replace(prepared, models=models)
+
+
+@pytest.mark.parametrize("backend", ["gpu", "cpu"])
+@pytest.mark.parametrize("specular", ["phong", "blinn"])
+def test_a_zero_specular_coefficient_skips_the_specular_term(backend, specular, gl_context):
+    """With Ks = 0 the power is not evaluated at all: an exponent of NaN, which
+    poisons any evaluated 0 * (R.V)^n, leaves the image finite and equal to the
+    Ks = 0 image; with Ks > 0 the same NaN shows, so the test can tell."""
+    from phongref.cpu_ref.pipeline import prepare
+    from phongref.cpu_ref.pipeline import render as render_cpu
+    from phongref.gpu.render import render as render_gpu
+    draw = (lambda p: render_gpu(p, gl_context)) if backend == "gpu" else render_cpu
+    matte = phongref.load_scene({"image": {"width": 32, "height": 32}, "material": {"ks": 0.0},
+                                 "shading": {"specular": specular}})
+    assert ("NO_SPECULAR", "1") in scene_defines(matte)
+    plain = draw(prepare(matte))
+    poisoned = draw(_with_exponent(prepare(matte), float("nan")))
+    assert plain.covered.any() and np.array_equal(poisoned.rgb, plain.rgb)
+    glossy = matte.with_overrides(material={"ks": 0.5})
+    assert ("NO_SPECULAR", "1") not in scene_defines(glossy)
+    assert np.isnan(draw(_with_exponent(prepare(glossy), float("nan"))).rgb).any()
+
+
+def test_no_specular_is_defined_only_when_every_models_ks_is_zero():
+    both = phongref.load_scene({"models": [{"mesh": "cube", "material": {"ks": 0.0}},
+                                           {"mesh": "cube", "material": {"ks": [0.0, 0.0, 0.1]}}]})
+    assert ("NO_SPECULAR", "1") not in scene_defines(both)
+    none = phongref.load_scene({"material": {"ks": [0.0, 0.0, 0.0]}})
+    assert ("NO_SPECULAR", "1") in scene_defines(none)
