@@ -16,7 +16,11 @@ any kernel is defined: if none of numba's folders is writable it points
 (``$TMPDIR/phongref-numba-<uid>``, made private), so the reference still
 renders and still caches across processes on that machine.  Set
 ``NUMBA_CACHE_DIR`` to keep the cache somewhere lasting, for example between
-CI runs.
+CI runs.  When not even the temporary folder can be written, phongref's
+kernels are compiled in every process instead of cached (about 20 s per
+process, nothing written); numba's other users are left as they are.
+
+None of this imports numba: the command line's ``--help`` runs without it.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from pathlib import Path
 
 ENV = "NUMBA_CACHE_DIR"
 _HERE = Path(__file__).resolve().parent
+_PACKAGE = __name__.rpartition(".")[0].rpartition(".")[0] or "phongref"  # phongref.cpu_ref.jit_cache -> phongref
 
 
 def writable(folder: str | Path) -> bool:
@@ -72,15 +77,42 @@ def _private_temp_dir() -> Path:
     return Path(tempfile.mkdtemp(prefix=f"phongref-numba-{uid}-"))
 
 
-def ensure_cache_dir() -> Path:
-    """The folder numba caches in, setting NUMBA_CACHE_DIR to a private temporary one when numba has none."""
+def ensure_cache_dir() -> Path | None:
+    """The folder numba caches in, setting NUMBA_CACHE_DIR to a private temporary one when numba has none;
+    None when nothing at all can be written (phongref's kernels then run uncached)."""
     found = numba_cache_dir()
     if found is not None:
         return found
-    folder = _private_temp_dir()
+    try:
+        folder = _private_temp_dir()
+    except OSError:  # no usable temporary folder either (tempfile raises FileNotFoundError)
+        run_uncached()
+        return None
     os.environ[ENV] = str(folder)
     if "numba" in sys.modules:  # numba read its configuration when it was imported
         from numba.core import config
 
         config.CACHE_DIR = str(folder)
     return folder
+
+
+def run_uncached() -> None:
+    """Have numba compile this package's ``cache=True`` kernels without caching them.
+
+    numba refuses to define a caching kernel it has nowhere to cache; its
+    dispatcher turns caching on as the kernel is defined
+    (``Dispatcher.enable_caching``), so that step is skipped for kernels of
+    this package, and kept for everyone else's.
+    """
+    from numba.core.dispatcher import Dispatcher
+
+    original = Dispatcher.enable_caching
+    if getattr(original, "phongref_uncached", False):
+        return
+
+    def enable_caching(self) -> None:
+        if not self.py_func.__module__.startswith(_PACKAGE + "."):
+            original(self)
+
+    enable_caching.phongref_uncached = True
+    Dispatcher.enable_caching = enable_caching

@@ -26,7 +26,9 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from . import limits
 from .errors import InputError
+from .scene import FLOAT32_MAX, NORMALS_MODES
 
 PHI = (1.0 + np.sqrt(5.0)) / 2.0  # the golden ratio
 
@@ -38,9 +40,8 @@ BUILT_INS = f"cube, dodecahedron, icosphere:N (N = 0..{MAX_SUBDIVISIONS})"
 BUILT_IN_NAMES = ("cube", "dodecahedron", "icosphere")
 
 # How corner normals are made when a file gives none (OBJ ``vn``): the seed's
-# average over the polygons sharing a vertex, each polygon's plane normal, or
-# a number, a crease angle in degrees (see `corner_normals`).
-NORMALS_MODES = ("averaged", "face")
+# average over the polygons sharing a vertex, each polygon's plane normal
+# (scene.NORMALS_MODES), or a number, a crease angle in degrees (see `corner_normals`).
 Normals = str | float
 
 # A polygon joins a corner's average when the cosine between the two polygons'
@@ -50,6 +51,10 @@ Normals = str | float
 # angle" would not include the angle itself.  It moves the crease by at most
 # 1e-12 / sin(crease) radians (1.4e-6 rad at a crease of 0).
 CREASE_COSINE_SLACK = 1e-12
+
+# The largest OBJ index read: a mesh file of at most limits.MAX_FILE_BYTES["mesh"]
+# holds fewer vertices than that, and every index fits int64.
+MAX_OBJ_INDEX = 2**31 - 1
 
 # Smoothing group of a polygon that smooths with nothing (OBJ ``s off``, ``s 0``).
 SMOOTHING_OFF = 0
@@ -686,10 +691,7 @@ def read_obj(path: pathlib.Path, normals: Normals = "averaged") -> Mesh:
 
 
 def _read_text(path: pathlib.Path) -> str:
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read mesh: {exc.strerror or exc}") from None
+    raw = limits.read_user_file(path, "mesh")  # a regular file of at most MAX_FILE_BYTES["mesh"]
     # Comments and names may be in any encoding; the data we read is ASCII.
     return raw.decode("utf-8", errors="replace")
 
@@ -746,6 +748,8 @@ def _parse_numbers(keyword: str, args: list[str]) -> list[float]:
             raise _LineError(f"{keyword}: {text!r} is not a number") from None
         if not np.isfinite(value):
             raise _LineError(f"{keyword}: {text!r} is not finite")
+        if abs(value) > FLOAT32_MAX:  # the GPU reads every coordinate as float32: it would be inf there
+            raise _LineError(f"{keyword}: {text!r} is beyond float32's largest value {FLOAT32_MAX:.4g}")
         values.append(value)
     return values
 
@@ -762,8 +766,8 @@ def _parse_smoothing_group(args: list[str]) -> int:
         raise _LineError(f"s needs one group number or 'off', got {len(args)} values")
     if args[0].lower() == "off":
         return SMOOTHING_OFF
-    if not args[0].isdigit():
-        raise _LineError(f"s: {args[0]!r} is not a group number (0, 1, 2, ...) or 'off'")
+    if not (args[0].isascii() and args[0].isdigit()) or int(args[0]) > MAX_OBJ_INDEX:
+        raise _LineError(f"s: {args[0][:24]!r} is not a group number (0, 1, 2, ... {MAX_OBJ_INDEX}) or 'off'")
     return int(args[0])
 
 
@@ -806,6 +810,9 @@ def _resolve(text: str, count_before: int, what: str, plural: str) -> int:
         index = int(text)
     except ValueError:
         raise _LineError(f"{what} {text!r} is not an integer") from None
+    if abs(index) > MAX_OBJ_INDEX:  # past int64 it could not even be stored; no file has this many
+        raise _LineError(f"{what} {text[:24]}{'...' if len(text) > 24 else ''} is out of range "
+                         f"(more than {MAX_OBJ_INDEX} {plural})")
     if index == 0:
         raise _LineError(f"{what} 0 is invalid (OBJ indices count from 1)")
     if index > 0:

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .limits import require_regular_file
 
 FORMATS = (".exr", ".png")
 
@@ -56,13 +57,28 @@ def png_bytes(frame: Frame) -> np.ndarray:
 
 
 def check_output_path(path: str | Path) -> Path:
-    """Refuse an output path with an unknown extension or a missing folder, before rendering."""
+    """Refuse, before rendering, an output path with an unknown extension, one that is a
+    folder, or one whose folder is missing or cannot be written."""
     path = Path(path)
     if path.suffix.lower() not in FORMATS:
         raise InputError(f"{path}: output must end in .exr or .png")
-    if not path.parent.is_dir():
-        raise InputError(f"{path}: output folder {path.parent} does not exist")
+    if path.is_dir():
+        raise InputError(f"{path}: output is a folder; name a file in it, such as {path / ('out' + path.suffix)}")
+    check_writable_folder(path.parent, "output folder")
     return path
+
+
+def check_writable_folder(folder: str | Path, what: str) -> Path:
+    """Refuse a folder that is missing, is not a folder, or cannot be written (``what`` names it)."""
+    folder = Path(folder)
+    if not folder.exists():
+        raise InputError(f"{folder}: {what} does not exist")
+    if not folder.is_dir():
+        raise InputError(f"{folder}: {what} is not a folder")
+    # access() says EROFS for a read-only file system even to root, whom permissions do not stop.
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise InputError(f"{folder}: {what} cannot be written (read-only, or no write permission)")
+    return folder
 
 
 def write_image(frame: Frame, path: str | Path, attributes: dict[str, str] | None = None) -> Path:
@@ -136,6 +152,7 @@ def read_image(path: str | Path) -> tuple[np.ndarray, tuple[str, ...]]:
     """Read an image as float32 (H, W, C) with its channel names."""
     import OpenImageIO as oiio
 
+    require_regular_file(path, "image")  # OpenImageIO would block on a FIFO, read a device forever
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
         raise InputError(f"{path}: cannot read image: {oiio.geterror()}")

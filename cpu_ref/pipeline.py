@@ -22,14 +22,12 @@ from .clip import clip, clip_planes
 from .geometry import Primitives, VertexInputs, vertex_inputs
 from .lighting import LightingUniforms
 from .mesh import Mesh, fan_triangles
+from .options import EVALUATIONS, PRECISIONS, PRIMITIVES
 from .output import Frame
 from .programs import Program, Uniforms, link, program
 from .scene import Scene, loaded_models
 from .transforms import Transforms, model_transforms, standard_depth, viewport
 
-PRIMITIVES = ("triangles", "polygons")
-PRECISIONS = ("float64", "float32")
-EVALUATIONS = ("direct", "incremental")
 
 
 @dataclass(frozen=True)

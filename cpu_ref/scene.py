@@ -12,13 +12,19 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import numbers
+import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from . import limits
 from .errors import InputError
-from .mesh import NORMALS_MODES, Mesh, Normals, load_mesh
+from .limits import MAX_IMAGE_SIZE, MESH_PATH_ENV
+
+if TYPE_CHECKING:  # mesh loads numba: imported where a mesh is loaded, so that --help never does
+    from .mesh import Mesh, Normals
 
 Vec3 = tuple[float, float, float]
 # A coefficient or intensity: a scalar (grey: the same value in R, G and B) or
@@ -31,13 +37,25 @@ SPECULARS = ("phong", "blinn")
 DEPTH_MODES = ("standard", "reversed")
 SPECULAR_EVALS = ("stable", "naive")  # exp(n log(1 - d)), d = |R - V|^2 / 2 | the seed's pow(R.V, n)
 FLOAT32_MAX = 3.4028234663852886e38  # the GPU takes every value as float32; beyond this it would be inf
-MAX_IMAGE_SIZE = 8192  # a 1024x1024 frame holds ~50 MB of float64 varyings; 8192 squared ~3 GB
+# How corner normals are made when an OBJ file gives none: the seed's average over
+# the polygons sharing a vertex, or each polygon's plane normal (or a crease angle).
+NORMALS_MODES = ("averaged", "face")
 
 
 @dataclass(frozen=True)
 class Image:
+    """The frame's size in pixels; each of width and height 1 to MAX_IMAGE_SIZE, however it is set."""
+
     width: int = 512
     height: int = 512
+
+    def __post_init__(self) -> None:
+        # Every way a size arrives (scene file, --size, render(size=), the fixture's image=) ends here.
+        for name in ("width", "height"):
+            value = getattr(self, name)
+            if isinstance(value, numbers.Integral) and not isinstance(value, (bool, int)):
+                object.__setattr__(self, name, int(value))  # numpy integers
+        limits.check_image_size(self.width, self.height)
 
 
 @dataclass(frozen=True)
@@ -172,9 +190,13 @@ def _check_keys(table: dict, allowed: tuple[str, ...], where: _Where) -> None:
 def _number(value: Any, key: str, where: _Where) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise where.error(key, f"expected a number, got {_describe(value)}")
-    if not math.isfinite(value):
+    try:
+        x = float(value)
+    except OverflowError:  # an integer beyond float64's range
+        raise where.error(key, f"expected a finite number, got an integer of {len(str(abs(value)))} digits") from None
+    if not math.isfinite(x):
         raise where.error(key, f"expected a finite number, got {value}")
-    return float(value)
+    return x
 
 
 def _integer(value: Any, key: str, where: _Where) -> int:
@@ -270,7 +292,7 @@ def _image(doc: dict, source: str) -> Image:
     values = {k: _integer(v, k, where) for k, v in t.items()}
     for k, v in values.items():
         _require(0 < v <= MAX_IMAGE_SIZE, k, f"expected 1 to {MAX_IMAGE_SIZE} pixels, got {v}", where)
-    return Image(**values)
+    return Image(**values)  # the same rule again, limits.check_image_size, for sizes set any other way
 
 
 def _camera(doc: dict, source: str) -> Camera:
@@ -303,7 +325,7 @@ MODEL_KEYS = ("mesh", "rotate", "translate", "normals", "material")
 MAX_CREASE_DEGREES = 180.0
 
 
-def _models(doc: dict, source: str, base_dir: Path | None) -> tuple[Model, ...]:
+def _models(doc: dict, source: str, base_dir: Path | None, mesh_dirs: tuple[Path, ...]) -> tuple[Model, ...]:
     """The seed's one [model], or an array of [[models]] tables; meshes not loaded yet."""
     if "model" in doc and "models" in doc:
         raise InputError(f"{source}: [model] and [[models]]: give one model as [model] "
@@ -315,18 +337,18 @@ def _models(doc: dict, source: str, base_dir: Path | None) -> tuple[Model, ...]:
                              f"with mesh = ..., once per model), got {_describe(tables)}")
         if not tables:
             raise InputError(f"{source}: [[models]]: expected at least one model")
-        return tuple(_model(t, _Where(source, f"models[{i}]"), base_dir) for i, t in enumerate(tables))
+        return tuple(_model(t, _Where(source, f"models[{i}]"), base_dir, mesh_dirs) for i, t in enumerate(tables))
     table, where = _section(doc, "model", source)
-    return (_model(table, where, base_dir),)
+    return (_model(table, where, base_dir, mesh_dirs),)
 
 
-def _model(t: dict, where: _Where, base_dir: Path | None) -> Model:
+def _model(t: dict, where: _Where, base_dir: Path | None, mesh_dirs: tuple[Path, ...]) -> Model:
     _check_keys(t, MODEL_KEYS, where)
     values: dict[str, Any] = {}
     for k, v in t.items():
         if k == "mesh":
             _require(isinstance(v, str) and v != "", k, f"expected a built-in name or an .obj path, got {_describe(v)}", where)
-            values[k] = _resolve_mesh(v, base_dir)
+            values[k] = _resolve_mesh(v, base_dir, mesh_dirs, where)
         elif k == "normals":
             values[k] = _normals(v, where)
         elif k == "material":
@@ -336,11 +358,20 @@ def _model(t: dict, where: _Where, base_dir: Path | None) -> Model:
     return Model(**values)
 
 
-def _resolve_mesh(mesh: str, base_dir: Path | None) -> str:
-    """OBJ paths are relative to the scene file; built-in names stay as they are."""
-    if not mesh.lower().endswith(".obj") or base_dir is None:
+def _resolve_mesh(mesh: str, base_dir: Path | None, mesh_dirs: tuple[Path, ...], where: _Where) -> str:
+    """OBJ paths are relative to the scene file and stay inside its folder (or a folder the
+    user names: ``mesh_dirs``, $PHONGREF_MESH_PATH); built-in names stay as they are.
+
+    The check is made on the real path, links followed, so a link cannot lead out either.
+    """
+    if not mesh.lower().endswith(".obj"):
         return mesh
-    return str((base_dir / mesh).resolve())
+    base = Path.cwd() if base_dir is None else base_dir
+    path = (base / mesh).resolve()
+    if not limits.inside(path, (base, *mesh_dirs, *limits.env_folders(MESH_PATH_ENV))):
+        raise where.error("mesh", f"{mesh!r} leads outside the scene's folder {base}; meshes are read from there, "
+                                  f"or from folders named with --mesh-dir or ${MESH_PATH_ENV}")
+    return str(path)
 
 
 def _normals(value: Any, where: _Where) -> Normals:
@@ -379,6 +410,8 @@ def loaded_models(scene: Scene) -> tuple[Model, ...]:
 
 def _load_meshes(models: tuple[Model, ...], where: list[_Where]) -> tuple[Model, ...]:
     """Each model with its Mesh loaded; models naming the same mesh and normals share one."""
+    from .mesh import load_mesh
+
     loaded: dict[tuple[str, Normals], Mesh] = {}
     result = []
     for model, at in zip(models, where):
@@ -485,15 +518,18 @@ def _require_resolvable_pixels(fov: float, height: int, where: "_Where") -> None
              f"{lowest:.4g} degrees at height {height}, got {fov}", where)
 
 
-def parse_scene(doc: dict, source: str = "<scene>", base_dir: Path | None = None) -> Scene:
+def parse_scene(doc: dict, source: str = "<scene>", base_dir: Path | None = None,
+                mesh_dirs: tuple[str | Path, ...] = ()) -> Scene:
     """Validate a parsed TOML document and build the Scene it describes.
 
     Every section is validated first; then the models' meshes are loaded
-    (OBJ paths relative to `base_dir`), so a mesh error names the file and
-    the model's key too: ``scene.toml: [models[1]] mesh: ...``.
+    (OBJ paths relative to `base_dir`, the current folder when None), so a
+    mesh error names the file and the model's key too:
+    ``scene.toml: [models[1]] mesh: ...``.  An OBJ path must lead into
+    `base_dir`, one of `mesh_dirs` or a folder of ``$PHONGREF_MESH_PATH``.
     """
     _check_keys(doc, SECTIONS, _Where(source, ""))
-    models = _models(doc, source, base_dir)
+    models = _models(doc, source, base_dir, tuple(Path(d) for d in mesh_dirs))
     scene = Scene(
         image=_image(doc, source),
         camera=_camera(doc, source),
@@ -519,18 +555,31 @@ def read_scene_document(path: str | Path) -> dict:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-        raise InputError(f"{path}: cannot read scene file: {reason}") from None
+        text = limits.read_user_file(path, "scene file").decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: cannot read scene file: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    return parse_toml(text, str(path))
+
+
+def parse_toml(text: str, source: str) -> dict:
+    """A TOML document, or one line saying why it is not one.
+
+    Raises
+    ------
+    InputError
+        ``source: TOML syntax error: ...``, also for nesting deeper than the
+        parser's recursion allows (arrays or tables thousands deep).
+    """
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: TOML syntax error: {exc}") from None
+        raise InputError(f"{source}: TOML syntax error: {exc}") from None
+    except RecursionError:
+        raise InputError(f"{source}: TOML syntax error: arrays or tables nested too deeply") from None
 
 
-def load_scene(path: str | Path) -> Scene:
-    """Read and validate a scene file.
+def load_scene(path: str | Path, mesh_dirs: tuple[str | Path, ...] = ()) -> Scene:
+    """Read and validate a scene file (OBJ paths inside its folder, or `mesh_dirs`).
 
     Raises
     ------
@@ -538,4 +587,4 @@ def load_scene(path: str | Path) -> Scene:
         One line naming the file, the section and key, and what was expected.
     """
     path = Path(path)
-    return parse_scene(read_scene_document(path), str(path), path.parent)
+    return parse_scene(read_scene_document(path), str(path), path.parent, mesh_dirs)

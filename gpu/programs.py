@@ -19,7 +19,15 @@ Defines, set from the scene:
   for ``"screen"``; put it on the varyings: ``INTERP out vec3 v_normal;``.
 
 ``#include "file.glsl"`` is resolved by the loader, first next to the including
-file, then in ``shaders/``; so a user shader can ``#include "lighting.glsl"``
+file, then in the folders of ``--include-dir`` / ``$PHONGREF_INCLUDE_PATH``,
+then in ``shaders/``.  An include is read only from inside those folders (or
+the folder of the user's own stage file, for files it includes from
+subfolders): a name that leads elsewhere (``../../etc/passwd``, an absolute
+path, a link out) is refused without being read, so no message ever quotes a
+file from outside them.  Includes nest at most ``limits.MAX_INCLUDE_DEPTH``
+deep, at most ``limits.MAX_INCLUDES`` per stage (repeats counted) and
+``limits.MAX_EXPANDED_BYTES`` of text; a file that includes itself, directly
+or not, is refused.  So a user shader can ``#include "lighting.glsl"``
 and call ``vec3 intensity(vec3 P, vec3 N)``, the reflection model every
 built-in program uses: I = Ia*Ka + sum_i Ip_i*(Kd*(N.L_i) + Ks*(R_i.V)^n) per
 channel, returned as (R, G, B), not clamped; and ``vec3 interpolated_normal(vec3)``,
@@ -71,6 +79,7 @@ from pathlib import Path
 
 import moderngl
 
+from phongref.cpu_ref import limits
 from phongref.cpu_ref.errors import InputError
 from phongref.cpu_ref.scene import Scene
 
@@ -114,12 +123,15 @@ class ShaderFile:
     path : str                     shown in messages (the user's path, or the package file's)
     text : str
     directory : Traversable | None where its own includes are looked up first
+    roots : tuple of Path          folders its includes may come from besides the include
+                                   path and the package: the user stage file's folder
     """
 
     path: str
     text: str
     directory: Traversable | None = None
     packaged: bool = False  # shipped in shaders/
+    roots: tuple[Path, ...] = ()
 
     @property
     def lines(self) -> list[str]:
@@ -183,16 +195,21 @@ def package_file(name: str) -> ShaderFile:
 def user_file(path: str | Path) -> ShaderFile:
     """A shader file given by the user; its includes are looked up next to it first."""
     path = Path(path)
-    return _read(path, path.parent)
+    return _read(path, path.parent, (path.parent,))
 
 
-def _read(resource: Traversable, directory: Traversable) -> ShaderFile:
+def _read(resource: Traversable, directory: Traversable, roots: tuple[Path, ...] = ()) -> ShaderFile:
+    """A shader file as text: a regular file of at most limits.MAX_FILE_BYTES["shader file"], UTF-8."""
     try:
-        text = resource.read_text(encoding="utf-8")
+        if isinstance(resource, Path):
+            data = limits.read_user_file(resource, "shader file")
+        else:  # a package file inside an archive: ours, small
+            data = resource.read_bytes()
+        text = data.decode("utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
         raise InputError(f"{resource}: cannot read shader file: {reason}") from None
-    return ShaderFile(str(resource), text, directory)
+    return ShaderFile(str(resource), text, directory, roots=roots)
 
 
 def scene_defines(scene: Scene) -> tuple[tuple[str, str], ...]:
@@ -225,13 +242,22 @@ def expand(file: ShaderFile, defines: tuple[tuple[str, str], ...]) -> Source:
     out = lines[: version + 1]
     out += [f"#define {name} {value}" for name, value in defines]
     out.append(f"#line {version + 2} 0")
-    out += _with_includes(file, 0, lines, version + 1, files, (file.path,))
+    out += _with_includes(file, 0, lines, version + 1, files, (file.path,), _include_places())
     return Source("\n".join(out) + "\n", tuple(files))
 
 
+def _include_places() -> tuple[Traversable, ...]:
+    """Where includes are looked up after the including file's folder: the include path, then the package."""
+    return (*limits.env_folders(limits.INCLUDE_PATH_ENV), importlib.resources.files(SHADER_PACKAGE))
+
+
 def _with_includes(file: ShaderFile, number: int, lines: list[str], start: int,
-                   files: list[ShaderFile], chain: tuple[str, ...]) -> list[str]:
-    """Lines ``start..`` of a file (source string ``number``) with their includes expanded."""
+                   files: list[ShaderFile], chain: tuple[str, ...], places: tuple[Traversable, ...]) -> list[str]:
+    """Lines ``start..`` of a file (source string ``number``) with their includes expanded.
+
+    ``chain``: the files including this one, outermost first; ``places``: where
+    includes are looked up after the including file's folder.
+    """
     if len(lines) >= LINE_BLOCK:
         raise InputError(f"{file.path}: error: longer than {LINE_BLOCK - 1} lines")
     out = []
@@ -242,24 +268,51 @@ def _with_includes(file: ShaderFile, number: int, lines: list[str], start: int,
                 raise InputError(f"{file.path}:{i + 1}: error: #version in an included file")
             out.append(lines[i])
             continue
-        included = _find_include(match.group(1), file, i + 1)
+        at = f"{file.path}:{i + 1}: error: #include \"{match.group(1)}\""
+        if len(chain) > limits.MAX_INCLUDE_DEPTH:
+            raise InputError(f"{at}: includes nest more than {limits.MAX_INCLUDE_DEPTH} deep")
+        included = _find_include(match.group(1), file, i + 1, places)
         if included.path in chain:
-            raise InputError(f"{file.path}:{i + 1}: error: #include \"{match.group(1)}\" includes itself")
+            raise InputError(f"{at} includes itself")
         files.append(included)
+        _check_expansion(files, at)
         k = len(files) - 1
         out.append(f"#line {k * LINE_BLOCK + 1} {k}")
-        out += _with_includes(included, k, included.lines, 0, files, (*chain, included.path))
+        out += _with_includes(included, k, included.lines, 0, files, (*chain, included.path), places)
         out.append(f"#line {number * LINE_BLOCK + i + 2} {number}")
     return out
 
 
-def _find_include(name: str, parent: ShaderFile, line: int) -> ShaderFile:
-    """An included file: next to the including file, then in the package."""
-    places = [p for p in (parent.directory, importlib.resources.files(SHADER_PACKAGE)) if p is not None]
+def _check_expansion(files: list[ShaderFile], at: str) -> None:
+    """Refuse a stage past MAX_INCLUDES included files or MAX_EXPANDED_BYTES of text (repeats counted)."""
+    if len(files) - 1 > limits.MAX_INCLUDES:
+        raise InputError(f"{at}: more than {limits.MAX_INCLUDES} #includes in one stage (repeats counted)")
+    size = sum(len(f.text) for f in files)
+    if size > limits.MAX_EXPANDED_BYTES:
+        raise InputError(f"{at}: the stage expands to more than {limits.MAX_EXPANDED_BYTES // limits.MiB} MiB "
+                         f"of text")
+
+
+def _find_include(name: str, parent: ShaderFile, line: int, places: tuple[Traversable, ...]) -> ShaderFile:
+    """An included file: next to the including file, then in the include path, then in the package.
+
+    Only a file inside one of those folders (or the parent's roots) is read;
+    the check is made on the path, links followed, before anything is opened.
+    """
+    places = tuple(p for p in (parent.directory, *places) if p is not None)
+    allowed = (*parent.roots, *places)
+    outside = False
     for place in places:
-        if (place / name).is_file():
-            return _read(place / name, place)
+        candidate = place / name
+        if isinstance(candidate, Path) and not limits.inside(candidate, [a for a in allowed if isinstance(a, Path)]):
+            outside = True
+            continue
+        if candidate.is_file():
+            return _read(candidate, place, parent.roots)
     looked = ", ".join(str(p) for p in places)
+    if outside:
+        raise InputError(f"{parent.path}:{line}: error: #include \"{name}\" leads outside the folders includes are "
+                         f"read from ({looked}); name its folder with --include-dir or ${limits.INCLUDE_PATH_ENV}")
     raise InputError(f"{parent.path}:{line}: error: cannot find #include \"{name}\" (looked in {looked})")
 
 

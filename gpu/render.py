@@ -48,6 +48,7 @@ from pathlib import Path
 import moderngl
 import numpy as np
 
+from phongref.cpu_ref.errors import InputError
 from phongref.cpu_ref.geometry import vertex_inputs
 from phongref.cpu_ref.mesh import Mesh
 from phongref.cpu_ref.output import Frame
@@ -115,7 +116,8 @@ def render(prepared: PreparedScene, ctx: moderngl.Context | None = None,
     ------
     InputError
         A shader that cannot be read, compiled or linked, or that leaves the
-        documented interface.
+        documented interface; a frame larger than the context renders
+        (:func:`check_target_size`).
     """
     ctx = ctx if ctx is not None else get_context()
     with ctx:
@@ -147,9 +149,32 @@ def warm_frame_ms(prepared: PreparedScene, ctx: moderngl.Context | None = None, 
     return 1000.0 * float(np.median(times))
 
 
+def max_target_size(info: dict) -> tuple[int, int]:
+    """The largest (width, height) this context can render into: its texture, renderbuffer
+    and viewport limits (GL_MAX_TEXTURE_SIZE, GL_MAX_RENDERBUFFER_SIZE, GL_MAX_VIEWPORT_DIMS)."""
+    side = min(int(info["GL_MAX_TEXTURE_SIZE"]), int(info["GL_MAX_RENDERBUFFER_SIZE"]))
+    viewport_w, viewport_h = (int(v) for v in info["GL_MAX_VIEWPORT_DIMS"])
+    return min(side, viewport_w), min(side, viewport_h)
+
+
+def check_target_size(info: dict, width: int, height: int) -> None:
+    """Refuse a frame larger than the context's limits (``ctx.info``), before allocating it.
+
+    Raises
+    ------
+    InputError
+        Naming the size, the renderer and its limit.
+    """
+    max_w, max_h = max_target_size(info)
+    if width > max_w or height > max_h:
+        raise InputError(f"image size {width}x{height}: {info['GL_RENDERER']} renders at most {max_w}x{max_h} "
+                         f"(GL_MAX_TEXTURE_SIZE, GL_MAX_RENDERBUFFER_SIZE, GL_MAX_VIEWPORT_DIMS)")
+
+
 def _target(ctx: moderngl.Context, width: int, height: int) -> _Target:
     targets = _RESOURCES.setdefault(ctx, _Resources()).targets
     if (width, height) not in targets:
+        check_target_size(ctx.info, width, height)
         colour = ctx.texture((width, height), 4, dtype="f4")
         depth = _float_depth_texture(ctx, width, height)
         targets[width, height] = _Target(colour, depth, ctx.framebuffer([colour], depth))

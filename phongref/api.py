@@ -184,7 +184,8 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
         Your own GLSL stages replacing the shading model's (GPU only); the
         interface is documented in :mod:`phongref.gpu.programs`.
     size : (width, height), optional
-        Overrides the scene's image size.
+        Overrides the scene's image size: integers from 1 to 8192
+        (:data:`phongref.cpu_ref.limits.MAX_IMAGE_SIZE`), as in scene files.
     mesh : Mesh or trimesh.Trimesh, optional
         Replaces the mesh of a one-model scene (see :func:`mesh_from_arrays`).
     precision, primitive, evaluation : str
@@ -200,6 +201,12 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
     -------
     Image
 
+    Raises
+    ------
+    InputError
+        Also for a frame whose estimated memory exceeds the memory available
+        (:func:`phongref.cpu_ref.limits.check_frame_memory`), before anything is allocated.
+
     Notes
     -----
     One GL context serves the process: it is created on the first GPU render
@@ -207,7 +214,7 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
     the process (:mod:`phongref.cpu_ref.allocator`), so that frame-sized
     arrays reuse memory instead of faulting in fresh pages every frame.
     """
-    from phongref.cpu_ref import pipeline
+    from phongref.cpu_ref import limits, pipeline
 
     if backend not in BACKENDS:
         raise ValueError(f"render: backend must be one of {BACKENDS}, got {backend!r}")
@@ -218,6 +225,7 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
     if backend == "cpu" and (vert is not None or frag is not None):
         raise ValueError("render: vert= and frag= are GLSL stages; they need backend='gpu'")
     options = pipeline.CpuOptions(primitive=primitive, precision=precision, evaluation=evaluation)
+    limits.check_frame_memory(scene.image.width, scene.image.height)
     _tune_process()
     if mesh is not None:  # the only model's mesh; a scene of several models says so
         scene = scene.with_overrides(model={"mesh": _mesh(mesh)})
@@ -239,13 +247,16 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
 
 
 def _size(size: Any) -> tuple[int, int]:
-    from phongref.cpu_ref.scene import MAX_IMAGE_SIZE
+    """(width, height) checked by the one image-size rule (limits.check_image_size)."""
+    from phongref.cpu_ref import limits
 
-    if (not isinstance(size, Sequence) or len(size) != 2
-            or not all(isinstance(v, int) and not isinstance(v, bool) and 0 < v <= MAX_IMAGE_SIZE for v in size)):
-        raise ValueError(f"render: size must be (width, height), two integers from 1 to {MAX_IMAGE_SIZE}, "
+    if not isinstance(size, Sequence) or len(size) != 2:
+        raise ValueError(f"render: size must be (width, height), two integers from 1 to {limits.MAX_IMAGE_SIZE}, "
                          f"got {size!r}")
-    return size[0], size[1]
+    try:
+        return limits.check_image_size(size[0], size[1])
+    except InputError as exc:
+        raise InputError(f"render: size must be (width, height) within the cap: {exc}") from None
 
 
 @functools.cache

@@ -4,20 +4,31 @@ Unusable input or environment prints one line on stderr and exits 2 (a
 traceback only with ``--debug``); ``check`` exits 1 when a case fails.
 argparse's errors name the command once (``phongref check: argument ...``),
 other input errors start with ``phongref:``; ``--version`` prints the version.
+Besides :class:`InputError`, an ``OSError`` (a folder that cannot be written,
+a disk that is full) and ``MemoryError`` are the user's environment, not a
+bug: one line and exit 2 as well.  Every line printed is made safe for a
+terminal (:mod:`phongref.validate.terminal`).
+
+Building the parser and ``--help`` load neither numpy nor numba: the
+command's modules are imported when it runs.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
+import os
 import sys
 from pathlib import Path
 
 from phongref import __version__
-from phongref.cpu_ref import threads
+from phongref.cpu_ref import limits, threads
 from phongref.cpu_ref.allocator import reuse_freed_memory
 from phongref.cpu_ref.errors import InputError
-from phongref.cpu_ref.pipeline import EVALUATIONS, PRECISIONS, PRIMITIVES, CpuOptions
+from phongref.cpu_ref.options import EVALUATIONS, PRECISIONS, PRIMITIVES
+from phongref.cpu_ref.limits import INCLUDE_PATH_ENV, MESH_PATH_ENV
 from phongref.cpu_ref.scene import INTERPOLATIONS, SHADING_MODELS, SPECULAR_EVALS, SPECULARS, Scene, load_scene
+from phongref.validate import terminal
 
 EXIT_OK, EXIT_FAILED, EXIT_UNUSABLE = 0, 1, 2
 
@@ -34,14 +45,17 @@ class _Parser(argparse.ArgumentParser):
 
 
 def parse_size(text: str) -> tuple[int, int]:
-    """'WxH' -> (W, H), both 1 or more."""
+    """'WxH' -> (W, H), both 1 to limits.MAX_IMAGE_SIZE."""
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
         raise InputError(f"--size: expected WIDTHxHEIGHT such as 512x512, got {text!r}") from None
     if w <= 0 or h <= 0:
         raise InputError(f"--size: width and height must be positive, got {text!r}")
-    return w, h
+    try:
+        return limits.check_image_size(w, h)
+    except InputError as exc:
+        raise InputError(f"--size: {exc}") from None
 
 
 def _scene_options(p: argparse.ArgumentParser) -> None:
@@ -73,6 +87,12 @@ def _render_options(p: argparse.ArgumentParser) -> None:
     """What render and check share: user shaders, scene overrides, CPU switches, GL backend."""
     p.add_argument("--vert", type=Path, help="user vertex shader (GPU side)")
     p.add_argument("--frag", type=Path, help="user fragment shader (GPU side)")
+    p.add_argument("--include-dir", type=Path, action="append", default=[], metavar="DIR",
+                   help=f"a folder #include may also read from, besides the including file's and the built-in "
+                        f"shaders (repeatable; also ${INCLUDE_PATH_ENV})")
+    p.add_argument("--mesh-dir", type=Path, action="append", default=[], metavar="DIR",
+                   help=f"a folder OBJ meshes may also come from, besides the scene file's (repeatable; "
+                        f"also ${MESH_PATH_ENV})")
     _scene_options(p)
     _cpu_options(p)
     _gl_options(p)
@@ -90,7 +110,10 @@ def apply_overrides(scene: Scene, args: argparse.Namespace) -> Scene:
     return scene.with_overrides(shading=shading, image=image)
 
 
-def cpu_options(args: argparse.Namespace) -> CpuOptions:
+def cpu_options(args: argparse.Namespace):
+    """The CPU reference's switches (a pipeline.CpuOptions) from the options."""
+    from phongref.cpu_ref.pipeline import CpuOptions
+
     return CpuOptions(primitive=args.primitive, precision=args.precision, evaluation=args.evaluation)
 
 
@@ -109,6 +132,8 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="render scenes on both backends and compare them")
     c.add_argument("scenes", nargs="+", type=Path)
     c.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    c.add_argument("-q", "--quiet", action="store_true",
+                   help="no progress bar; of the summary, only the failures and the totals line")
     c.add_argument("--report", type=Path, metavar="DIR", help="write an HTML report (index.html, failures first) and each failing case's images here")
     c.add_argument("--references", type=Path, metavar="DIR",
                    help="also compare the GPU images with stored EXR references (DIR/<renderer>/ first)")
@@ -132,6 +157,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("-o", "--output", type=Path, required=True, metavar="DIR")
     d.add_argument("--backend", choices=("cpu", "gpu", "both"), default="both")
     d.add_argument("--size", type=str, metavar="WxH", default="512x512")
+    d.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     _gl_options(d)
     _threads_option(d)
 
@@ -146,7 +172,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     from phongref import api
     from phongref.cpu_ref.output import check_output_path
 
-    scene = apply_overrides(load_scene(args.scene), args)
+    scene = apply_overrides(load_scene(args.scene, args.mesh_dir), args)
     check_output_path(args.output)
     if args.backend == "cpu" and (args.vert or args.frag):
         raise InputError("--vert/--frag: user shaders need --backend gpu")
@@ -161,14 +187,16 @@ def cmd_check(args: argparse.Namespace) -> int:
     from phongref.validate import check
 
     paths = check.scene_paths(args.scenes)
-    scenes = [apply_overrides(load_scene(p), args) for p in paths]  # all validated before rendering
+    scenes = [apply_overrides(load_scene(p, args.mesh_dir), args) for p in paths]  # all validated before rendering
+    largest = max(scenes, key=lambda s: s.image.width * s.image.height)
+    limits.check_frame_memory(largest.image.width, largest.image.height)  # one case is in memory at a time
     return check.main(args, paths, scenes, cpu_options(args))
 
 
 def cmd_demos(args: argparse.Namespace) -> int:
     from phongref.seed import demos
 
-    demos.write_demos(args.output, args.backend, parse_size(args.size), args.gl)
+    demos.write_demos(args.output, args.backend, parse_size(args.size), args.gl, quiet=args.quiet)
     return EXIT_OK
 
 
@@ -183,23 +211,51 @@ def cmd_doctor(args: argparse.Namespace) -> int:
 COMMANDS = {"render": cmd_render, "check": cmd_check, "demos": cmd_demos, "doctor": cmd_doctor}
 
 
+def os_error_message(exc: OSError) -> str:
+    """One line for an OSError: the file or folder, what failed (``strerror``), and a hint where one helps."""
+    where = ": ".join(str(f) for f in (exc.filename, exc.filename2) if f is not None)
+    reason = exc.strerror or str(exc)
+    hint = {errno.ENOSPC: "free some space or write elsewhere", errno.EROFS: "write elsewhere",
+            errno.EACCES: "check the folder's permissions", errno.EPERM: "check the folder's permissions"}
+    text = f"{where}: {reason}" if where else reason
+    return text + (f"; {hint[exc.errno]}" if exc.errno in hint else "")
+
+
+def _add_search_folders(args: argparse.Namespace) -> None:
+    """--include-dir and --mesh-dir join their variables, which every stage (and --jobs worker) reads."""
+    for variable, folders in ((INCLUDE_PATH_ENV, getattr(args, "include_dir", [])),
+                              (MESH_PATH_ENV, getattr(args, "mesh_dir", []))):
+        if folders:
+            given = [str(f) for f in folders] + [p for p in os.environ.get(variable, "").split(os.pathsep) if p]
+            os.environ[variable] = os.pathsep.join(given)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    reuse_freed_memory()
     debug = "--debug" in argv
     try:
         try:
             args = build_parser().parse_args(argv)
         except SystemExit as exc:  # --help, --version
             return exc.code if isinstance(exc.code, int) else EXIT_OK
+        reuse_freed_memory()
         if hasattr(args, "threads"):  # render, check, demos: the thread settings are checked before anything runs
             threads.from_environment()
             threads.set_threads(args.threads)
+        _add_search_folders(args)
         return COMMANDS[args.command](args)
-    except InputError as exc:
+    except (InputError, OSError, MemoryError) as exc:
         if debug:
             raise
-        print(exc if isinstance(exc, UsageError) else f"phongref: {exc}", file=sys.stderr)
+        if isinstance(exc, UsageError):
+            message = str(exc)
+        elif isinstance(exc, OSError):
+            message = f"phongref: {os_error_message(exc)}"
+        elif isinstance(exc, MemoryError):
+            message = "phongref: out of memory; render a smaller image (--size) or fewer scenes at a time"
+        else:
+            message = f"phongref: {exc}"
+        print(terminal.one_line(message), file=sys.stderr)
         return EXIT_UNUSABLE
     except KeyboardInterrupt:
         return 130

@@ -79,6 +79,7 @@ where phongref is installed.
 from __future__ import annotations
 
 import math
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -118,6 +119,8 @@ def pytest_configure(config: pytest.Config) -> None:
             report.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise pytest.UsageError(f"{REPORT_OPTION} {report}: cannot create report folder: {exc.strerror}") from None
+        if not os.access(report, os.W_OK | os.X_OK):  # read-only even for root (EROFS)
+            raise pytest.UsageError(f"{REPORT_OPTION} {report}: report folder cannot be written")
 
 
 def pytest_sessionfinish(session: pytest.Session, exitstatus) -> None:

@@ -70,11 +70,21 @@ def _empty(tmp_path):
 
 
 def test_obj_mesh_paths_are_relative_to_the_scene_file(tmp_path):
+    (tmp_path / "sub" / "meshes").mkdir(parents=True)
+    path = tmp_path / "sub" / "s.toml"
+    path.write_text('[model]\nmesh = "meshes/../meshes/m.obj"\n')
+    (tmp_path / "sub" / "meshes" / "m.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    assert load_scene(path).model.mesh.name == str(tmp_path / "sub" / "meshes" / "m.obj")
+
+
+def test_an_obj_path_out_of_the_scene_folder_needs_that_folder_named(tmp_path):
     (tmp_path / "sub").mkdir()
     path = tmp_path / "sub" / "s.toml"
     path.write_text('[model]\nmesh = "../m.obj"\n')
     (tmp_path / "m.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
-    assert load_scene(path).model.mesh.name == str(tmp_path / "m.obj")
+    with pytest.raises(InputError, match=r"s.toml: \[model\] mesh: '../m.obj' leads outside the scene's folder"):
+        load_scene(path)
+    assert load_scene(path, mesh_dirs=(tmp_path,)).model.mesh.name == str(tmp_path / "m.obj")
 
 
 @pytest.mark.parametrize(

@@ -95,7 +95,7 @@ class Shaded:
 
 
 def write_demos(out_dir: Path, backend: str, size: tuple[int, int], gl: str | None = None,
-                echo: bool = True) -> list[Path]:
+                echo: bool = True, quiet: bool = False) -> list[Path]:
     """Render the demos, the contact sheet and the highlight study into ``out_dir``.
 
     Parameters
@@ -105,8 +105,10 @@ def write_demos(out_dir: Path, backend: str, size: tuple[int, int], gl: str | No
     size : (width, height)    of each demo image
     gl : str or None          headless GL backend, as for gpu.context.get_context
     echo : bool               print the highlight table on stdout
+    quiet : bool              no progress bar
 
-    A progress bar goes to stderr when stderr is a terminal; nothing otherwise.
+    A progress bar goes to stderr when stderr is a terminal (terminal.progress_wanted);
+    nothing otherwise.
 
     Returns
     -------
@@ -130,7 +132,7 @@ def write_demos(out_dir: Path, backend: str, size: tuple[int, int], gl: str | No
     base = HIGHLIGHT_BASE.scene("phong", size)
     mesh = load_mesh(base.model.mesh, None, base.model.normals)  # loaded once, one vertex array on the GPU
     total = len(DEMOS) * len(SHADINGS) + highlight.steps() + 2
-    with _staged(out_dir) as stage, _progress(total) as bar:
+    with _staged(out_dir) as stage, _progress(total, quiet) as bar:
         rows = []
         for demo in DEMOS:
             shaded = {}
@@ -213,13 +215,14 @@ def _staged(out_dir: Path) -> Iterator[Path]:
 
 
 @contextmanager
-def _progress(total: int):
+def _progress(total: int, quiet: bool = False):
     """A tqdm bar on stderr when it is a terminal; a bar that draws nothing otherwise."""
     from tqdm import tqdm
 
-    isatty = getattr(sys.stderr, "isatty", None)
+    from phongref.validate import terminal
+
     bar = tqdm(total=total, desc="phongref demos", unit="step", file=sys.stderr, leave=False,
-               disable=not (isatty and isatty()))
+               disable=not terminal.progress_wanted(sys.stderr, quiet))
     try:
         yield bar
     finally:

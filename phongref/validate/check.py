@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
+import dataclasses
 import glob
 import json
 import math
@@ -34,12 +35,12 @@ import numpy as np
 
 from phongref.cpu_ref import pipeline, provenance, threads
 from phongref.cpu_ref.errors import InputError
-from phongref.cpu_ref.output import Frame
+from phongref.cpu_ref.output import Frame, check_writable_folder
 from phongref.cpu_ref.scene import Scene
 
 from phongref.gpu import context, programs
 from phongref.gpu import render as gpu_render
-from . import bounds, ci, compare, references
+from . import bounds, ci, compare, references, terminal
 from .report import write_html_report
 
 
@@ -237,7 +238,7 @@ def _report_dir(report: Path) -> Path:
         report.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"{report}: cannot create report folder: {exc.strerror}") from None
-    return report
+    return check_writable_folder(report, "report folder")
 
 
 def write_failure(report: Path, index: int, result: CaseResult) -> Path:
@@ -263,8 +264,11 @@ def write_reference_failure(report: Path, index: int, result: CaseResult, ref: r
 
 
 def summary_table(cases: list[Case], threshold: float = compare.DEFAULT_THRESHOLD,
-                  min_coverage: int = compare.DEFAULT_MIN_COVERAGE, relative: float | None = 0.0) -> str:
-    """A fixed-width table, failures first, then why each failing case failed and the totals line."""
+                  min_coverage: int = compare.DEFAULT_MIN_COVERAGE, relative: float | None = 0.0,
+                  quiet: bool = False) -> str:
+    """A fixed-width table, failures first, then why each failing case failed and the totals line
+    (``quiet``: without the table).  Scene names are shown made safe for a terminal."""
+    cases = [dataclasses.replace(c, scene=terminal.safe(c.scene)) for c in cases]
     ordered = sorted(cases, key=lambda c: c.comparison.passed)
     rows = [("", "scene", "shading", "size", "max_abs", "at", "nfail", "cov.mis", "nonfin", "gpu ms", "cpu ms")]
     for c in ordered:
@@ -275,6 +279,8 @@ def summary_table(cases: list[Case], threshold: float = compare.DEFAULT_THRESHOL
                      f"{c.gpu_ms:.1f}", f"{c.cpu_ms:.1f}"))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     lines = ["  ".join(v.ljust(w) if i < 4 else v.rjust(w) for i, (v, w) in enumerate(zip(r, widths))).rstrip() for r in rows]
+    if quiet:
+        lines = []
     lines += [f"FAIL {c.scene} [{c.variant}]: {'; '.join(c.comparison.reasons)}" for c in ordered if not c.comparison.passed]
     # A derived bound this wide checks little: say so (float32 pow(s, n) at a large n).
     lines += [f"NOTE {c.scene} [{c.variant}]: the float32 bound allows {c.comparison.relative_threshold:.2g} relative "
@@ -356,7 +362,8 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
         locations = references.locate_all(args.references, [(p.stem, s) for p, s in zip(paths, scenes)],
                                           ctx.info["GL_RENDERER"], args.update)
     results = run_cases(paths, scenes, ctx, options, args.vert, args.frag, threshold,
-                        jobs=args.jobs, progress=sys.stderr.isatty(), min_coverage=min_coverage, relative=relative)
+                        jobs=args.jobs, progress=terminal.progress_wanted(sys.stderr, args.quiet),
+                        min_coverage=min_coverage, relative=relative)
     stored = [None] * len(results)
     if locations is not None:
         # An update records only GPU frames that agree with the CPU reference.
@@ -387,17 +394,17 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
             docs.append(doc)
         print(json.dumps({"cases": docs, "passed": passed}, indent=2))
     else:
-        print(summary_table([r.case for r in results], threshold, min_coverage, relative))
+        print(summary_table([r.case for r in results], threshold, min_coverage, relative, quiet=args.quiet))
         refs = [(r, ref) for r, ref in zip(results, stored) if ref is not None]
         for result, ref in refs:
             if ref.status != "matched":
-                print(ref.describe(refused=_refused(result) if args.update else None))
+                print(terminal.safe(ref.describe(refused=_refused(result) if args.update else None)))
         if refs:
             counts = {status: sum(ref.status == status for _, ref in refs)
                       for status in ("matched", "written", "missing", "failed")}
             print("references: " + ", ".join(f"{n} {status}" for status, n in counts.items() if n))
         if report is not None:
-            print(f"report: {page}")
+            print(terminal.safe(f"report: {page}"))
     if ci.in_github_actions():
         annotations = ci.github_annotations(results, stored, os.environ.get("GITHUB_WORKSPACE"))
         if annotations:

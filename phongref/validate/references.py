@@ -72,6 +72,7 @@ from typing import Sequence
 import numpy as np
 
 from phongref.cpu_ref.errors import InputError
+from phongref.cpu_ref.limits import require_regular_file
 from phongref.cpu_ref.output import Frame, read_image, write_image, write_pixels
 from phongref.cpu_ref.scene import Scene
 
@@ -446,6 +447,7 @@ def _header(path: Path) -> tuple[int, int, tuple[str, ...]]:
     """(W, H, channel names) from an image's header, without reading its pixels."""
     import OpenImageIO as oiio
 
+    require_regular_file(path, "reference")  # OpenImageIO would block on a FIFO
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
         raise InputError(f"{path}: cannot read reference: {_first_line(oiio.geterror())}; "
