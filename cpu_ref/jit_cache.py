@@ -10,8 +10,9 @@ package installed read-only, for a user whose home is read-only or missing)
 it refuses to define the kernels at all: "cannot cache function ...: no
 locator available".
 
-:func:`ensure_cache_dir` runs when ``phongref.cpu_ref`` is imported, before
-any kernel is defined: if none of numba's folders is writable it points
+:func:`ensure_cache_dir` runs when this module is imported, and the modules
+that define kernels take numba from here (``from .jit_cache import numba``),
+so it runs before any kernel is defined: if none of numba's folders is writable it points
 ``NUMBA_CACHE_DIR`` at a folder of this user's own under the temporary folder
 (``$TMPDIR/phongref-numba-<uid>``, made private), so the reference still
 renders and still caches across processes on that machine.  Set
@@ -20,7 +21,8 @@ CI runs.  When not even the temporary folder can be written, phongref's
 kernels are compiled in every process instead of cached (about 20 s per
 process, nothing written); numba's other users are left as they are.
 
-None of this imports numba: the command line's ``--help`` runs without it.
+Only the kernels' modules import this one: the command line's ``--help``
+loads neither numba nor this module, and creates no cache folder.
 """
 
 from __future__ import annotations
@@ -116,3 +118,7 @@ def run_uncached() -> None:
 
     enable_caching.phongref_uncached = True
     Dispatcher.enable_caching = enable_caching
+
+
+ensure_cache_dir()  # before numba is handed to the kernels' modules
+import numba  # noqa: E402  (re-exported: the kernels' modules import it from here)

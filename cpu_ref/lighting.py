@@ -28,7 +28,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
+from .jit_cache import numba  # numba, once its cache folder is settled
 import numpy as np
 
 from .scene import Material, Scene, is_grey, rgb

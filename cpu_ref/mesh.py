@@ -23,7 +23,7 @@ import re
 import weakref
 from dataclasses import dataclass
 
-import numba
+from .jit_cache import numba  # numba, once its cache folder is settled
 import numpy as np
 
 from . import limits

@@ -53,7 +53,7 @@ same image as shading every fragment since nothing is blended.
 
 from __future__ import annotations
 
-import numba
+from .jit_cache import numba  # numba, once its cache folder is settled
 import numpy as np
 
 SUBPIXEL_BITS = 8

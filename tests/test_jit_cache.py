@@ -103,3 +103,82 @@ def test_ensure_cache_dir_sets_the_variable_only_when_needed(tmp_path, monkeypat
     else:
         assert folder == tmp_path / f"phongref-numba-{os.getuid()}"
         assert os.environ[jit_cache.ENV] == str(folder) == config.CACHE_DIR
+
+
+def read_only_env(site: Path, temp: Path) -> dict[str, str]:
+    """A user with no home and no cache folder, running a read-only install."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_", "XDG_", "PYTHON"))}
+    env.update(PYTHONPATH=str(site), HOME="/nonexistent", TMPDIR=str(temp))
+    return env
+
+
+def run_read_only(site: Path, temp: Path, child: str, *args: str) -> subprocess.CompletedProcess:
+    command = [sys.executable, "-P", "-c", child, str(site), *args]
+    try:
+        return subprocess.run(read_only(site, command), capture_output=True, text=True,
+                              env=read_only_env(site, temp), timeout=600)
+    finally:
+        if os.geteuid() != 0:
+            for path in [site, *site.rglob("*")]:
+                path.chmod(path.stat().st_mode | 0o200)
+
+
+HELP_CHILD = """
+import sys
+from pathlib import Path
+from phongref import cli
+assert Path(cli.__file__).is_relative_to(sys.argv[1]), cli.__file__
+for argv in (["--help"], ["render", "--help"], ["check", "--help"], ["--version"]):
+    assert cli.main(argv) == 0, argv
+loaded = sorted(m for m in sys.modules if m.split(".")[0] in ("numba", "numpy", "moderngl") or m.endswith("jit_cache"))
+print("loaded:", loaded)
+"""
+
+
+def test_help_in_a_read_only_install_without_a_home_loads_no_numba_and_writes_nothing(tmp_path):
+    site = install_copy(tmp_path / "site")
+    temp = tmp_path / "tmp"
+    temp.mkdir()
+    proc = run_read_only(site, temp, HELP_CHILD)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    assert "usage: phongref" in proc.stdout and proc.stdout.strip().endswith("loaded: []")
+    assert not list(temp.iterdir()) and not list(site.rglob("__pycache__"))
+
+
+UNCACHED_CHILD = """
+import os, sys, tempfile
+tempfile.tempdir = os.path.join(sys.argv[2], "missing")  # no temporary folder can be written either
+from phongref import cli
+status = cli.main(["render", sys.argv[3], "-o", sys.argv[4], "--size", "32x32", "--backend", "cpu"])
+print("cache:", os.environ.get("NUMBA_CACHE_DIR"))
+sys.exit(status)
+"""
+
+
+def test_with_nothing_writable_the_kernels_run_uncached(tmp_path):
+    site = install_copy(tmp_path / "site")
+    temp = tmp_path / "tmp"
+    temp.mkdir()
+    out = tmp_path / "out"
+    out.mkdir()
+    proc = run_read_only(site, temp, UNCACHED_CHILD, str(temp), str(SCENE), str(out / "frame.png"))
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "cache: None" and "Traceback" not in proc.stderr
+    assert (out / "frame.png").stat().st_size > 0
+    assert not list(site.rglob("*.nbi")) and not list(temp.iterdir())
+
+
+def test_run_uncached_leaves_other_packages_caching(monkeypatch):
+    from numba.core.dispatcher import Dispatcher
+
+    calls = []  # the modules whose kernels numba was asked to cache
+    monkeypatch.setattr(Dispatcher, "enable_caching", lambda self: calls.append(self.py_func.__module__))
+    jit_cache.run_uncached()  # monkeypatch puts numba's own method back afterwards
+
+    class Kernel:
+        def __init__(self, module):
+            self.py_func = type("F", (), {"__module__": module})
+
+    Dispatcher.enable_caching(Kernel("phongref.cpu_ref.raster"))
+    Dispatcher.enable_caching(Kernel("someone_else"))
+    assert calls == ["someone_else"]
