@@ -145,19 +145,27 @@ def _read_at_most(fd: int, n: int) -> bytes:
     return b"".join(chunks)
 
 
+def image_side_error(value: object) -> str | None:
+    """Why ``value`` cannot be an image's width or height (None: it can): the one image-size rule."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        return f"expected an integer, got {value!r}"
+    if not 0 < value <= MAX_IMAGE_SIZE:
+        return f"expected 1 to {MAX_IMAGE_SIZE} pixels, got {value}"
+    return None
+
+
 def check_image_size(width: object, height: object) -> tuple[int, int]:
-    """The one image-size rule: integers from 1 to `MAX_IMAGE_SIZE` each.
+    """(width, height), refused unless each is an integer from 1 to `MAX_IMAGE_SIZE`.
 
     Raises
     ------
     InputError
-        ``image size WxH: ...`` (callers add where the size came from).
+        ``image size WxH: width: ...`` (callers add where the size came from).
     """
     for name, value in (("width", width), ("height", height)):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise InputError(f"image {name} must be an integer, got {value!r}")
-        if not 0 < value <= MAX_IMAGE_SIZE:
-            raise InputError(f"image size {width}x{height}: {name} must be 1 to {MAX_IMAGE_SIZE} pixels, got {value}")
+        error = image_side_error(value)
+        if error is not None:
+            raise InputError(f"image size {width}x{height}: {name}: {error}")
     return width, height
 
 

@@ -13,7 +13,6 @@ import dataclasses
 import difflib
 import math
 import numbers
-import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 from . import limits
 from .errors import InputError
-from .limits import MAX_IMAGE_SIZE, MESH_PATH_ENV
+from .limits import MESH_PATH_ENV
 
 if TYPE_CHECKING:  # mesh loads numba: imported where a mesh is loaded, so that --help never does
     from .mesh import Mesh, Normals
@@ -190,13 +189,18 @@ def _check_keys(table: dict, allowed: tuple[str, ...], where: _Where) -> None:
 def _number(value: Any, key: str, where: _Where) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise where.error(key, f"expected a number, got {_describe(value)}")
+    if not _finite(value):
+        shown = value if isinstance(value, float) else f"an integer of {len(str(abs(value)))} digits"
+        raise where.error(key, f"expected a finite number, got {shown}")
+    return float(value)
+
+
+def _finite(value: int | float) -> bool:
+    """Finite, and within float64's range (TOML integers have no bound)."""
     try:
-        x = float(value)
-    except OverflowError:  # an integer beyond float64's range
-        raise where.error(key, f"expected a finite number, got an integer of {len(str(abs(value)))} digits") from None
-    if not math.isfinite(x):
-        raise where.error(key, f"expected a finite number, got {value}")
-    return x
+        return math.isfinite(value)
+    except OverflowError:
+        return False
 
 
 def _integer(value: Any, key: str, where: _Where) -> int:
@@ -221,8 +225,9 @@ def _colour(value: Any, key: str, what: str, where: _Where) -> Colour:
         for name, v in zip("rgb", value):
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise where.error(key, f"expected [r, g, b] of numbers, got {_describe(v)} for {name}")
-            if not math.isfinite(v):
-                raise where.error(key, f"expected [r, g, b] of finite numbers, got {v} for {name}")
+            if not _finite(v):
+                shown = v if isinstance(v, float) else f"an integer of {len(str(abs(v)))} digits"
+                raise where.error(key, f"expected [r, g, b] of finite numbers, got {shown} for {name}")
             if v < 0:
                 raise where.error(key, f"expected {what} >= 0 in each of r, g, b, got {v} for {name}")
             _float32(v, key, where)
@@ -291,8 +296,9 @@ def _image(doc: dict, source: str) -> Image:
     _check_keys(t, _fields(Image), where)
     values = {k: _integer(v, k, where) for k, v in t.items()}
     for k, v in values.items():
-        _require(0 < v <= MAX_IMAGE_SIZE, k, f"expected 1 to {MAX_IMAGE_SIZE} pixels, got {v}", where)
-    return Image(**values)  # the same rule again, limits.check_image_size, for sizes set any other way
+        error = limits.image_side_error(v)  # Image applies the same rule to sizes set any other way
+        _require(error is None, k, str(error), where)
+    return Image(**values)
 
 
 def _camera(doc: dict, source: str) -> Camera:

@@ -25,8 +25,8 @@ from phongref import __version__
 from phongref.cpu_ref import limits, threads
 from phongref.cpu_ref.allocator import reuse_freed_memory
 from phongref.cpu_ref.errors import InputError
-from phongref.cpu_ref.options import EVALUATIONS, PRECISIONS, PRIMITIVES
 from phongref.cpu_ref.limits import INCLUDE_PATH_ENV, MESH_PATH_ENV
+from phongref.cpu_ref.options import EVALUATIONS, PRECISIONS, PRIMITIVES
 from phongref.cpu_ref.scene import INTERPOLATIONS, SHADING_MODELS, SPECULAR_EVALS, SPECULARS, Scene, load_scene
 from phongref.validate import terminal
 
@@ -50,8 +50,6 @@ def parse_size(text: str) -> tuple[int, int]:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
         raise InputError(f"--size: expected WIDTHxHEIGHT such as 512x512, got {text!r}") from None
-    if w <= 0 or h <= 0:
-        raise InputError(f"--size: width and height must be positive, got {text!r}")
     try:
         return limits.check_image_size(w, h)
     except InputError as exc:

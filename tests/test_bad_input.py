@@ -22,6 +22,8 @@ from phongref.cpu_ref.mesh import read_obj
 from phongref.cpu_ref.scene import Scene, load_scene
 from test_jit_cache import read_only
 
+pytest_plugins = ["pytester"]
+
 TRIANGLE_OBJ = "v -1 -1 0\nv 1 -1 0\nv 0 1 0\nf 1 2 3\n"
 SMALL = "[image]\nwidth = 16\nheight = 16\n"
 
@@ -139,7 +141,11 @@ def test_an_integer_beyond_float64_is_refused_as_a_number(tmp_path):
     path.write_text(f"[camera]\ncop = {10 ** 400}\n")
     with pytest.raises(InputError, match=r"\[camera\] cop: expected a finite number, got an integer of 401 digits"):
         load_scene(path)
-    path.write_text(f"[camera]\ncop = {2 ** 63 - 1}\n")
+    path.write_text(f"[lights]\nia = [0, 0, {10 ** 400}]\n")  # found by tests/test_fuzz_parsers.py
+    with pytest.raises(InputError, match=r"\[lights\] ia: expected \[r, g, b\] of finite numbers, got an integer "
+                                         r"of 401 digits for b"):
+        load_scene(path)
+    path.write_text(f"[camera]\ncop = {2 ** 63 - 1}\n[lights]\nia = [0, 0, {2 ** 63}]\n")
     assert load_scene(path).camera.cop == float(2 ** 63 - 1)
 
 
@@ -212,22 +218,37 @@ def test_a_link_out_of_the_scene_folder_is_refused_and_no_file_content_is_shown(
 # --- image sizes and memory -----------------------------------------------------
 
 
-@pytest.mark.parametrize("size", ["8193x8193", "100000x100000", "8193x1", "1x8193"])
+@pytest.mark.parametrize("size", ["8193x8193", "100000x100000", "8193x1", "1x8193", "0x16"])
 def test_a_size_over_the_cap_is_refused_on_the_command_line(capsys, scene, tmp_path, size):
     err = refused(capsys, "render", scene, "--size", size, "-o", tmp_path / "o.png")
-    assert err.startswith(f"phongref: --size: image size {size}: ") and "must be 1 to 8192 pixels" in err
+    assert err.startswith(f"phongref: --size: image size {size}: ") and "expected 1 to 8192 pixels, got" in err
 
 
 def test_the_same_cap_holds_for_the_api_the_fixture_and_scene_files(tmp_path, scene):
-    with pytest.raises(InputError, match="image size 8193x16: width must be 1 to 8192"):
+    with pytest.raises(InputError, match="image size 8193x16: width: expected 1 to 8192 pixels, got 8193"):
         api.render(scene, "cpu", size=(8193, 16))
-    with pytest.raises(InputError, match="image size 512x8193: height must be 1 to 8192"):
+    with pytest.raises(InputError, match="image size 512x8193: height: expected 1 to 8192 pixels, got 8193"):
         Scene().with_overrides(image={"height": 8193})  # what the fixture's image= does
     scene.write_text("[image]\nwidth = 8193\n")
     with pytest.raises(InputError, match=r"s.toml: \[image\] width: expected 1 to 8192 pixels, got 8193"):
         load_scene(scene)
     assert Scene().with_overrides(image={"width": 8192, "height": 1}).image.width == 8192
     assert Scene().with_overrides(image={"width": np.int64(64)}).image.width == 64
+
+
+def test_the_fixture_refuses_an_image_over_the_cap_and_renders_one_under_it(pytester, monkeypatch):
+    monkeypatch.delenv("PYTEST_DISABLE_PLUGIN_AUTOLOAD", raising=False)
+    pytester.makefile(".toml", scene=SMALL)
+    pytester.makepyfile(test_sizes="""
+        def test_over_the_cap(phongref):
+            phongref.check("scene.toml", image={"width": 8193, "height": 16})
+
+        def test_under_the_cap(phongref):
+            phongref.check("scene.toml", image={"width": 24, "height": 16})
+    """)
+    result = pytester.runpytest_subprocess("-p", "no:cacheprovider")
+    result.assert_outcomes(passed=1, failed=1)
+    result.stdout.fnmatch_lines(["*InputError: image size 8193x16: width: expected 1 to 8192 pixels, got 8193*"])
 
 
 def test_a_frame_larger_than_the_memory_available_is_refused_with_the_numbers(capsys, scene, tmp_path, monkeypatch):
