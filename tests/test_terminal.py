@@ -23,7 +23,7 @@ RED = "\x1b[31m"
 def test_control_characters_are_shown_as_escapes():
     assert terminal.safe(f"a{TITLE}b{RED}c\x9bd\x7f") == "a\\x1b]0;owned\\x07b\\x1b[31mc\\x9bd\\x7f"
     assert terminal.safe("tab\tnew\nline é ü ✓") == "tab\tnew\nline é ü ✓"
-    assert terminal.one_line("two\nlines\r") == "two\\nlines\\r"
+    assert terminal.one_line("two\nlines\r") == "two\\nlines\\x0d"
 
 
 @pytest.fixture
@@ -52,6 +52,16 @@ def test_an_error_naming_a_file_with_escapes_is_one_harmless_line(tmp_path, caps
     out, err = capsys.readouterr()
     assert out == "" and len(err.splitlines()) == 1 and "\x1b" not in err
     assert "x\\x1b]0;owned\\x07.toml: cannot read scene file: No such file or directory" in err
+
+
+def test_a_file_name_that_is_not_utf_8_is_printed_escaped(tmp_path):
+    folder = os.fsencode(tmp_path)
+    with open(folder + b"/s\xff.toml", "w") as f:  # a name with a byte that is not UTF-8
+        f.write(SCENE_TEXT)
+    proc = subprocess.run([sys.executable, "-P", "-m", "phongref.cli", "check", str(tmp_path)],
+                          capture_output=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert b"s\\xff.toml" in proc.stdout and proc.stderr == b""
 
 
 def test_quiet_prints_only_the_failures_and_the_totals(tmp_path, capsys):

@@ -18,13 +18,21 @@ import os
 import re
 from typing import TextIO
 
-# C0 controls but newline and tab, DEL, and the C1 controls (0x80-0x9f: 0x9b is a one-byte CSI).
-_CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f]")
+# C0 controls but newline and tab, DEL, the C1 controls (0x80-0x9f: 0x9b is a one-byte CSI),
+# and lone surrogates: a file name's bytes that are not UTF-8, which a UTF-8 stdout cannot encode.
+_CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f\ud800-\udfff]")
 
 
 def safe(text: str) -> str:
-    """``text`` with control characters shown as escapes (newlines and tabs kept)."""
-    return _CONTROL.sub(lambda m: repr(m.group())[1:-1], text)
+    """``text`` with control characters (and undecodable bytes) shown as escapes; newlines and tabs kept."""
+    return _CONTROL.sub(_escape, text)
+
+
+def _escape(match: re.Match) -> str:
+    code = ord(match.group())
+    if 0xDC80 <= code <= 0xDCFF:  # a byte os.fsdecode could not decode (surrogateescape)
+        return f"\\x{code - 0xDC00:02x}"
+    return f"\\x{code:02x}" if code < 0x100 else f"\\u{code:04x}"
 
 
 def one_line(text: str) -> str:
