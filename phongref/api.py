@@ -22,7 +22,6 @@ the command line prints.
 from __future__ import annotations
 
 import functools
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 from phongref.cpu_ref.errors import InputError
 from phongref.cpu_ref.provenance import CPU_RENDERER
-from phongref.cpu_ref.scene import SECTIONS, Scene, parse_scene, read_scene_document
+from phongref.cpu_ref.scene import SECTIONS, Scene, parse_scene, parse_toml, read_scene_document
 
 if TYPE_CHECKING:
     import numpy as np
@@ -114,7 +113,8 @@ class Image:
         return write_image(self.frame, path, self.provenance())
 
 
-def load_scene(source: str | Path | Mapping[str, Any], **overrides: Mapping[str, Any]) -> Scene:
+def load_scene(source: str | Path | Mapping[str, Any], *, mesh_dirs: Sequence[str | Path] = (),
+               **overrides: Mapping[str, Any]) -> Scene:
     """A validated scene from a file, a TOML text or a dict, with sections overridden.
 
     Parameters
@@ -124,6 +124,9 @@ def load_scene(source: str | Path | Mapping[str, Any], **overrides: Mapping[str,
         relative to it); a string holding TOML text; or a mapping shaped like
         the TOML document (``{"shading": {"model": "flat"}}``, OBJ paths
         relative to the current folder).
+    mesh_dirs : paths, optional
+        Folders OBJ paths may lead into besides the scene file's (or the
+        current folder); also ``$PHONGREF_MESH_PATH``.  Any other is refused.
     **overrides : mapping per section
         Keys replacing the source's, e.g. ``image={"width": 64}``; validated
         with the same rules as the file.
@@ -139,17 +142,14 @@ def load_scene(source: str | Path | Mapping[str, Any], **overrides: Mapping[str,
         if not isinstance(value, Mapping):
             raise ValueError(f"load_scene: {name}= must be a mapping of keys to values, got {type(value).__name__}")
     if isinstance(source, Mapping):
-        return parse_scene(_merged(dict(source), overrides), "<dict>", Path.cwd())
+        return parse_scene(_merged(dict(source), overrides), "<dict>", Path.cwd(), tuple(mesh_dirs))
     if isinstance(source, str) and _is_toml_text(source):
-        try:
-            doc = tomllib.loads(source)
-        except tomllib.TOMLDecodeError as exc:
-            raise InputError(f"<toml text>: TOML syntax error: {exc}") from None
-        return parse_scene(_merged(doc, overrides), "<toml text>", Path.cwd())
+        doc = parse_toml(source, "<toml text>")
+        return parse_scene(_merged(doc, overrides), "<toml text>", Path.cwd(), tuple(mesh_dirs))
     if not isinstance(source, (str, Path)):
         raise ValueError(f"load_scene: source must be a path, TOML text or a mapping, got {type(source).__name__}")
     path = Path(source)
-    return parse_scene(_merged(read_scene_document(path), overrides), str(path), path.parent)
+    return parse_scene(_merged(read_scene_document(path), overrides), str(path), path.parent, tuple(mesh_dirs))
 
 
 def _is_toml_text(text: str) -> bool:

@@ -204,6 +204,26 @@ def test_a_mesh_outside_the_scene_folder_needs_mesh_dir(capsys, tmp_path, monkey
     works(capsys, "render", scene, "--mesh-dir", tmp_path / "meshes", "-o", tmp_path / "o.png")
 
 
+def test_the_api_takes_mesh_dirs_and_refuses_other_folders(tmp_path, monkeypatch):
+    import phongref
+
+    monkeypatch.delenv(limits.MESH_PATH_ENV, raising=False)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "m.obj").write_text(TRIANGLE_OBJ)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    doc = {"model": {"mesh": str(tmp_path / "meshes" / "m.obj")}}
+    monkeypatch.chdir(elsewhere)
+    with pytest.raises(InputError, match=r"<dict>: \[model\] mesh: .* leads outside the scene's folder"):
+        phongref.load_scene(doc)
+    with pytest.raises(InputError, match="leads outside"):
+        phongref.load_scene(f"[model]\nmesh = '{tmp_path / 'meshes' / 'm.obj'}'\n")
+    assert phongref.load_scene(doc, mesh_dirs=[tmp_path / "meshes"]).model.mesh.n_polygons == 1
+    monkeypatch.setenv(limits.MESH_PATH_ENV, str(tmp_path / "meshes"))
+    assert phongref.load_scene(doc).model.mesh.n_polygons == 1
+
+
 def test_a_link_out_of_the_scene_folder_is_refused_and_no_file_content_is_shown(tmp_path, monkeypatch):
     monkeypatch.delenv(limits.MESH_PATH_ENV, raising=False)
     (tmp_path / "secret.obj").write_text("root:*:18000:0:99999:7:::\n")
@@ -315,6 +335,25 @@ def test_a_read_only_report_folder_is_one_line_and_exit_2(tmp_path, scene):
     err = assert_one_line_exit_2(read_only_folder_run(report, "check", scene, "--report", report))
     assert "report: report folder cannot be written" in err
     assert cli_process("check", scene, "--report", report).returncode == 0
+
+
+def test_a_read_only_pytest_report_folder_is_a_usage_error(tmp_path):
+    report = tmp_path / "report"
+    report.mkdir()
+    (tmp_path / "test_nothing.py").write_text("def test_nothing():\n    pass\n")
+    command = read_only(report, [sys.executable, "-P", "-m", "pytest", "-p", "no:cacheprovider", "-q",
+                                 str(tmp_path / "test_nothing.py"), "--phongref-report", str(report)])
+    try:
+        proc = subprocess.run(command, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    finally:
+        report.chmod(0o755)
+    assert proc.returncode == 4, proc.stdout + proc.stderr  # pytest's usage error
+    assert "--phongref-report" in proc.stderr and "report folder cannot be written" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    passing = subprocess.run([sys.executable, "-P", "-m", "pytest", "-p", "no:cacheprovider", "-q",
+                              str(tmp_path / "test_nothing.py"), "--phongref-report", str(report)],
+                             capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert passing.returncode == 0, passing.stdout + passing.stderr
 
 
 def test_a_full_disk_is_one_line_and_exit_2(capsys, scene, tmp_path, monkeypatch):
