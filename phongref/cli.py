@@ -16,6 +16,7 @@ command's modules are imported when it runs.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import errno
 import os
 import sys
@@ -219,13 +220,24 @@ def os_error_message(exc: OSError) -> str:
     return text + (f"; {hint[exc.errno]}" if exc.errno in hint else "")
 
 
-def _add_search_folders(args: argparse.Namespace) -> None:
-    """--include-dir and --mesh-dir join their variables, which every stage (and --jobs worker) reads."""
-    for variable, folders in ((INCLUDE_PATH_ENV, getattr(args, "include_dir", [])),
-                              (MESH_PATH_ENV, getattr(args, "mesh_dir", []))):
-        if folders:
-            given = [str(f) for f in folders] + [p for p in os.environ.get(variable, "").split(os.pathsep) if p]
-            os.environ[variable] = os.pathsep.join(given)
+@contextlib.contextmanager
+def _search_folders(args: argparse.Namespace):
+    """--include-dir and --mesh-dir join their variables while the command runs: every stage
+    (and every --jobs worker) reads them there; afterwards the variables are as they were."""
+    saved = {v: os.environ.get(v) for v in (INCLUDE_PATH_ENV, MESH_PATH_ENV)}
+    try:
+        for variable, folders in ((INCLUDE_PATH_ENV, getattr(args, "include_dir", [])),
+                                  (MESH_PATH_ENV, getattr(args, "mesh_dir", []))):
+            if folders:
+                given = [str(f) for f in folders] + [p for p in (saved[variable] or "").split(os.pathsep) if p]
+                os.environ[variable] = os.pathsep.join(given)
+        yield
+    finally:
+        for variable, value in saved.items():
+            if value is None:
+                os.environ.pop(variable, None)
+            else:
+                os.environ[variable] = value
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -240,8 +252,8 @@ def main(argv: list[str] | None = None) -> int:
         if hasattr(args, "threads"):  # render, check, demos: the thread settings are checked before anything runs
             threads.from_environment()
             threads.set_threads(args.threads)
-        _add_search_folders(args)
-        return COMMANDS[args.command](args)
+        with _search_folders(args):
+            return COMMANDS[args.command](args)
     except (InputError, OSError, MemoryError) as exc:
         if debug:
             raise

@@ -202,6 +202,8 @@ def test_a_mesh_outside_the_scene_folder_needs_mesh_dir(capsys, tmp_path, monkey
     err = refused(capsys, "render", scene, "-o", tmp_path / "o.png")
     assert "[model] mesh: " in err and "leads outside the scene's folder" in err
     works(capsys, "render", scene, "--mesh-dir", tmp_path / "meshes", "-o", tmp_path / "o.png")
+    assert limits.MESH_PATH_ENV not in os.environ  # only for that command
+    refused(capsys, "render", scene, "-o", tmp_path / "o.png")
 
 
 def test_the_api_takes_mesh_dirs_and_refuses_other_folders(tmp_path, monkeypatch):
