@@ -189,7 +189,7 @@ def frame_bytes(width: int, height: int) -> int:
     return width * height * FRAME_BYTES_PER_PIXEL
 
 
-def check_frame_memory(width: int, height: int, available: int | None = None) -> None:
+def check_frame_memory(width: int, height: int, available: int | None = None, frames: int = 1) -> None:
     """Refuse a frame whose estimated memory exceeds the memory available, before allocating it.
 
     Parameters
@@ -197,18 +197,21 @@ def check_frame_memory(width: int, height: int, available: int | None = None) ->
     width, height : int
     available : int, optional
         Bytes available; default :func:`available_memory` (no check when unknown).
+    frames : int
+        Frames of this size in memory at once (``check --jobs N``: one per worker).
 
     Raises
     ------
     InputError
-        With the frame's estimate and the memory available, in MiB.
+        With the estimate and the memory available, in MiB.
     """
     available = available_memory() if available is None else available
-    need = frame_bytes(width, height)
+    need = frame_bytes(width, height) * frames
     if available is not None and need > available:
-        raise InputError(f"image size {width}x{height}: a frame needs about {need // MiB} MiB "
+        what = "a frame needs" if frames == 1 else f"{frames} frames at once need"
+        raise InputError(f"image size {width}x{height}: {what} about {need // MiB} MiB "
                          f"({FRAME_BYTES_PER_PIXEL} bytes per pixel) but only {available // MiB} MiB of memory "
-                         f"is available; render a smaller image")
+                         f"is available; render a smaller image" + ("" if frames == 1 else " or use fewer --jobs"))
 
 
 def env_folders(variable: str) -> tuple[Path, ...]:

@@ -188,7 +188,8 @@ def cmd_check(args: argparse.Namespace) -> int:
     paths = check.scene_paths(args.scenes)
     scenes = [apply_overrides(load_scene(p, args.mesh_dir), args) for p in paths]  # all validated before rendering
     largest = max(scenes, key=lambda s: s.image.width * s.image.height)
-    limits.check_frame_memory(largest.image.width, largest.image.height)  # one case is in memory at a time
+    # one case at a time is rendered, on the CPU side in each of --jobs workers
+    limits.check_frame_memory(largest.image.width, largest.image.height, frames=max(1, args.jobs))
     return check.main(args, paths, scenes, cpu_options(args))
 
 

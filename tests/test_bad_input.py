@@ -281,6 +281,11 @@ def test_a_frame_larger_than_the_memory_available_is_refused_with_the_numbers(ca
                    f"bytes per pixel) but only 100 MiB of memory is available; render a smaller image\n")
     assert not (tmp_path / "o.png").exists()
     assert "4096x4096: a frame needs" in refused(capsys, "check", scene, "--size", "4096x4096")
+    assert refused(capsys, "check", scene, "--size", "512x512", "--jobs", "8").endswith(
+        f"8 frames at once need about {8 * 512 * 512 * limits.FRAME_BYTES_PER_PIXEL // limits.MiB} MiB "
+        f"({limits.FRAME_BYTES_PER_PIXEL} bytes per pixel) but only 100 MiB of memory is available; "
+        f"render a smaller image or use fewer --jobs\n")
+    works(capsys, "check", scene, "--size", "512x512", "--jobs", "1")
     works(capsys, "render", scene, "--size", "64x64", "-o", tmp_path / "o.png")
 
 
