@@ -27,11 +27,14 @@ from .errors import InputError
 MiB = 1 << 20
 
 # Largest files read, by kind.  A scene with the most lights a program takes
-# (2728, see gpu.programs.STAGE_LIMITS) is about 200 KB of TOML; icosphere:8
-# written as OBJ is about 90 MB; the built-in shaders are a few KB each.
+# (2728, see gpu.programs.STAGE_LIMITS) is about 200 KB of TOML; the built-in
+# shaders are a few KB each.  Parsing an OBJ takes about 15 times its size in
+# memory and 0.4 s per MB (icosphere:7 written as OBJ, 13.3 MB and 327,680
+# triangles: 5.7 s, 200 MB above the interpreter's own), so a mesh of the
+# largest size, some 3 million triangles, parses in under a minute in about 2 GB.
 MAX_FILE_BYTES = {
     "scene file": 16 * MiB,
-    "mesh": 512 * MiB,
+    "mesh": 128 * MiB,
     "shader file": 1 * MiB,
 }
 
