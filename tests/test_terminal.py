@@ -47,6 +47,13 @@ def test_the_json_document_keeps_the_exact_name(hostile_scene, capsys):
     assert json.loads(out)["cases"][0]["scene"] == str(hostile_scene)
 
 
+def test_github_annotations_carry_the_name_escaped(hostile_scene, capsys, monkeypatch):
+    monkeypatch.setenv("GITHUB_ACTIONS", "true")
+    assert main(["check", str(hostile_scene), "--min-coverage", "1000"]) == 1  # 16x16 covers fewer: fails
+    out, err = capsys.readouterr()
+    assert "::error" in out and "\x1b" not in out + err
+
+
 def test_an_error_naming_a_file_with_escapes_is_one_harmless_line(tmp_path, capsys):
     assert main(["render", str(tmp_path / f"x{TITLE}.toml"), "-o", str(tmp_path / "o.png")]) == 2
     out, err = capsys.readouterr()

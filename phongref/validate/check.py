@@ -408,7 +408,7 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
     if ci.in_github_actions():
         annotations = ci.github_annotations(results, stored, os.environ.get("GITHUB_WORKSPACE"))
         if annotations:
-            print("\n".join(annotations), file=sys.stderr if args.json else sys.stdout, flush=True)
+            print(terminal.safe("\n".join(annotations)), file=sys.stderr if args.json else sys.stdout, flush=True)
     return 0 if passed else 1
 
 
