@@ -8,7 +8,7 @@ program could use.  :func:`read_user_file` opens without blocking
 (``O_NONBLOCK``), refuses anything but a regular file, and reads at most the
 limit for that kind of file, so a bad path ends in one line, never a hang.
 
-Image sizes are capped once, by :func:`check_image_size`, whichever way the
+Image sizes are capped by one rule, :func:`image_side_error`, whichever way the
 size arrives (a scene file, ``--size``, ``render(size=...)``, the pytest
 fixture's ``image=``), and a frame is refused before any buffer is allocated
 when its estimated memory exceeds what the machine has available
@@ -17,7 +17,6 @@ when its estimated memory exceeds what the machine has available
 
 from __future__ import annotations
 
-import errno
 import os
 import stat
 from pathlib import Path
@@ -117,15 +116,17 @@ def read_user_file(path: str | Path, kind: str) -> bytes:
     except OSError as exc:
         raise InputError(f"{path}: cannot read {kind}: {exc.strerror or exc}") from None
     try:
-        reason = regular_file_error(os.fstat(fd))  # the file opened, not what the name pointed at before
-        if reason is not None:
-            raise InputError(f"{path}: cannot read {kind}: {reason}")
-        data = _read_at_most(fd, limit + 1)  # bounded even if the file grows while it is read
+        info = os.fstat(fd)  # the file opened, not what the name pointed at a moment before
+        reason = regular_file_error(info)
+        if reason is None and info.st_size <= limit:
+            data = _read_at_most(fd, limit + 1)  # bounded even if the file grows while it is read
     except OSError as exc:
         raise InputError(f"{path}: cannot read {kind}: {exc.strerror or exc}") from None
     finally:
         os.close(fd)
-    if len(data) > limit:
+    if reason is not None:
+        raise InputError(f"{path}: cannot read {kind}: {reason}")
+    if info.st_size > limit or len(data) > limit:
         raise InputError(f"{path}: cannot read {kind}: larger than the {_bytes(limit)} a {kind} may have")
     return data
 
@@ -137,10 +138,7 @@ def _bytes(n: int) -> str:
 def _read_at_most(fd: int, n: int) -> bytes:
     chunks, left = [], n
     while left > 0:
-        try:
-            chunk = os.read(fd, min(left, 4 * MiB))
-        except BlockingIOError:  # a regular file never blocks; kept for file systems that pretend to
-            raise OSError(errno.EAGAIN, "the file would block") from None
+        chunk = os.read(fd, min(left, 4 * MiB))
         if not chunk:
             break
         chunks.append(chunk)
