@@ -154,3 +154,15 @@ def test_a_fifo_as_an_include_or_a_stage_is_refused_without_blocking(tmp_path):
     os.mkfifo(tmp_path / "inc" / "pipe.glsl")
     err = refused_on_the_command_line(stage(tmp_path / "inc", "pipe.glsl"))
     assert "cannot find #include \"pipe.glsl\"" in err
+
+
+def test_a_file_including_itself_through_another_is_refused(tmp_path):
+    files = {"a.glsl": '#include "b.glsl"\n', "b.glsl": '// back to a\n#include "a.glsl"\n'}
+    with pytest.raises(InputError, match=r'b.glsl:2: error: #include "a.glsl" includes itself$'):
+        expand(stage(tmp_path, "a.glsl", **files))
+
+
+def test_a_file_included_twice_on_two_paths_is_not_recursion(tmp_path):
+    files = {"a.glsl": '#include "b.glsl"\n#include "c.glsl"\n', "b.glsl": '#include "d.glsl"\n',
+             "c.glsl": '#include "d.glsl"\n', "d.glsl": "// shared\n"}
+    assert expand(stage(tmp_path, "a.glsl", **files)).text.count("// shared") == 2
