@@ -10,13 +10,19 @@ package installed read-only, for a user whose home is read-only or missing)
 it refuses to define the kernels at all: "cannot cache function ...: no
 locator available".
 
-:func:`ensure_cache_dir` runs when ``phongref.cpu_ref`` is imported, before
-any kernel is defined: if none of numba's folders is writable it points
+:func:`ensure_cache_dir` runs when this module is imported, and the modules
+that define kernels take numba from here (``from .jit_cache import numba``),
+so it runs before any kernel is defined: if none of numba's folders is writable it points
 ``NUMBA_CACHE_DIR`` at a folder of this user's own under the temporary folder
 (``$TMPDIR/phongref-numba-<uid>``, made private), so the reference still
 renders and still caches across processes on that machine.  Set
 ``NUMBA_CACHE_DIR`` to keep the cache somewhere lasting, for example between
-CI runs.
+CI runs.  When not even the temporary folder can be written, phongref's
+kernels are compiled in every process instead of cached (about 20 s per
+process, nothing written); numba's other users are left as they are.
+
+Only the kernels' modules import this one: the command line's ``--help``
+loads neither numba nor this module, and creates no cache folder.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from pathlib import Path
 
 ENV = "NUMBA_CACHE_DIR"
 _HERE = Path(__file__).resolve().parent
+_PACKAGE = __name__.rpartition(".")[0].rpartition(".")[0] or "phongref"  # phongref.cpu_ref.jit_cache -> phongref
 
 
 def writable(folder: str | Path) -> bool:
@@ -72,15 +79,46 @@ def _private_temp_dir() -> Path:
     return Path(tempfile.mkdtemp(prefix=f"phongref-numba-{uid}-"))
 
 
-def ensure_cache_dir() -> Path:
-    """The folder numba caches in, setting NUMBA_CACHE_DIR to a private temporary one when numba has none."""
+def ensure_cache_dir() -> Path | None:
+    """The folder numba caches in, setting NUMBA_CACHE_DIR to a private temporary one when numba has none;
+    None when nothing at all can be written (phongref's kernels then run uncached)."""
     found = numba_cache_dir()
     if found is not None:
         return found
-    folder = _private_temp_dir()
+    try:
+        folder = _private_temp_dir()
+    except OSError:  # no usable temporary folder either (tempfile raises FileNotFoundError)
+        run_uncached()
+        return None
     os.environ[ENV] = str(folder)
     if "numba" in sys.modules:  # numba read its configuration when it was imported
         from numba.core import config
 
         config.CACHE_DIR = str(folder)
     return folder
+
+
+def run_uncached() -> None:
+    """Have numba compile this package's ``cache=True`` kernels without caching them.
+
+    numba refuses to define a caching kernel it has nowhere to cache; its
+    dispatcher turns caching on as the kernel is defined
+    (``Dispatcher.enable_caching``), so that step is skipped for kernels of
+    this package, and kept for everyone else's.
+    """
+    from numba.core.dispatcher import Dispatcher
+
+    original = Dispatcher.enable_caching
+    if getattr(original, "phongref_uncached", False):
+        return
+
+    def enable_caching(self) -> None:
+        if not self.py_func.__module__.startswith(_PACKAGE + "."):
+            original(self)
+
+    enable_caching.phongref_uncached = True
+    Dispatcher.enable_caching = enable_caching
+
+
+ensure_cache_dir()  # before numba is handed to the kernels' modules
+import numba  # noqa: E402  (re-exported: the kernels' modules import it from here)

@@ -22,7 +22,6 @@ the command line prints.
 from __future__ import annotations
 
 import functools
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 from phongref.cpu_ref.errors import InputError
 from phongref.cpu_ref.provenance import CPU_RENDERER
-from phongref.cpu_ref.scene import SECTIONS, Scene, parse_scene, read_scene_document
+from phongref.cpu_ref.scene import SECTIONS, Scene, parse_scene, parse_toml, read_scene_document
 
 if TYPE_CHECKING:
     import numpy as np
@@ -114,7 +113,8 @@ class Image:
         return write_image(self.frame, path, self.provenance())
 
 
-def load_scene(source: str | Path | Mapping[str, Any], **overrides: Mapping[str, Any]) -> Scene:
+def load_scene(source: str | Path | Mapping[str, Any], *, mesh_dirs: Sequence[str | Path] = (),
+               **overrides: Mapping[str, Any]) -> Scene:
     """A validated scene from a file, a TOML text or a dict, with sections overridden.
 
     Parameters
@@ -124,6 +124,9 @@ def load_scene(source: str | Path | Mapping[str, Any], **overrides: Mapping[str,
         relative to it); a string holding TOML text; or a mapping shaped like
         the TOML document (``{"shading": {"model": "flat"}}``, OBJ paths
         relative to the current folder).
+    mesh_dirs : paths, optional
+        Folders OBJ paths may lead into besides the scene file's (or the
+        current folder); also ``$PHONGREF_MESH_PATH``.  Any other is refused.
     **overrides : mapping per section
         Keys replacing the source's, e.g. ``image={"width": 64}``; validated
         with the same rules as the file.
@@ -139,17 +142,14 @@ def load_scene(source: str | Path | Mapping[str, Any], **overrides: Mapping[str,
         if not isinstance(value, Mapping):
             raise ValueError(f"load_scene: {name}= must be a mapping of keys to values, got {type(value).__name__}")
     if isinstance(source, Mapping):
-        return parse_scene(_merged(dict(source), overrides), "<dict>", Path.cwd())
+        return parse_scene(_merged(dict(source), overrides), "<dict>", Path.cwd(), tuple(mesh_dirs))
     if isinstance(source, str) and _is_toml_text(source):
-        try:
-            doc = tomllib.loads(source)
-        except tomllib.TOMLDecodeError as exc:
-            raise InputError(f"<toml text>: TOML syntax error: {exc}") from None
-        return parse_scene(_merged(doc, overrides), "<toml text>", Path.cwd())
+        doc = parse_toml(source, "<toml text>")
+        return parse_scene(_merged(doc, overrides), "<toml text>", Path.cwd(), tuple(mesh_dirs))
     if not isinstance(source, (str, Path)):
         raise ValueError(f"load_scene: source must be a path, TOML text or a mapping, got {type(source).__name__}")
     path = Path(source)
-    return parse_scene(_merged(read_scene_document(path), overrides), str(path), path.parent)
+    return parse_scene(_merged(read_scene_document(path), overrides), str(path), path.parent, tuple(mesh_dirs))
 
 
 def _is_toml_text(text: str) -> bool:
@@ -194,7 +194,8 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
         Your own GLSL stages replacing the shading model's (GPU only); the
         interface is documented in :mod:`phongref.gpu.programs`.
     size : (width, height), optional
-        Overrides the scene's image size.
+        Overrides the scene's image size: integers from 1 to 8192
+        (:data:`phongref.cpu_ref.limits.MAX_IMAGE_SIZE`), as in scene files.
     mesh : Mesh or trimesh.Trimesh, optional
         Replaces the mesh of a one-model scene (see :func:`mesh_from_arrays`).
     precision, primitive, evaluation : str
@@ -210,6 +211,12 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
     -------
     Image
 
+    Raises
+    ------
+    InputError
+        Also for a frame whose estimated memory exceeds the memory available
+        (:func:`phongref.cpu_ref.limits.check_frame_memory`), before anything is allocated.
+
     Notes
     -----
     One GL context serves the process: it is created on the first GPU render
@@ -217,7 +224,7 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
     the process (:mod:`phongref.cpu_ref.allocator`), so that frame-sized
     arrays reuse memory instead of faulting in fresh pages every frame.
     """
-    from phongref.cpu_ref import pipeline
+    from phongref.cpu_ref import limits, pipeline
 
     if backend not in BACKENDS:
         raise ValueError(f"render: backend must be one of {BACKENDS}, got {backend!r}")
@@ -228,6 +235,7 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
     if backend == "cpu" and (vert is not None or frag is not None):
         raise ValueError("render: vert= and frag= are GLSL stages; they need backend='gpu'")
     options = pipeline.CpuOptions(primitive=primitive, precision=precision, evaluation=evaluation)
+    limits.check_frame_memory(scene.image.width, scene.image.height)
     _tune_process()
     if mesh is not None:  # the only model's mesh; a scene of several models says so
         scene = scene.with_overrides(model={"mesh": _mesh(mesh)})
@@ -271,13 +279,16 @@ def with_model(scene: Scene, model: str | Path | None = None, uniforms: Mapping[
 
 
 def _size(size: Any) -> tuple[int, int]:
-    from phongref.cpu_ref.scene import MAX_IMAGE_SIZE
+    """(width, height) checked by the one image-size rule (limits.check_image_size)."""
+    from phongref.cpu_ref import limits
 
-    if (not isinstance(size, Sequence) or len(size) != 2
-            or not all(isinstance(v, int) and not isinstance(v, bool) and 0 < v <= MAX_IMAGE_SIZE for v in size)):
-        raise ValueError(f"render: size must be (width, height), two integers from 1 to {MAX_IMAGE_SIZE}, "
+    if not isinstance(size, Sequence) or len(size) != 2:
+        raise ValueError(f"render: size must be (width, height), two integers from 1 to {limits.MAX_IMAGE_SIZE}, "
                          f"got {size!r}")
-    return size[0], size[1]
+    try:
+        return limits.check_image_size(size[0], size[1])
+    except InputError as exc:
+        raise InputError(f"render: size must be (width, height) within the cap: {exc}") from None
 
 
 @functools.cache
