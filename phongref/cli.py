@@ -1,4 +1,4 @@
-"""The ``phongref`` command line: render, check, demos, doctor.
+"""The ``phongref`` command line: render, check, watch, demos, doctor.
 
 Unusable input or environment prints one line on stderr and exits 2 (a
 traceback only with ``--debug``); ``check`` exits 1 when a case fails.
@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import tomllib
 from pathlib import Path
 
 from phongref import __version__
@@ -20,7 +21,8 @@ from phongref.cpu_ref import tempfiles, threads
 from phongref.cpu_ref.allocator import reuse_freed_memory
 from phongref.cpu_ref.errors import InputError
 from phongref.cpu_ref.pipeline import EVALUATIONS, PRECISIONS, PRIMITIVES, CpuOptions
-from phongref.cpu_ref.scene import INTERPOLATIONS, SHADING_MODELS, SPECULAR_EVALS, SPECULARS, Scene, load_scene
+from phongref.cpu_ref.scene import (INTERPOLATIONS, SHADING_MODELS, SPECULAR_EVALS, SPECULARS, Scene, Where,
+                                    define_value, load_scene, shading_model, uniform_value)
 
 EXIT_OK, EXIT_FAILED, EXIT_UNUSABLE = 0, 1, 2
 
@@ -49,7 +51,13 @@ def parse_size(text: str) -> tuple[int, int]:
 
 def _scene_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("scene overrides")
-    g.add_argument("--shading", choices=SHADING_MODELS, help="shading model")
+    g.add_argument("--shading", choices=SHADING_MODELS, help="built-in shading model")
+    g.add_argument("--model", metavar="FILE.py:CLASS",
+                   help="shading model: a built-in name or your own (GLSL pair + CPU twin), relative to the current folder")
+    g.add_argument("-u", "--uniform", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a uniform of the model's own (a number, true/false or [x, y, z]); repeatable")
+    g.add_argument("-D", "--define", action="append", default=[], metavar="NAME[=VALUE]",
+                   help="insert #define NAME VALUE (default 1) after #version in both stages; repeatable")
     g.add_argument("--interpolation", choices=INTERPOLATIONS, help="perspective (smooth) or screen (noperspective)")
     g.add_argument("--specular", choices=SPECULARS, help="phong (R.V)^n or blinn (N.H)^n")
     g.add_argument("--specular-eval", choices=SPECULAR_EVALS, help="stable exp(n log(1 - |R - V|^2/2)) or the seed's naive pow")
@@ -85,12 +93,39 @@ def _render_options(p: argparse.ArgumentParser) -> None:
 def apply_overrides(scene: Scene, args: argparse.Namespace) -> Scene:
     """Command-line options override the scene file."""
     shading = {k: getattr(args, k) for k in ("interpolation", "specular", "specular_eval") if getattr(args, k, None)}
+    if getattr(args, "shading", None) and getattr(args, "model", None):
+        raise InputError("--shading and --model: give one of them (--model takes built-in names too)")
     if getattr(args, "shading", None):
         shading["model"] = args.shading
+    if getattr(args, "model", None):
+        try:
+            shading["model"] = shading_model(args.model)
+        except InputError as exc:
+            raise InputError(f"--model {args.model}: {exc}") from None
     image = {}
     if getattr(args, "size", None):
         image["width"], image["height"] = parse_size(args.size)
-    return scene.with_overrides(shading=shading, image=image)
+    uniforms = dict(parse_uniform(text) for text in getattr(args, "uniform", []))
+    defines = dict(parse_define(text) for text in getattr(args, "define", []))
+    return scene.with_overrides(shading=shading, image=image, uniforms=uniforms, defines=defines)
+
+
+def parse_uniform(text: str) -> tuple[str, object]:
+    """``-u NAME=VALUE``: VALUE as in a scene's [uniforms] (TOML: 4, 0.5, true, [1, 0.5, 0])."""
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip():
+        raise InputError(f"-u {text}: expected NAME=VALUE, such as -u u_bands=4")
+    try:
+        parsed = tomllib.loads(f"v = {value.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        raise InputError(f"-u {text}: {value!r} is not a number, true/false or an array [x, y, z]") from None
+    return uniform_value(name.strip(), parsed, Where(f"-u {text}", None))
+
+
+def parse_define(text: str) -> tuple[str, str]:
+    """``-D NAME[=VALUE]``: VALUE as written (default 1)."""
+    name, sep, value = text.partition("=")
+    return define_value(name.strip(), value if sep else True, Where(f"-D {text}", None))
 
 
 def cpu_options(args: argparse.Namespace) -> CpuOptions:
@@ -117,6 +152,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also compare the GPU images with stored EXR references (DIR/<renderer>/ first)")
     c.add_argument("--update", action="store_true",
                    help="with --references: write missing and failing references, and say which")
+    c.add_argument("--no-cpu", action="store_true",
+                   help="with --references: judge the GPU frames by the stored references alone; --update then "
+                        "stores them without a CPU check (for a shader the CPU reference does not model), "
+                        "saying so in their metadata")
     c.add_argument("--jobs", type=int, default=1, metavar="N",
                    help="render the cases in N worker processes, each with its own GL context (default 1); "
                         "a case whose worker dies fails with the reason and the others go on")
@@ -134,6 +173,15 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--allow-empty", action="store_true", help="let cases whose frame covers no pixel pass")
     c.add_argument("--junit-xml", type=Path, metavar="FILE", help="write a JUnit XML file, one testcase per case")
     _render_options(c)
+
+    w = sub.add_parser("watch", help="render and check a scene again whenever it, a shader or the CPU twin changes")
+    w.add_argument("scene", type=Path)
+    w.add_argument("-o", "--output", type=Path, default=Path("phongref-watch"), metavar="DIR",
+                   help="where the latest gpu, cpu and diff_heat images go (default: ./phongref-watch)")
+    w.add_argument("--sweep", metavar="NAME=LO:HI:log|lin:N",
+                   help="also render NAME (u_n, a uniform of the model's or a define) at N values, with a contact sheet")
+    w.add_argument("--once", action="store_true", help="run once and exit (status as check's)")
+    _render_options(w)
 
     d = sub.add_parser("demos", help="the seed's demos A to H, Phong and Gouraud")
     d.add_argument("-o", "--output", type=Path, required=True, metavar="DIR")
@@ -172,6 +220,17 @@ def cmd_check(args: argparse.Namespace) -> int:
     return check.main(args, paths, scenes, cpu_options(args))
 
 
+def cmd_watch(args: argparse.Namespace) -> int:
+    from phongref import watch
+
+    load = lambda: apply_overrides(load_scene(args.scene), args)  # noqa: E731 - read again on every run
+    apply_overrides(Scene(), args)  # the options themselves are checked before anything runs
+    sweep = watch.Sweep.parse(args.sweep) if args.sweep else None
+    session = watch.Session(args.scene, load, args.output, args.vert, args.frag, cpu_options(args), args.gl, sweep,
+                            echo=lambda line: print(line, flush=True))
+    return watch.watch(session, runs=1 if args.once else None)
+
+
 def cmd_demos(args: argparse.Namespace) -> int:
     from phongref.seed import demos
 
@@ -187,7 +246,7 @@ def cmd_doctor(args: argparse.Namespace) -> int:
     return EXIT_OK if ok else EXIT_UNUSABLE
 
 
-COMMANDS = {"render": cmd_render, "check": cmd_check, "demos": cmd_demos, "doctor": cmd_doctor}
+COMMANDS = {"render": cmd_render, "check": cmd_check, "watch": cmd_watch, "demos": cmd_demos, "doctor": cmd_doctor}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -10,19 +10,24 @@ stored reference image::
 
 Fixture ``phongref``
 --------------------
-``phongref.check(scene, *, vert=None, frag=None, reference=None, cpu=True,
+``phongref.check(scene, *, model=None, vert=None, frag=None, reference=None, cpu=True,
 threshold=None, relative=None, min_coverage=None, allow_empty=False, name=None,
 options=None, **overrides) -> Checked``
 
 - ``scene``: a scene file (TOML) or a :class:`cpu_ref.scene.Scene`;
   ``overrides`` replace fields per section, as ``Scene.with_overrides``:
   ``shading={"model": "gouraud"}``, ``image={"width": 64, "height": 64}``.
+- ``model``: the shading model, a built-in name or your own ``"toon.py:Toon"``
+  (its GLSL pair on the GPU, its CPU twin on the CPU; see :mod:`cpu_ref.programs`);
+  its uniforms as ``uniforms={"u_bands": 4}``, defines as ``defines={"BANDS": 4}``.
 - ``vert``, ``frag``: user shader files (the interface of :mod:`gpu.programs`).
 - ``reference``: a folder of stored references (named and looked up per
   renderer as :mod:`phongref.validate.references` describes; the name's stem is ``name``,
   else the scene file's stem, else the test's name), or one ``.exr`` file.
 - ``cpu``: also compare with the CPU reference (the default).  Without it
-  the CPU reference still runs: its geometry gives the edge pixels.
+  the CPU reference still runs: its geometry gives the edge pixels; a
+  reference written then says so in its metadata
+  (``phongref:checked_against``, :mod:`cpu_ref.provenance`).
 - ``threshold``, ``relative``: as ``phongref check --threshold T --relative R``.
   By default a channel fails above
   :data:`phongref.validate.compare.DEFAULT_THRESHOLD` (1e-3) plus the scene's
@@ -217,7 +222,8 @@ class Phongref:
     def update(self) -> bool:
         return bool(self._request.config.getoption(UPDATE_OPTION))
 
-    def check(self, scene: str | Path | Scene, *, vert: str | Path | None = None, frag: str | Path | None = None,
+    def check(self, scene: str | Path | Scene, *, model: str | None = None,
+              vert: str | Path | None = None, frag: str | Path | None = None,
               reference: str | Path | None = None, cpu: bool = True, threshold: float | None = None,
               relative: float | None = None, min_coverage: int | None = None, allow_empty: bool = False,
               name: str | None = None, options: CpuOptions | None = None, **overrides: dict) -> Checked:
@@ -243,6 +249,10 @@ class Phongref:
             name = name or Path(scene).stem
             scene = load_scene(self._path(scene))
         scene = scene.with_overrides(**overrides)
+        if model is not None:
+            from phongref.api import with_model
+
+            scene = with_model(scene, model, base_dir=self._base)
         name = name or re.sub(r"[^A-Za-z0-9._-]+", "_", self._request.node.name)
 
         from phongref.validate.check import scene_bounds
@@ -251,7 +261,9 @@ class Phongref:
         bounds = scene_bounds(scene, 0.0 if relative is None and threshold_given else relative)
         r = self._render(scene, vert, frag, options)
         shading, image = scene.shading, scene.image
-        label = f"{scene.source} ({shading.model}/{shading.interpolation} {image.width}x{image.height})"
+        from phongref.cpu_ref.programs import model_label
+
+        label = f"{scene.source} ({model_label(shading.model)}/{shading.interpolation} {image.width}x{image.height})"
         problems = []
         cpu_result = None
         if cpu:
@@ -289,6 +301,7 @@ class Phongref:
     def _against_cpu(self, label: str, scene: Scene, r: _Rendered, threshold: float, min_coverage: int,
                      vert, frag, bounds: tuple[float, float] = (0.0, 0.0)):
         """The Comparison, and the failure's line (None when it passed); kept for the report."""
+        from phongref.cpu_ref.programs import model_label
         from phongref.cpu_ref.provenance import difference_attributes
         from phongref.validate.check import Case, CaseResult
         from phongref.validate.compare import compare
@@ -296,7 +309,7 @@ class Phongref:
 
         result, diff = compare(r.gpu, r.cpu, r.edge, threshold, min_coverage, relative=bounds[0], scale=bounds[1])
         s = scene.shading
-        case = Case(scene=str(scene.source), shading=s.model, interpolation=s.interpolation, renderer=r.renderer,
+        case = Case(scene=str(scene.source), shading=model_label(s.model), interpolation=s.interpolation, renderer=r.renderer,
                     comparison=result, gpu_ms=r.gpu_ms, cpu_ms=r.cpu_ms, specular=s.specular,
                     vert=None if vert is None else str(vert), frag=None if frag is None else str(frag))
         self._request.config.stash[_RESULTS].append(
@@ -316,12 +329,13 @@ class Phongref:
         An update writes only a trusted frame: one the CPU reference accepted
         (or any with cpu=False).
         """
-        from phongref.cpu_ref.provenance import difference_attributes
+        from phongref.cpu_ref.provenance import difference_attributes, reference_attributes
         from phongref.validate.references import check_reference, stored_attributes
 
         trusted = cpu_result is None or cpu_result.passed
         result = check_reference(r.gpu, location, r.edge, threshold, update=self.update and trusted,
-                                 attributes=r.gpu_attributes, bounds=bounds)
+                                 attributes=reference_attributes(r.gpu_attributes, cpu_result is not None),
+                                 bounds=bounds)
         if result.status == "written":
             self._request.node.user_properties.append((WRITTEN_PROPERTY, result.describe(UPDATE_OPTION)))
         if result.passed:
@@ -341,8 +355,10 @@ class Phongref:
 
     def _record(self, scene: Scene, renderer: str, cpu: Comparison | None, ref: ReferenceResult | None) -> None:
         """The check's settings and metrics as the test's user properties (pytest's record_property)."""
+        from phongref.cpu_ref.programs import model_label
+
         s = scene.shading
-        values = {"scene": str(scene.source), "shading": s.model, "interpolation": s.interpolation,
+        values = {"scene": str(scene.source), "shading": model_label(s.model), "interpolation": s.interpolation,
                   "specular": s.specular, "size": f"{scene.image.width}x{scene.image.height}", "renderer": renderer}
         if cpu is not None:
             values.update({k: getattr(cpu, k) for k in ("covered", "coverage_mismatch", "nonfinite", "max_abs",

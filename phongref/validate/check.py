@@ -34,6 +34,7 @@ import glob
 import json
 import math
 import os
+import re
 import shutil
 import signal
 import sys
@@ -46,6 +47,7 @@ import numpy as np
 from phongref.cpu_ref import pipeline, provenance, tempfiles, threads
 from phongref.cpu_ref.errors import InputError
 from phongref.cpu_ref.output import Frame
+from phongref.cpu_ref.programs import model_label, program_class, uniform_values
 from phongref.cpu_ref.scene import Scene
 
 from phongref.gpu import context, programs
@@ -67,6 +69,12 @@ class Case:
     specular: str = "phong"
     vert: str | None = None  # user shader files as given; None: the built-in stage
     frag: str | None = None
+    cpu_checked: bool = True  # False (--no-cpu): the comparison is shown, not applied
+
+    @property
+    def cpu_ok(self) -> bool:
+        """Nothing against the case from the CPU side: it agreed, or was not checked."""
+        return not self.cpu_checked or self.comparison.passed
 
     @property
     def variant(self) -> str:
@@ -84,7 +92,8 @@ class Case:
         doc["max_at"] = self.comparison.max_at  # the worst pixel and channel, as idiff prints it
         doc.update({k: c[k] for k in ("nfail", "threshold", "relative_threshold", "scale_threshold", "min_coverage")})
         doc.update({"passed": self.comparison.passed, "reasons": self.comparison.reasons,
-                    "gpu_ms": round(self.gpu_ms, 3), "cpu_ms": round(self.cpu_ms, 3)})
+                    "gpu_ms": round(self.gpu_ms, 3), "cpu_ms": round(self.cpu_ms, 3),
+                    "cpu_checked": self.cpu_checked})
         return doc
 
 
@@ -185,7 +194,7 @@ def compare_case(path: Path, scene: Scene, renderer: str, gpu: Frame, gpu_ms: fl
     result, diff = compare.compare(gpu, cpu.frame, cpu.edge, threshold, min_coverage, relative=rel, scale=scale)
     case = Case(
         scene=str(path),
-        shading=scene.shading.model,
+        shading=model_label(scene.shading.model),
         interpolation=scene.shading.interpolation,
         renderer=renderer,
         comparison=result,
@@ -248,6 +257,7 @@ class Settings:
     update: bool = False
     report: Path | None = None
     thresholds: dict = field(default_factory=dict)
+    cpu_checked: bool = True  # False (--no-cpu): GPU frames stored without the CPU reference's say
 
 
 @dataclass(frozen=True)
@@ -291,11 +301,16 @@ def _run_job(job: Job, state: _WorkerState, reporter: workers.Reporter) -> Outco
     reporter.timed(False)
     result = compare_case(job.path, job.scene, state.ctx.info["GL_RENDERER"], gpu_frame, gpu_ms,
                           render_cpu(prepared, s.options), s.threshold, s.min_coverage, s.vert, s.frag, s.relative)
+    if not s.cpu_checked:
+        result = dataclasses.replace(result, case=dataclasses.replace(result.case, cpu_checked=False))
     ref = None
-    if job.location is not None:  # an update records only GPU frames that agree with the CPU reference
+    if job.location is not None:
+        # An update records only GPU frames that agree with the CPU reference (all of them with --no-cpu).
         ref = references.check_reference(gpu_frame, job.location, result.edge, s.threshold,
-                                         update=s.update and result.case.comparison.passed,
-                                         attributes=result.gpu_attributes, bounds=scene_bounds(job.scene, s.relative))
+                                         update=s.update and result.case.cpu_ok,
+                                         attributes=provenance.reference_attributes(result.gpu_attributes,
+                                                                                    s.cpu_checked),
+                                         bounds=scene_bounds(job.scene, s.relative))
     if s.report is not None:
         _write_report_part(s.report, job.index, result, ref, s.thresholds)
     return Outcome(result.case, ref and dataclasses.replace(ref, reference=None, diff=None))
@@ -454,7 +469,7 @@ def _swap_in(staging: Path, report: Path) -> None:
 def _write_report_part(report: Path, index: int, result: CaseResult, ref: references.ReferenceResult | None,
                        thresholds: dict) -> None:
     """A finished case's failure images and its section of the page, written at once."""
-    if not result.case.comparison.passed:
+    if not result.case.cpu_ok:
         write_failure(report, index, result)
     if ref is not None and ref.status == "failed":
         write_reference_failure(report, index, result, ref)
@@ -464,7 +479,7 @@ def _write_report_part(report: Path, index: int, result: CaseResult, ref: refere
 def write_failure(report: Path, index: int, result: CaseResult) -> Path:
     """GPU and CPU images, the difference and its heat map of a failing case, in its own folder."""
     case = result.case
-    folder = report / f"{index:03d}_{Path(case.scene).stem}_{case.shading}_{case.interpolation}"
+    folder = report / re.sub(r"[^\w.-]", "_", f"{index:03d}_{Path(case.scene).stem}_{case.shading}_{case.interpolation}")
     attributes = {"gpu": result.gpu_attributes, "cpu": result.cpu_attributes,
                   "diff": provenance.difference_attributes(result.gpu_attributes, "|gpu - cpu|")}
     references.write_comparison_images(folder, result.diff, threshold=case.comparison.threshold,
@@ -563,6 +578,23 @@ def parse_timeout(value: float | None) -> float | None:
     return value or None
 
 
+def check_programs(ctx, scenes: list[Scene], vert: Path | None, frag: Path | None) -> None:
+    """Load, compile and check every scene's program and CPU twin before anything is drawn:
+    the interface between the stages and with the twin, the uniforms' types and values, and
+    float32's and the context's limits (light count).
+
+    Raises
+    ------
+    InputError
+        The first problem, in one line naming the files.
+    """
+    for scene in scenes:
+        pipeline.prepare(scene).require_float32()
+        programs.check_light_count(ctx, scene, vert, frag)
+        programs.program_for(ctx, scene, vert, frag)
+        uniform_values(program_class(scene.shading.model), scene)
+
+
 def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], options: pipeline.CpuOptions) -> int:
     """``phongref check`` on scenes the command line has loaded, validated and overridden."""
     started = time.perf_counter()
@@ -577,9 +609,11 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
     min_coverage = coverage_rule(args.min_coverage, args.allow_empty)
     timeout = parse_timeout(args.timeout)
     junit = ci.check_junit_path(args.junit_xml) if args.junit_xml else None
+    if args.no_cpu and not args.references:
+        raise InputError("--no-cpu: needs --references DIR; without the CPU reference only stored references "
+                         "check anything")
     ctx = context.get_context(args.gl)
-    for scene in scenes:  # every program compiled (and its light count checked) before anything is rendered
-        programs.program_for(ctx, scene, args.vert, args.frag)
+    check_programs(ctx, scenes, args.vert, args.frag)  # every program compiled and checked before rendering
     renderer = ctx.info["GL_RENDERER"]
     locations = [None] * len(scenes)
     if args.references:  # every stored reference is checked before anything is rendered
@@ -588,17 +622,18 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
     thresholds = {"threshold": threshold, "relative_threshold": "derived" if relative is None else relative,
                   "min_coverage": min_coverage, "edge_margin": compare.EDGE_MARGIN}
     jobs = [Job(i, p, s, loc) for i, (p, s, loc) in enumerate(zip(paths, scenes, locations), 1)]
+    cpu_checked = not args.no_cpu
     with staged_report(args.report) as staging:
         settings = Settings(args.gl, options, args.vert, args.frag, threshold, min_coverage, relative,
                             threads=1 if args.jobs > 1 else args.threads,
                             threads_source="check --jobs worker" if args.jobs > 1 else "--threads",
-                            update=args.update, report=staging, thresholds=thresholds)
+                            update=args.update, report=staging, thresholds=thresholds, cpu_checked=cpu_checked)
         outcomes = run_jobs(jobs, settings, args.jobs, timeout, renderer, progress=sys.stderr.isatty())
         if staging is not None:
             html_report.write_index(staging, [o.case for o in outcomes], thresholds)
     page = args.report / "index.html" if args.report else None
     results, stored = outcomes, [o.reference for o in outcomes]
-    passed = all(r.case.comparison.passed and (ref is None or ref.passed) for r, ref in zip(results, stored))
+    passed = all(r.case.cpu_ok and (ref is None or ref.passed) for r, ref in zip(results, stored))
     if junit is not None:
         ci.write_junit_xml(junit, results, stored, time.perf_counter() - started)
     if args.json:
@@ -610,7 +645,10 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
             docs.append(doc)
         print(json.dumps({"cases": docs, "passed": passed}, indent=2))
     else:
-        print(summary_table([r.case for r in results], threshold, min_coverage, relative))
+        if cpu_checked:
+            print(summary_table([r.case for r in results], threshold, min_coverage, relative))
+        else:
+            print(f"check: {len(results)} GPU frames rendered, not compared with the CPU reference (--no-cpu)")
         refs = [(r, ref) for r, ref in zip(results, stored) if ref is not None]
         for result, ref in refs:
             if ref.status != "matched":

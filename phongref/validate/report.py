@@ -125,16 +125,18 @@ def _fmt(value) -> str:
 
 
 def _status(case: Case) -> str:
+    if not case.cpu_checked:
+        return "UNCHECKED"  # --no-cpu: the CPU comparison is shown, not applied
     return "PASS" if case.comparison.passed else "FAIL"
 
 
 def _counts_text(cases: list[Case]) -> str:
-    failed = sum(not c.comparison.passed for c in cases)
+    failed = sum(not c.cpu_ok for c in cases)
     return f"phongref check: {failed} failed, {len(cases) - failed} passed"
 
 
 def _counts_html(cases: list[Case]) -> str:
-    failed = sum(not c.comparison.passed for c in cases)
+    failed = sum(not c.cpu_ok for c in cases)
     return (f'<span class="FAIL">{failed} failed</span>, <span class="PASS">{len(cases) - failed} passed</span>'
             f" of {len(cases)} case{'' if len(cases) == 1 else 's'}")
 
