@@ -159,6 +159,10 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--jobs", type=int, default=1, metavar="N",
                    help="render the cases in N worker processes, each with its own GL context (default 1); "
                         "a case whose worker dies fails with the reason and the others go on")
+    c.add_argument("--cluster", metavar="ADDRESS",
+                   help="render the cases on a Dask distributed cluster instead: a scheduler's address "
+                        "(tcp://host:8786) or local:N for N local worker processes; paths must be the "
+                        "same on every worker")
     c.add_argument("--timeout", type=float, metavar="SECONDS",
                    help="fail a case whose GPU work (compile, warm-up and timed frame) takes longer "
                         "(default 60; 0: no limit); its worker is killed and the others go on")

@@ -1,6 +1,7 @@
 """``phongref check`` over many scenes: total time and peak memory, with --jobs 1 and --jobs 2.
 
     .venv/bin/python scripts/bench_check.py [--count 200] [--size 512] [--jobs 1 2] [--seed 1]
+                                            [--cluster local:2 ...]
 
 Writes ``--count`` varied scenes (scripts/soak.py's generator, every image
 ``--size`` pixels square) into a temporary folder and runs ``phongref check``
@@ -8,7 +9,9 @@ on them once per ``--jobs`` value, as a user would (a subprocess, with
 ``--report`` so that the failure images and the page are written too).
 While it runs, the resident memory (VmRSS) of the check process and of each
 of its workers is sampled every 50 ms: printed are the wall time, the peak of
-the main process, of the largest worker and of all of them together.
+the main process, of the largest worker and of all of them together.  With
+``--cluster`` the same scenes run on each Dask cluster given too (``local:N``
+starts one of N worker processes inside the check, counted as its workers).
 """
 
 from __future__ import annotations
@@ -35,18 +38,20 @@ def tree_rss_kb(pid: int) -> dict[int, int]:
         try:
             with open(f"/proc/{p}/status") as status:
                 found[p] = next((int(line.split()[1]) for line in status if line.startswith("VmRSS:")), 0)
-            with open(f"/proc/{p}/task/{p}/children") as children:
-                todo.extend(int(c) for c in children.read().split())
+            for task in Path(f"/proc/{p}/task").iterdir():  # children of every thread (a nanny's, too)
+                with open(task / "children") as children:
+                    todo.extend(int(c) for c in children.read().split())
         except (OSError, ValueError):
             continue
     return found
 
 
-def run_check(paths: list[Path], jobs: int, report: Path) -> tuple[float, float, float, float, int]:
-    """(seconds, main peak MB, largest worker peak MB, summed peak MB, exit status) of one check run."""
+def run_check(paths: list[Path], where: list[str], report: Path) -> tuple[float, float, float, float, int]:
+    """(seconds, main peak MB, largest worker peak MB, summed peak MB, exit status) of one check run
+    with the options ``where`` (``--jobs N`` or ``--cluster ADDRESS``)."""
     start = time.perf_counter()
     proc = subprocess.Popen([sys.executable, "-P", "-m", "phongref.cli", "check", *map(str, paths),
-                             "--jobs", str(jobs), "--report", str(report)],
+                             *where, "--report", str(report)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     main_peak = worker_peak = total_peak = 0
     while proc.poll() is None:
@@ -67,6 +72,7 @@ def main() -> int:
     parser.add_argument("--size", type=int, default=512)
     parser.add_argument("--jobs", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--cluster", nargs="+", default=[], metavar="ADDRESS")
     args = parser.parse_args()
     rng = random.Random(args.seed)
     with tempfile.TemporaryDirectory() as tmp:
@@ -78,10 +84,12 @@ def main() -> int:
             path.write_text(to_toml(doc))
             paths.append(path)
         print(f"{args.count} scenes at {args.size}x{args.size}")
-        print(f"{'jobs':>4} {'seconds':>8} {'main MB':>8} {'worker MB':>10} {'all MB':>7}  exit")
-        for jobs in args.jobs:
-            seconds, main_mb, worker_mb, total_mb, code = run_check(paths, jobs, Path(tmp) / f"report{jobs}")
-            print(f"{jobs:>4} {seconds:>8.1f} {main_mb:>8.0f} {worker_mb:>10.0f} {total_mb:>7.0f}  {code}", flush=True)
+        print(f"{'workers':>18} {'seconds':>8} {'main MB':>8} {'worker MB':>10} {'all MB':>7}  exit")
+        runs = [["--jobs", str(jobs)] for jobs in args.jobs] + [["--cluster", a] for a in args.cluster]
+        for k, where in enumerate(runs):
+            seconds, main_mb, worker_mb, total_mb, code = run_check(paths, where, Path(tmp) / f"report{k}")
+            print(f"{' '.join(where):>18} {seconds:>8.1f} {main_mb:>8.0f} {worker_mb:>10.0f} {total_mb:>7.0f}  {code}",
+                  flush=True)
     return 0
 
 

@@ -371,7 +371,7 @@ def faulted(job: Job, reason: str, threshold: float, min_coverage: int, renderer
 
 
 def run_jobs(jobs: list[Job], settings: Settings, workers_n: int, timeout: float | None, renderer: str,
-             progress: bool = False) -> list[Outcome]:
+             progress: bool = False, cluster: str | None = None) -> list[Outcome]:
     """Every case in ``workers_n`` worker processes (phongref.validate.workers); outcomes in the jobs' order.
 
     A case whose worker dies or whose GPU work overruns ``timeout`` fails with
@@ -388,10 +388,16 @@ def run_jobs(jobs: list[Job], settings: Settings, workers_n: int, timeout: float
                 shutil.rmtree(folder, ignore_errors=True)
         return faulted(job, reason, settings.threshold, settings.min_coverage, renderer)
 
+    on_result = lambda outcome: bar.update()  # noqa: E731
+    on_note = lambda text: print(f"phongref: {text}", file=sys.stderr, flush=True)  # noqa: E731
     try:
+        if cluster is not None:  # the same jobs on a Dask cluster (phongref.validate.cluster)
+            from . import cluster as dask_cluster
+            with dask_cluster.client_for(cluster) as client:
+                return dask_cluster.run_batch(client, jobs, _worker_setup, _run_job, settings, timeout, fault,
+                                              on_result=on_result, on_note=on_note)
         return workers.run_batch(jobs, _worker_setup, _run_job, settings, workers_n, timeout, fault,
-                                 on_result=lambda outcome: bar.update(),
-                                 on_note=lambda text: print(f"phongref: {text}", file=sys.stderr, flush=True))
+                                 on_result=on_result, on_note=on_note)
     finally:
         bar.close()
 
@@ -602,6 +608,11 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
         raise InputError(f"--jobs: expected 1 or more worker processes, got {args.jobs}")
     if args.update and not args.references:
         raise InputError("--update: needs --references DIR")
+    if args.cluster is not None:
+        from .cluster import parse_address
+        parse_address(args.cluster)
+        if args.jobs != 1:
+            raise InputError("--cluster: the cluster's workers replace --jobs; give one of them")
     threshold = compare.DEFAULT_THRESHOLD if args.threshold is None else parse_threshold(args.threshold)
     # The derived bound unless a number is given: --threshold alone is absolute only.
     relative = parse_relative(args.relative) if args.relative is not None else (
@@ -628,7 +639,8 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
                             threads=1 if args.jobs > 1 else args.threads,
                             threads_source="check --jobs worker" if args.jobs > 1 else "--threads",
                             update=args.update, report=staging, thresholds=thresholds, cpu_checked=cpu_checked)
-        outcomes = run_jobs(jobs, settings, args.jobs, timeout, renderer, progress=sys.stderr.isatty())
+        outcomes = run_jobs(jobs, settings, args.jobs, timeout, renderer, progress=sys.stderr.isatty(),
+                            cluster=args.cluster)
         if staging is not None:
             html_report.write_index(staging, [o.case for o in outcomes], thresholds)
     page = args.report / "index.html" if args.report else None
