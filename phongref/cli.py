@@ -2,6 +2,8 @@
 
 Unusable input or environment prints one line on stderr and exits 2 (a
 traceback only with ``--debug``); ``check`` exits 1 when a case fails.
+Ctrl-C exits 130 and SIGTERM 143, both after removing the run's temporary
+files (:mod:`cpu_ref.tempfiles`).
 argparse's errors name the command once (``phongref check: argument ...``),
 other input errors start with ``phongref:``; ``--version`` prints the version.
 Besides :class:`InputError`, an ``OSError`` (a folder that cannot be written,
@@ -19,12 +21,13 @@ import argparse
 import contextlib
 import errno
 import os
+import signal
 import sys
 import tomllib
 from pathlib import Path
 
 from phongref import __version__
-from phongref.cpu_ref import limits, threads
+from phongref.cpu_ref import limits, tempfiles, threads
 from phongref.cpu_ref.allocator import reuse_freed_memory
 from phongref.cpu_ref.errors import InputError
 from phongref.cpu_ref.limits import INCLUDE_PATH_ENV, MESH_PATH_ENV
@@ -178,7 +181,15 @@ def build_parser() -> argparse.ArgumentParser:
                         "stores them without a CPU check (for a shader the CPU reference does not model), "
                         "saying so in their metadata")
     c.add_argument("--jobs", type=int, default=1, metavar="N",
-                   help="render CPU references in N worker processes (timings are then measured there, under load)")
+                   help="render the cases in N worker processes, each with its own GL context (default 1); "
+                        "a case whose worker dies fails with the reason and the others go on")
+    c.add_argument("--cluster", metavar="ADDRESS",
+                   help="render the cases on a Dask distributed cluster instead: a scheduler's address "
+                        "(tcp://host:8786) or local:N for N local worker processes; paths must be the "
+                        "same on every worker")
+    c.add_argument("--timeout", type=float, metavar="SECONDS",
+                   help="fail a case whose GPU work (compile, warm-up and timed frame) takes longer "
+                        "(default 60; 0: no limit); its worker is killed and the others go on")
     c.add_argument("--threshold", metavar="T",
                    help="a pixel fails above this absolute difference (default 1e-3 plus the scene's float32 "
                         "bound; given alone, absolute only), against the CPU and stored references")
@@ -312,7 +323,8 @@ def main(argv: list[str] | None = None) -> int:
         if hasattr(args, "threads"):  # render, check, demos: the thread settings are checked before anything runs
             threads.from_environment()
             threads.set_threads(args.threads)
-        with _search_folders(args):
+        # SIGTERM raises, like Ctrl-C, so that temporary files are removed on the way out
+        with _search_folders(args), tempfiles.sigterm_raises():
             return COMMANDS[args.command](args)
     except (InputError, OSError, MemoryError) as exc:
         if debug:
@@ -329,6 +341,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_UNUSABLE
     except KeyboardInterrupt:
         return 130
+    except tempfiles.Terminated:
+        return 128 + signal.SIGTERM
 
 
 if __name__ == "__main__":
