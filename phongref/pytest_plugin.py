@@ -20,6 +20,8 @@ options=None, **overrides) -> Checked``
 - ``model``: the shading model, a built-in name or your own ``"toon.py:Toon"``
   (its GLSL pair on the GPU, its CPU twin on the CPU; see :mod:`cpu_ref.programs`);
   its uniforms as ``uniforms={"u_bands": 4}``, defines as ``defines={"BANDS": 4}``.
+  A mapping instead overrides the scene's ``[model]`` section, as the other
+  sections' keywords do: ``model={"rotate": [30.0, 0.0, 0.0]}``.
 - ``vert``, ``frag``: user shader files (the interface of :mod:`gpu.programs`).
 - ``reference``: a folder of stored references (named and looked up per
   renderer as :mod:`phongref.validate.references` describes; the name's stem is ``name``,
@@ -91,6 +93,7 @@ from __future__ import annotations
 import math
 import os
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -225,7 +228,7 @@ class Phongref:
     def update(self) -> bool:
         return bool(self._request.config.getoption(UPDATE_OPTION))
 
-    def check(self, scene: str | Path | Scene, *, model: str | None = None,
+    def check(self, scene: str | Path | Scene, *, model: str | Mapping | None = None,
               vert: str | Path | None = None, frag: str | Path | None = None,
               reference: str | Path | None = None, cpu: bool = True, threshold: float | None = None,
               relative: float | None = None, min_coverage: int | None = None, allow_empty: bool = False,
@@ -251,6 +254,8 @@ class Phongref:
         if isinstance(scene, (str, Path)):
             name = name or Path(scene).stem
             scene = load_scene(self._path(scene))
+        if isinstance(model, Mapping):  # the [model] section's keys, as image= and shading= are theirs
+            overrides["model"], model = model, None
         scene = scene.with_overrides(**overrides)
         if model is not None:
             from phongref.api import with_model

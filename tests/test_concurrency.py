@@ -106,8 +106,8 @@ def test_shared(phongref, i):
 """
 
 
-@pytest.mark.parametrize("workers", ["2", "4"])
-def test_xdist_workers_report_every_reference_they_write(pytester, monkeypatch, workers):
+@pytest.mark.parametrize("workers, dist", [("2", "load"), ("4", "load"), ("2", "loadscope")])
+def test_xdist_workers_report_every_reference_they_write(pytester, monkeypatch, workers, dist):
     monkeypatch.delenv("PYTEST_DISABLE_PLUGIN_AUTOLOAD", raising=False)
     pytester.makefile(".toml", scene="[image]\nwidth = 16\nheight = 16\n")
     pytester.makepyfile(test_refs=XDIST_TESTS)
@@ -115,7 +115,8 @@ def test_xdist_workers_report_every_reference_they_write(pytester, monkeypatch, 
     expected = sorted([f"own{i}.phong.perspective.phong.16x16.exr" for i in range(4)]
                       + ["shared.phong.perspective.phong.16x16.exr"])
     for _ in range(2):
-        result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "-n", workers, "--phongref-update")
+        result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "-n", workers, "--dist", dist,
+                                               "--phongref-update")
         result.assert_outcomes(passed=8)
         lines = [line.strip() for line in result.outlines]
         written = [line for line in lines if line.startswith("reference ") and "written (was missing)" in line]

@@ -419,3 +419,15 @@ def test_the_readme_walkthrough_from_phong_frag_to_a_passing_check(capsys, tmp_p
     image = phongref.render(phongref.load_scene(tmp_path / "scene.toml", image={"width": 128, "height": 128}), "gpu")
     levels = image.rgb[image.coverage][:, 0] * 4.0
     assert np.mean(np.abs(levels - np.round(levels)) < 1e-3) > 0.75
+
+
+def test_a_cpu_render_of_a_built_in_model_refuses_uniforms_it_would_ignore(tmp_path, capsys):
+    from phongref.cli import main
+    scene = tmp_path / "plain.toml"
+    scene.write_text("[image]\nwidth = 16\nheight = 16\n")
+    out = tmp_path / "out.exr"
+    assert main(["render", str(scene), "--backend", "cpu", "-u", "u_foo=1.0", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "uniform u_foo is given but the shading model phong declares none" in err
+    assert not out.exists()
+    assert main(["render", str(scene), "--backend", "cpu", "-o", str(out)]) == 0 and out.exists()
