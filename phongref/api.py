@@ -234,16 +234,6 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
         scene = scene.with_overrides(image={"width": width, "height": height})
     if backend == "cpu" and (vert is not None or frag is not None):
         raise ValueError("render: vert= and frag= are GLSL stages; they need backend='gpu'")
-    if backend == "cpu" and scene.uniforms:
-        from phongref.cpu_ref.programs import program_class
-
-        if not program_class(scene.shading.model).source:
-            # the built-in models take none of a scene's uniforms; only user GLSL stages (GPU) read them
-            names = ", ".join(name for name, _ in scene.uniforms)
-            one = len(scene.uniforms) == 1
-            raise InputError(f"{scene.source}: {'uniform' if one else 'uniforms'} {names} "
-                             f"{'is' if one else 'are'} given but the shading model {scene.shading.model} "
-                             f"declares none; the CPU reference would ignore {'it' if one else 'them'}")
     options = pipeline.CpuOptions(primitive=primitive, precision=precision, evaluation=evaluation)
     limits.check_frame_memory(scene.image.width, scene.image.height)
     _tune_process()

@@ -234,6 +234,16 @@ def cmd_render(args: argparse.Namespace) -> int:
     check_output_path(args.output)
     if args.backend == "cpu" and (args.vert or args.frag):
         raise InputError("--vert/--frag: user shaders need --backend gpu")
+    if args.backend == "cpu" and scene.uniforms:
+        from phongref.cpu_ref.programs import program_class
+
+        if not program_class(scene.shading.model).source:
+            # the built-in models take none of a scene's uniforms; only user GLSL stages (GPU) read them
+            names = ", ".join(name for name, _ in scene.uniforms)
+            one = len(scene.uniforms) == 1
+            raise InputError(f"{scene.source}: {'uniform' if one else 'uniforms'} {names} "
+                             f"{'is' if one else 'are'} given but the shading model {scene.shading.model} "
+                             f"declares none; the CPU reference would ignore {'it' if one else 'them'}")
     options = cpu_options(args)
     image = api.render(scene, args.backend, vert=args.vert, frag=args.frag, precision=options.precision,
                        primitive=options.primitive, evaluation=options.evaluation, gl=args.gl)

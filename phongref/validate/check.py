@@ -46,7 +46,7 @@ import numpy as np
 
 from phongref.cpu_ref import pipeline, provenance, tempfiles, threads
 from phongref.cpu_ref.errors import InputError
-from phongref.cpu_ref.output import Frame
+from phongref.cpu_ref.output import Frame, check_writable_folder
 from phongref.cpu_ref.programs import model_label, program_class, uniform_values
 from phongref.cpu_ref.scene import Scene
 
@@ -438,6 +438,8 @@ def staged_report(report: Path | None):
 def _check_report_target(report: Path) -> None:
     if report.exists() and not report.is_dir():
         raise InputError(f"{report}: cannot create report folder: it is a file")
+    if report.is_dir():  # it is replaced at the end: refuse up front what could not be
+        check_writable_folder(report, "report folder")
     if report.is_dir() and any(report.iterdir()) and not _is_report(report):
         raise InputError(f"{report}: report folder holds files that are not a phongref report; "
                          "give a new or empty folder")
