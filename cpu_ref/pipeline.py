@@ -40,16 +40,23 @@ class CpuOptions:
     precision : "float64" | "float32" (every stage computes in this type)
     evaluation : "direct" (plane equations, or eq. 2.2 per pixel for polygons)
                  | "incremental" (the seed's x += 1/slope, I += dI)
+    subpixel_bits : int  the fractional bits vertices are snapped to before coverage is
+                 decided: the driver's GL_SUBPIXEL_BITS when its coverage is to be
+                 predicted (``check`` reads it from the context), llvmpipe's 8 by default
     """
 
     primitive: str = "triangles"
     precision: str = "float64"
     evaluation: str = "direct"
+    subpixel_bits: int = raster.SUBPIXEL_BITS
 
     def __post_init__(self) -> None:
         for name, allowed in (("primitive", PRIMITIVES), ("precision", PRECISIONS), ("evaluation", EVALUATIONS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        bits = self.subpixel_bits
+        if isinstance(bits, bool) or not isinstance(bits, int) or not 1 <= bits <= raster.MAX_SUBPIXEL_BITS:
+            raise ValueError(f"subpixel_bits must be an int from 1 to {raster.MAX_SUBPIXEL_BITS}, got {bits!r}")
 
     @property
     def raster_mode(self) -> int:
@@ -152,17 +159,39 @@ def qualifiers(prog: Program, interpolation: str) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class EdgeFragments:
+    """What the triangles would give at the pixels sub-pixel rounding may hand them.
+
+    For every pixel whose centre lies within the render's ``edge_margin`` of
+    a drawn triangle that did not win it (and that would pass the depth test
+    there), the colour that triangle gives at the centre, its plane equations
+    extrapolated: the value a renderer that covers the pixel with that
+    triangle must show (:func:`raster.edge_fragments`).  A pixel may have
+    several (one per triangle near it).
+
+    rows, cols : (N,) int64   the pixels, row 0 at the top
+    rgb : (N, 3) float        their colours, in the render's precision
+    """
+
+    rows: np.ndarray
+    cols: np.ndarray
+    rgb: np.ndarray
+
+
+@dataclass(frozen=True)
 class WindowGeometry:
     """The primitives as the rasterizer saw them (after clipping), for image comparison.
 
     win : (C, 4) float       window x, y (y up), z, 1/w
     primitives : Primitives
     cull : bool
+    edge_fragments : EdgeFragments or None   when the render was given an edge margin
     """
 
     win: np.ndarray
     primitives: Primitives
     cull: bool
+    edge_fragments: EdgeFragments | None = None
 
     def edge_pixels(self, height: int, width: int, margin: float) -> np.ndarray:
         """(H, W) bool, row 0 at the top: centres within `margin` pixels of a drawn edge."""
@@ -230,13 +259,15 @@ def render(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
 
 def render_with_geometry(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
                          inputs: VertexInputs | Sequence[VertexInputs] | None = None,
-                         target: RasterTarget | None = None) -> tuple[Frame, WindowGeometry]:
-    """Render, and also return the window-space primitives that were rasterized (every model's).
+                         target: RasterTarget | None = None,
+                         edge_margin: float | None = None) -> tuple[Frame, WindowGeometry]:
+    """Render, and also return the window-space primitives that were rasterized (every model's)
+    and, given ``edge_margin`` (pixels), the :class:`EdgeFragments` within it.
 
     The frame runs under the thread settings of :mod:`cpu_ref.threads`.
     """
     with threads.render_threads():
-        return render_frame(prepared, options, inputs, target)
+        return render_frame(prepared, options, inputs, target, edge_margin)
 
 
 def _model_primitives(prepared: PreparedModel, prog: Program, qual: np.ndarray, options: CpuOptions,
@@ -271,7 +302,8 @@ def _concatenate(parts) -> tuple[np.ndarray, np.ndarray, Primitives]:
 
 def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
                  inputs: VertexInputs | Sequence[VertexInputs] | None = None,
-                 target: RasterTarget | None = None) -> tuple[Frame, WindowGeometry]:
+                 target: RasterTarget | None = None,
+                 edge_margin: float | None = None) -> tuple[Frame, WindowGeometry]:
     """:func:`render_with_geometry` under the thread settings in force (numba's count
     for this thread, the BLAS pools as they are): for callers that set them."""
     scene = prepared.scene
@@ -315,17 +347,22 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
         raster_win[:, 2] = -raster_win[:, 2]
     raster.rasterize(
         raster_win, np.ascontiguousarray(var), qual, prims.indices, prims.offsets,
-        options.raster_mode, scene.shading.cull, depth, prim_id, out, ft, bands,
+        options.raster_mode, scene.shading.cull, depth, prim_id, out, ft, bands, options.subpixel_bits,
     )
+
+    # 5b. For check: the fragments the triangles would give at the pixels near
+    #     their edges that they did not win (sub-pixel rounding may hand them over).
+    edges = None
+    if edge_margin is not None:
+        edges = _edge_fragments(prog, qual, parts, raster_win, var, prims, scene.shading.cull, edge_margin,
+                                depth, prim_id, ft)
 
     # 6. Fragment stage on the visible pixels, per model with its uniforms, each varying gathered contiguous.
     visible = np.flatnonzero(prim_id.reshape(-1) >= 0)
     if len(parts) == 1:
         won = [visible]
     else:
-        # The primitives of model k end before prim_ends[k] in the draw list.
-        prim_ends = np.cumsum([p[2].count for p in parts])
-        owner = np.searchsorted(prim_ends, prim_id.reshape(-1)[visible], side="right")
+        owner = _model_of(parts, prim_id.reshape(-1)[visible])
         won = [visible[owner == k] for k in range(len(parts))]
     flat_out = out.reshape(-1, len(qual))
     channels = prepared.channels
@@ -348,4 +385,50 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
     # The frame's depth is in the standard convention (1 on the background) whichever mode drew it.
     z = standard_depth(-depth if reversed_z else depth, depth_mode)
     frame = Frame(rgb=rgb, alpha=covered[::-1].astype(np.float32), depth=z[::-1].astype(np.float32))
-    return frame, WindowGeometry(win, prims, scene.shading.cull)
+    return frame, WindowGeometry(win, prims, scene.shading.cull, edges)
+
+
+def _model_of(parts, prims: np.ndarray) -> np.ndarray:
+    """(N,) the model each primitive index of the draw list belongs to (the primitives
+    of model k end before prim_ends[k])."""
+    prim_ends = np.cumsum([p[2].count for p in parts])
+    return np.searchsorted(prim_ends, prims, side="right")
+
+
+# Depth rounding an edge fragment may exceed the depth buffer by, on top of the
+# planes' own divergence within the margin (raster.edge_fragments): window
+# depth in [0, 1], 16 float32 steps at 1.
+EDGE_DEPTH_SLACK = 2.0 ** -20
+
+
+def _edge_fragments(prog: Program, qual: np.ndarray, parts, raster_win: np.ndarray, var: np.ndarray,
+                    prims: Primitives, cull: bool, margin: float, depth: np.ndarray, prim_id: np.ndarray,
+                    ft) -> EdgeFragments:
+    """The fragment stage run on :func:`raster.edge_fragments` of the draw list's triangles."""
+    H, W = depth.shape
+    counts = np.diff(prims.offsets)
+    triangles = prims.indices[fan_triangles(prims.indices, prims.offsets)]  # polygons mode: their fans
+    owner = np.repeat(np.arange(prims.count, dtype=np.int64), counts - 2)
+    first = (np.cumsum(counts - 2) - (counts - 2)).astype(np.int64)
+    var = np.ascontiguousarray(var)
+    capacity = 4 * int(np.count_nonzero(prim_id >= 0) ** 0.5 + 16)  # a guess; retried when short
+    while True:
+        pixel = np.empty(capacity, np.int64)
+        tri = np.empty(capacity, np.int64)
+        out = np.empty((capacity, 1, len(qual)), var.dtype)  # (N, 1, K): rasterize's (H, W, K) layout
+        n = raster.edge_fragments(raster_win, var, qual, triangles, owner, first, cull, float(margin), depth,
+                                  prim_id, EDGE_DEPTH_SLACK, ft, pixel, tri, out)
+        if n <= capacity:
+            break
+        capacity = n
+    pixel, model, out = pixel[:n], _model_of(parts, owner[tri[:n]]), out[:n, 0]
+    rgb = np.empty((n, 3), var.dtype)
+    for k, part in enumerate(parts):
+        rows = np.flatnonzero(model == k)
+        fragments, start = {}, 0
+        for v in prog.fragment_inputs:
+            fragments[v.name] = np.ascontiguousarray(out[rows, start:start + v.size])
+            start += v.size
+        rgb[rows] = prog.fragment(fragments, part[3]) if len(rows) else 0.0  # (n, 1) grey broadcasts
+    j, i = np.divmod(pixel, W)
+    return EdgeFragments(rows=H - 1 - j, cols=i, rgb=rgb)

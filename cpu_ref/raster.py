@@ -10,9 +10,11 @@ crossings.  Coverage follows the rules llvmpipe and the Khronos CTS reference
 renderer use, so that it matches the GPU's:
 
 - Sample points: pixel (i, j) is sampled at its centre (i + 0.5, j + 0.5).
-- Sub-pixel precision: vertices are snapped to 8 fractional bits (1/256 pixel,
-  round half to even) and coverage is decided in exact integer arithmetic on
-  the snapped positions, so no rounding can open a gap or double-hit a pixel.
+- Sub-pixel precision: vertices are snapped to ``subpixel_bits`` fractional
+  bits (default 8, llvmpipe's: 1/256 pixel; the driver's ``GL_SUBPIXEL_BITS``
+  when predicting another driver's coverage), round half to even, and
+  coverage is decided in exact integer arithmetic on the snapped positions,
+  so no rounding can open a gap or double-hit a pixel.
 - Fill rule: a centre exactly on an edge belongs to the polygon on the edge's
   right (left edges inclusive, right edges exclusive); on a horizontal edge it
   belongs to the polygon above (bottom edges inclusive, y up).  In scanline
@@ -56,9 +58,13 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+# llvmpipe's sub-pixel precision (FIXED_ORDER in lp_rast.h), the default.  One
+# pixel is 1 << bits in fixed point, and its centre is at half of that.
 SUBPIXEL_BITS = 8
-ONE = 1 << SUBPIXEL_BITS  # one pixel in fixed point
-HALF = ONE >> 1  # the pixel centre offset in fixed point
+# Snapped coordinates and the products of two must fit in int64: inside the
+# guard band (clip.py, |x|, |y| < 2^20 px) a coordinate has 20 + bits bits, and
+# twice a product of two, 2 (20 + bits) + 1, stays below 63 up to 10 bits.
+MAX_SUBPIXEL_BITS = 10
 
 # Evaluation modes for the varyings.
 PLANE, SCANLINE, INCREMENTAL = 0, 1, 2
@@ -73,22 +79,22 @@ def _ceil_div(a, b):
 
 
 @numba.njit(cache=True)
-def _first_row(Y):
-    """The first row j whose centre 256 j + 128 is >= Y (fixed point)."""
-    return _ceil_div(Y - HALF, ONE)
+def _first_row(Y, one):
+    """The first row j whose centre one j + one/2 is >= Y (fixed point, one = 2^bits)."""
+    return _ceil_div(Y - (one >> 1), one)
 
 
 @numba.njit(cache=True)
-def _crossing_pixel(Xa, Ya, Xb, Yb, Yc):
+def _crossing_pixel(Xa, Ya, Xb, Yb, Yc, one):
     """First pixel i whose centre is at or right of the edge at scanline Yc.
 
-    The edge runs from (Xa, Ya) up to (Xb, Yb), Ya < Yb, in fixed point; the
-    crossing x = Xa + (Yc - Ya)(Xb - Xa)/(Yb - Ya) is kept as a fraction, so
-    the comparison with the centre 256 i + 128 is exact.
+    The edge runs from (Xa, Ya) up to (Xb, Yb), Ya < Yb, in fixed point (one
+    pixel = ``one``); the crossing x = Xa + (Yc - Ya)(Xb - Xa)/(Yb - Ya) is
+    kept as a fraction, so the comparison with the centre one i + one/2 is exact.
     """
     dy = Yb - Ya
-    num = Xa * dy + (Yc - Ya) * (Xb - Xa) - HALF * dy
-    return _ceil_div(num, ONE * dy)
+    num = Xa * dy + (Yc - Ya) * (Xb - Xa) - (one >> 1) * dy
+    return _ceil_div(num, one * dy)
 
 
 @numba.njit(cache=True, inline="always")
@@ -126,7 +132,8 @@ def _interpolants(c, win, qual, var, Q):
 
 
 @numba.njit(cache=True, parallel=True)
-def rasterize(win, var, qual, indices, offsets, mode, cull, depth, prim_id, out, ft, bands=1):
+def rasterize(win, var, qual, indices, offsets, mode, cull, depth, prim_id, out, ft, bands=1,
+              subpixel_bits=SUBPIXEL_BITS):
     """Rasterize polygons into the depth, primitive-index and varying buffers.
 
     Parameters
@@ -146,16 +153,18 @@ def rasterize(win, var, qual, indices, offsets, mode, cull, depth, prim_id, out,
                            walks every polygon, so the result does not depend on
                            the split in PLANE and SCANLINE modes; INCREMENTAL
                            restarts its edge walk at each band, so use 1 there.
+    subpixel_bits : int    fractional bits vertices are snapped to (1 to MAX_SUBPIXEL_BITS)
     """
     H = depth.shape[0]
+    one = np.int64(1) << subpixel_bits
     for b in numba.prange(bands):
         lo, hi = b * H // bands, (b + 1) * H // bands
         for p in range(offsets.shape[0] - 1):
-            _fill_polygon(p, win, var, qual, indices, offsets, mode, cull, lo, hi, depth, prim_id, out, ft)
+            _fill_polygon(p, win, var, qual, indices, offsets, mode, cull, lo, hi, depth, prim_id, out, ft, one)
 
 
 @numba.njit(cache=True)
-def _fill_polygon(p, win, var, qual, indices, offsets, mode, cull, lo, hi, depth, prim_id, out, ft):
+def _fill_polygon(p, win, var, qual, indices, offsets, mode, cull, lo, hi, depth, prim_id, out, ft, one):
     """Snap, cull and fill polygon p on rows [lo, hi)."""
     start, n = offsets[p], offsets[p + 1] - offsets[p]
     corners = indices[start:start + n]
@@ -163,9 +172,9 @@ def _fill_polygon(p, win, var, qual, indices, offsets, mode, cull, lo, hi, depth
     X = np.empty(n, np.int64)
     Y = np.empty(n, np.int64)
     for v in range(n):
-        X[v] = round(win[corners[v], 0] * ft(ONE))
-        Y[v] = round(win[corners[v], 1] * ft(ONE))
-    j0, j1 = _row_range(Y, lo, hi)
+        X[v] = round(win[corners[v], 0] * ft(one))
+        Y[v] = round(win[corners[v], 1] * ft(one))
+    j0, j1 = _row_range(Y, lo, hi, one)
     if j0 >= j1:
         return
     # Twice the signed area, exact: > 0 is counter-clockwise (front facing).
@@ -176,65 +185,87 @@ def _fill_polygon(p, win, var, qual, indices, offsets, mode, cull, lo, hi, depth
     if area2 == 0 or (cull and area2 < 0):
         return
     if mode == PLANE:
-        _fill_plane(p, corners, X, Y, j0, j1, win, var, qual, depth, prim_id, out, ft)
+        _fill_plane(p, corners, X, Y, j0, j1, win, var, qual, depth, prim_id, out, ft, one)
     else:
-        _fill_scanline(p, corners, X, Y, j0, j1, win, var, qual, mode, depth, prim_id, out, ft)
+        _fill_scanline(p, corners, X, Y, j0, j1, win, var, qual, mode, depth, prim_id, out, ft, one)
 
 
 @numba.njit(cache=True)
-def _row_range(Y, lo, hi):
+def _row_range(Y, lo, hi, one):
     """Rows [j0, j1) whose centres lie in [min Y, max Y), clamped to rows [lo, hi)."""
-    j0 = max(_first_row(Y.min()), lo)
-    j1 = min(_first_row(Y.max()), hi)
+    j0 = max(_first_row(Y.min(), one), lo)
+    j1 = min(_first_row(Y.max(), one), hi)
     return j0, j1
 
 
 @numba.njit(cache=True)
-def _fill_plane(p, corners, X, Y, j0, j1, win, var, qual, depth, prim_id, out, ft):
-    """Fill one triangle; varyings from plane equations (barycentrics) per pixel."""
-    W = depth.shape[1]
-    K = qual.shape[0]
+def _plane_setup(corners, win, var, qual, ft):
+    """A triangle's plane equations: its first corner, edge vectors, 1/area and the corners' Q.
+
+    Unsnapped positions, as llvmpipe's plane setup.  Returns
+    (x0, y0, e1x, e1y, e2x, e2y, inv_area, Q) with Q : (3, K + 2) the corners' interpolants.
+    """
     c0, c1, c2 = corners[0], corners[1], corners[2]
     x0, y0 = win[c0, 0], win[c0, 1]
     e1x, e1y = win[c1, 0] - x0, win[c1, 1] - y0
     e2x, e2y = win[c2, 0] - x0, win[c2, 1] - y0
-    area = e1x * e2y - e2x * e1y  # unsnapped, as llvmpipe's plane setup
+    area = e1x * e2y - e2x * e1y
     inv_area = ft(1) / area if area != 0 else ft(0)
-    Q0 = np.empty(K + 2, ft)
-    Q1 = np.empty(K + 2, ft)
-    Q2 = np.empty(K + 2, ft)
-    _interpolants(c0, win, qual, var, Q0)
-    _interpolants(c1, win, qual, var, Q1)
-    _interpolants(c2, win, qual, var, Q2)
+    Q = np.empty((3, qual.shape[0] + 2), ft)
+    for v in range(3):
+        _interpolants(corners[v], win, qual, var, Q[v])
+    return x0, y0, e1x, e1y, e2x, e2y, inv_area, Q
+
+
+@numba.njit(cache=True, inline="always")
+def _plane_depth(b1, b2, Q):
+    """Depth in the plane form z0 + b1 dz1 + b2 dz2, as llvmpipe sets up its depth plane.
+
+    A triangle whose corners share one depth gives exactly that depth
+    (b0 z0 + b1 z1 + b2 z2 is off by an ULP where b0 + b1 + b2 rounds away
+    from 1), so coplanar faces tie and the earlier model keeps the pixel.
+    """
+    return Q[0, 0] + b1 * (Q[1, 0] - Q[0, 0]) + b2 * (Q[2, 0] - Q[0, 0])
+
+
+@numba.njit(cache=True, inline="always")
+def _plane_varyings(b1, b2, Q, qual, var, provoking, dest, j, i, ft):
+    """dest[j, i, k] = varying k at barycentrics (1 - b1 - b2, b1, b2): one division for 1/w per fragment.
+
+    (Written in place: a temporary array per fragment costs 4x the time.)
+    """
+    b0 = ft(1) - b1 - b2
+    w = ft(1) / (b0 * Q[0, 1] + b1 * Q[1, 1] + b2 * Q[2, 1])
+    for k in range(qual.shape[0]):
+        dest[j, i, k] = _varying(b0 * Q[0, 2 + k] + b1 * Q[1, 2 + k] + b2 * Q[2, 2 + k], w, k, qual, var, provoking)
+
+
+@numba.njit(cache=True)
+def _fill_plane(p, corners, X, Y, j0, j1, win, var, qual, depth, prim_id, out, ft, one):
+    """Fill one triangle; varyings from plane equations (barycentrics) per pixel."""
+    W = depth.shape[1]
+    x0, y0, e1x, e1y, e2x, e2y, inv_area, Q = _plane_setup(corners, win, var, qual, ft)
+    c2 = corners[2]  # the provoking vertex
     for j in range(j0, j1):
-        i0, i1 = _span(X, Y, j, W)
+        i0, i1 = _span(X, Y, j, W, one)
         py = ft(j) + ft(0.5) - y0
         for i in range(i0, i1):
             px = ft(i) + ft(0.5) - x0
             b1 = (px * e2y - e2x * py) * inv_area
             b2 = (e1x * py - px * e1y) * inv_area
-            b0 = ft(1) - b1 - b2
             # Depth test first (LESS); the varyings only for a fragment that passes.
-            # (Evaluated in place: a temporary Q array here costs 4x the time.)
-            # Depth in the plane form z0 + b1 dz1 + b2 dz2, as llvmpipe sets up
-            # its depth plane: a triangle whose corners share one depth gives
-            # exactly that depth (b0 z0 + b1 z1 + b2 z2 is off by an ULP where
-            # b0 + b1 + b2 rounds away from 1), so coplanar faces tie and the
-            # earlier model keeps the pixel.
-            z = Q0[0] + b1 * (Q1[0] - Q0[0]) + b2 * (Q2[0] - Q0[0])
+            z = _plane_depth(b1, b2, Q)
             if not z < depth[j, i]:
                 continue
             depth[j, i] = z
             prim_id[j, i] = p
-            w = ft(1) / (b0 * Q0[1] + b1 * Q1[1] + b2 * Q2[1])
-            for k in range(K):
-                out[j, i, k] = _varying(b0 * Q0[2 + k] + b1 * Q1[2 + k] + b2 * Q2[2 + k], w, k, qual, var, c2)
+            _plane_varyings(b1, b2, Q, qual, var, c2, out, j, i, ft)
 
 
 @numba.njit(cache=True)
-def _span(X, Y, j, W):
+def _span(X, Y, j, W, one):
     """Pixels [i0, i1) of a convex polygon on row j: between its two active edges."""
-    Yc = np.int64(j) * ONE + HALF
+    Yc = np.int64(j) * one + (one >> 1)
     n = X.shape[0]
     lo, hi = np.int64(1) << 62, -(np.int64(1) << 62)
     for v in range(n):
@@ -243,13 +274,13 @@ def _span(X, Y, j, W):
             continue
         a, b = (v, w) if Y[v] < Y[w] else (w, v)
         if Y[a] <= Yc < Y[b]:
-            i = _crossing_pixel(X[a], Y[a], X[b], Y[b], Yc)
+            i = _crossing_pixel(X[a], Y[a], X[b], Y[b], Yc, one)
             lo, hi = min(lo, i), max(hi, i)
     return max(lo, 0), min(hi, W)
 
 
 @numba.njit(cache=True)
-def _fill_scanline(p, corners, X, Y, j0, j1, win, var, qual, mode, depth, prim_id, out, ft):
+def _fill_scanline(p, corners, X, Y, j0, j1, win, var, qual, mode, depth, prim_id, out, ft, one):
     """Fill one polygon with the seed's edge table / active edge table."""
     W = depth.shape[1]
     K = qual.shape[0]
@@ -267,7 +298,7 @@ def _fill_scanline(p, corners, X, Y, j0, j1, win, var, qual, mode, depth, prim_i
             continue  # horizontal: covered by the half-open row rule
         a, b = (v, w) if Y[v] < Y[w] else (w, v)
         lower[n_edges], upper[n_edges] = a, b
-        first[n_edges], end[n_edges] = _first_row(Y[a]), _first_row(Y[b])
+        first[n_edges], end[n_edges] = _first_row(Y[a], one), _first_row(Y[b], one)
         n_edges += 1
     order = np.argsort(first[:n_edges], kind="mergesort")
     # Per-edge state at the current row: float crossing x and interpolants Q.
@@ -285,7 +316,7 @@ def _fill_scanline(p, corners, X, Y, j0, j1, win, var, qual, mode, depth, prim_i
     Q = np.empty(K + 2, ft)
     dQ = np.empty(K + 2, ft)
     for j in range(j0, j1):
-        Yc = np.int64(j) * ONE + HALF
+        Yc = np.int64(j) * one + (one >> 1)
         ys = ft(j) + ft(0.5)
         # Drop finished edges; step the rest to this row (incremental mode).
         kept = 0
@@ -312,7 +343,7 @@ def _fill_scanline(p, corners, X, Y, j0, j1, win, var, qual, mode, depth, prim_i
         # Exact crossings, then sort the active edges by them (insertion sort).
         for a in range(n_active):
             e = active[a]
-            cross[e] = _crossing_pixel(X[lower[e]], Y[lower[e]], X[upper[e]], Y[upper[e]], Yc)
+            cross[e] = _crossing_pixel(X[lower[e]], Y[lower[e]], X[upper[e]], Y[upper[e]], Yc, one)
         for a in range(1, n_active):
             e = active[a]
             b = a - 1
@@ -410,22 +441,135 @@ def mark_edge_pixels(win, indices, offsets, cull, margin, mask):
         for v in range(n):
             a, b = indices[start + v], indices[start + (v + 1) % n]
             x0, y0, x1, y1 = win[a, 0], win[a, 1], win[b, 0], win[b, 1]
-            j0 = max(int(np.floor(min(y0, y1) - margin)), 0)
-            j1 = min(int(np.ceil(max(y0, y1) + margin)), H)
+            j0, j1 = _band_rows(y0, y1, margin, H)
             for j in range(j0, j1):
-                yc = j + 0.5
-                # The segment's x-extent within the band |y - yc| <= margin, widened by margin.
-                if y1 != y0:
-                    ta = min(max((yc - margin - y0) / (y1 - y0), 0.0), 1.0)
-                    tb = min(max((yc + margin - y0) / (y1 - y0), 0.0), 1.0)
-                else:
-                    ta, tb = 0.0, 1.0
-                xa, xb = x0 + ta * (x1 - x0), x0 + tb * (x1 - x0)
-                i0 = max(int(np.floor(min(xa, xb) - margin - 0.5)), 0)
-                i1 = min(int(np.ceil(max(xa, xb) + margin + 0.5)), W)
+                i0, i1 = _band_columns(x0, y0, x1, y1, margin, j, W)
                 for i in range(i0, i1):
-                    if _point_segment_distance(i + 0.5, yc, x0, y0, x1, y1) <= margin:
+                    if _point_segment_distance(i + 0.5, j + 0.5, x0, y0, x1, y1) <= margin:
                         mask[j, i] = True
+
+
+@numba.njit(cache=True)
+def _band_rows(y0, y1, margin, H):
+    """Rows [j0, j1) that may hold centres within `margin` of the segment from y0 to y1."""
+    return max(int(np.floor(min(y0, y1) - margin)), 0), min(int(np.ceil(max(y0, y1) + margin)), H)
+
+
+@numba.njit(cache=True)
+def _band_columns(x0, y0, x1, y1, margin, j, W):
+    """Columns [i0, i1) of row j that may hold centres within `margin` of the segment:
+    its x-extent within the band |y - (j + 0.5)| <= margin, widened by margin."""
+    yc = j + 0.5
+    if y1 != y0:
+        ta = min(max((yc - margin - y0) / (y1 - y0), 0.0), 1.0)
+        tb = min(max((yc + margin - y0) / (y1 - y0), 0.0), 1.0)
+    else:
+        ta, tb = 0.0, 1.0
+    xa, xb = x0 + ta * (x1 - x0), x0 + tb * (x1 - x0)
+    return max(int(np.floor(min(xa, xb) - margin - 0.5)), 0), min(int(np.ceil(max(xa, xb) + margin + 0.5)), W)
+
+
+@numba.njit(cache=True)
+def _front_facing(win, corners, cull):
+    """False for a triangle with no area, or a back face (clockwise) when culling, in float positions."""
+    area2 = 0.0
+    for v in range(3):
+        a, b = corners[v], corners[(v + 1) % 3]
+        area2 += win[a, 0] * win[b, 1] - win[b, 0] * win[a, 1]
+    return area2 != 0.0 and not (cull and area2 < 0.0)
+
+
+@numba.njit(cache=True)
+def _depth_gradients(win, triangles):
+    """(T,) |grad z| of each triangle's depth plane, per pixel (0 for a triangle with no area)."""
+    grad = np.zeros(triangles.shape[0])
+    for t in range(triangles.shape[0]):
+        c0, c1, c2 = triangles[t, 0], triangles[t, 1], triangles[t, 2]
+        e1x, e1y, dz1 = win[c1, 0] - win[c0, 0], win[c1, 1] - win[c0, 1], win[c1, 2] - win[c0, 2]
+        e2x, e2y, dz2 = win[c2, 0] - win[c0, 0], win[c2, 1] - win[c0, 1], win[c2, 2] - win[c0, 2]
+        area = e1x * e2y - e2x * e1y
+        if area != 0:
+            grad[t] = np.hypot((dz1 * e2y - dz2 * e1y) / area, (dz2 * e1x - dz1 * e2x) / area)
+    return grad
+
+
+@numba.njit(cache=True)
+def edge_fragments(win, var, qual, triangles, owner, first, cull, margin, depth, prim_id, slack, ft, pixel, tri, out):
+    """The fragments triangles would give at the pixels near them that they did not win.
+
+    A pixel whose centre lies within ``margin`` px of a triangle's edge is
+    one whose coverage sub-pixel rounding may hand to that triangle (the
+    GPU's float32 window coordinates snap to the other grid point when the
+    exact position lies within their rounding error of a half-step).  For
+    each such pixel the triangle does not own in ``prim_id``, and where it
+    would pass the depth test, the fragment it would give there: its
+    varyings from its plane equations at the centre, exactly as
+    :func:`rasterize` would have computed them had it covered the pixel.
+
+    The depth test: surfaces that meet within the margin (the neighbour
+    across an edge, the triangles around a vertex) differ there by at most
+    2 margin (|grad z| of one + of the other), so a candidate within that
+    (plus ``slack`` for rounding) of the pixel's depth may own the pixel; a
+    surface farther behind stays hidden, as on the GPU.
+
+    Parameters
+    ----------
+    win, var, qual : as for :func:`rasterize`
+    triangles : (T, 3) int64       corner indices, counter-clockwise when front facing
+    owner : (T,) int64             the primitive of ``prim_id`` each triangle belongs to
+    first : (P,) int64             the first triangle of each primitive (its depth plane)
+    cull : bool                    skip back faces
+    margin : float                 distance in pixels
+    depth : (H, W) float           the rasterized depth buffer; prim_id : (H, W) int32
+    slack : float                  depth rounding allowed on top
+    ft : the precision
+    pixel : (N,) int64, tri : (N,) int64, out : (N, 1, K) float
+        filled with the window pixel index j * W + i, the triangle and the
+        varyings of the first N fragments found
+
+    Returns
+    -------
+    int : the number of fragments found (call again with larger arrays when above N)
+    """
+    H, W = depth.shape
+    grad = _depth_gradients(win, triangles)
+    count = 0
+    for t in range(triangles.shape[0]):
+        corners = triangles[t]
+        if not _front_facing(win, corners, cull):
+            continue
+        x0, y0, e1x, e1y, e2x, e2y, inv_area, Q = _plane_setup(corners, win, var, qual, ft)
+        for v in range(3):
+            a, b = corners[v], corners[(v + 1) % 3]
+            j0, j1 = _band_rows(win[a, 1], win[b, 1], margin, H)
+            for j in range(j0, j1):
+                i0, i1 = _band_columns(win[a, 0], win[a, 1], win[b, 0], win[b, 1], margin, j, W)
+                for i in range(i0, i1):
+                    if prim_id[j, i] == owner[t] or not _nearest_edge(win, corners, v, i + 0.5, j + 0.5, margin):
+                        continue
+                    px, py = ft(i) + ft(0.5) - x0, ft(j) + ft(0.5) - y0
+                    b1 = (px * e2y - e2x * py) * inv_area
+                    b2 = (e1x * py - px * e1y) * inv_area
+                    won = prim_id[j, i]
+                    allowed = slack + (2 * margin * (grad[t] + grad[first[won]]) if won >= 0 else 0.0)
+                    if not _plane_depth(b1, b2, Q) < depth[j, i] + allowed:
+                        continue
+                    if count < pixel.shape[0]:
+                        pixel[count], tri[count] = j * W + i, t
+                        _plane_varyings(b1, b2, Q, qual, var, corners[2], out, count, 0, ft)
+                    count += 1
+    return count
+
+
+@numba.njit(cache=True)
+def _nearest_edge(win, corners, v, x, y, margin):
+    """Whether edge v of the triangle is the first of its edges within `margin` of (x, y),
+    so that a pixel near two edges is visited once."""
+    for u in range(v + 1):
+        a, b = corners[u], corners[(u + 1) % 3]
+        if _point_segment_distance(x, y, win[a, 0], win[a, 1], win[b, 0], win[b, 1]) <= margin:
+            return u == v
+    return False
 
 
 @numba.njit(cache=True, parallel=True)

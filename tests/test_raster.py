@@ -11,7 +11,8 @@ from tolerances import EXACT_TOL
 MODES = [raster.PLANE, raster.SCANLINE, raster.INCREMENTAL]
 
 
-def rasterize(polys, size=(8, 8), varyings=None, qual=(raster.SMOOTH,), mode=raster.PLANE, cull=False):
+def rasterize(polys, size=(8, 8), varyings=None, qual=(raster.SMOOTH,), mode=raster.PLANE, cull=False,
+              subpixel_bits=raster.SUBPIXEL_BITS):
     """Rasterize polygons given as lists of window (x, y[, z[, 1/w]]) corners.
 
     Returns (prim_id, depth, out) with row 0 at the bottom (window rows).
@@ -26,7 +27,7 @@ def rasterize(polys, size=(8, 8), varyings=None, qual=(raster.SMOOTH,), mode=ras
     prim_id = np.full((H, W), -1, np.int32)
     out = np.zeros((H, W, len(qual)))
     raster.rasterize(win, var, np.array(qual, np.int64), np.arange(len(win), dtype=np.int64), offsets,
-                     mode, cull, depth, prim_id, out, np.float64)
+                     mode, cull, depth, prim_id, out, np.float64, 1, subpixel_bits)
     return prim_id, depth, out
 
 
@@ -82,6 +83,20 @@ def test_subpixel_snapping_is_eight_bits():
     assert covered[:7, 2].all()  # rows 0..6: centres 0.5..6.5 below the top at 7
     covered = rasterize(quad(2.5 + 1 / 256), mode=raster.SCANLINE)[0] >= 0
     assert not covered[:, 2].any()
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_subpixel_bits_set_the_snapping_grid(mode):
+    # The left edge at 2.5 + d: column 2's centres (2.5) are covered when d
+    # snaps to 0.  On softpipe's 4-bit grid (1/16 px) d = 1/64 is 0.25 steps and
+    # snaps to 0; on llvmpipe's 8-bit grid it is 4 steps.  d = 1/32 is half a
+    # step on 4 bits (40.5 rounds half to even, to 40: 2.5), 3/64 three quarters
+    # (to 41); d = 1/1024 is a quarter step on 8 bits and one step on 10.
+    quad = lambda x: [[(x, 0.0), (7.0, 0.0), (7.0, 7.0), (x, 7.0)]]  # noqa: E731
+    for x, bits, column_2 in [(2.5 + 1 / 64, 4, True), (2.5 + 1 / 64, 8, False), (2.5 + 1 / 32, 4, True),
+                              (2.5 + 3 / 64, 4, False), (2.5 + 1 / 1024, 8, True), (2.5 + 1 / 1024, 10, False)]:
+        covered = rasterize(quad(x), mode=mode, subpixel_bits=bits)[0] >= 0
+        assert covered[:7, 2].all() == column_2 and covered[:7, 2].any() == column_2, (x, bits)
 
 
 def test_back_faces_are_culled_and_degenerate_polygons_skipped():

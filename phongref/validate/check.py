@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
+import dataclasses
 import glob
 import json
 import math
@@ -137,22 +138,38 @@ class CpuRender:
     """The CPU reference's part of a case; made in a worker process with --jobs.
 
     frame : Frame
-    edge : (H, W) bool   pixels within EDGE_MARGIN of a drawn edge
+    edge : (H, W) bool   pixels within the edge margin (compare.edge_margin of the
+                         options' sub-pixel bits) of a drawn edge
     ms : float           warm frame time
     options : CpuOptions the switches it was rendered with
+    fragments : EdgeFragments   what nearby triangles give at the edge pixels
     """
 
     frame: Frame
     edge: np.ndarray
     ms: float
     options: pipeline.CpuOptions = pipeline.CpuOptions()
+    fragments: pipeline.EdgeFragments | None = None
 
 
 def render_cpu(prepared: pipeline.PreparedScene, options: pipeline.CpuOptions) -> CpuRender:
-    """Render the CPU reference (warm timing) and mark its edge pixels."""
-    (frame, geometry), ms = _warm_ms(pipeline.render_with_geometry, prepared, options, target=pipeline.RasterTarget())
+    """Render the CPU reference with its edge pixels and edge fragments, then time a warm frame."""
+    target = pipeline.RasterTarget()
+    margin = compare.edge_margin(options.subpixel_bits)
+    frame, geometry = pipeline.render_with_geometry(prepared, options, target=target, edge_margin=margin)
+    _, ms = _warm_ms(pipeline.render_with_geometry, prepared, options, target=target)
     H, W = frame.alpha.shape
-    return CpuRender(frame, geometry.edge_pixels(H, W, compare.EDGE_MARGIN), ms, options)
+    return CpuRender(frame, geometry.edge_pixels(H, W, margin), ms, options, geometry.edge_fragments)
+
+
+def driver_options(options: pipeline.CpuOptions, ctx) -> pipeline.CpuOptions:
+    """``options`` with the context's sub-pixel precision (GL_SUBPIXEL_BITS), so that the CPU
+    reference predicts the coverage of the driver being checked (at most MAX_SUBPIXEL_BITS:
+    a finer grid than that moves edges by less than the edge margin)."""
+    from phongref.cpu_ref.raster import MAX_SUBPIXEL_BITS
+
+    bits = min(int(ctx.info["GL_SUBPIXEL_BITS"]), MAX_SUBPIXEL_BITS)
+    return dataclasses.replace(options, subpixel_bits=bits)
 
 
 def _render_cpu_in_worker(scene: Scene, options: pipeline.CpuOptions) -> CpuRender:
@@ -177,7 +194,8 @@ def compare_case(path: Path, scene: Scene, renderer: str, gpu: Frame, gpu_ms: fl
     ``relative`` None: the scene's derived float32 bound on top of ``threshold``;
     a number: that relative part and no other (0: absolute only)."""
     rel, scale = scene_bounds(scene, relative)
-    result, diff = compare.compare(gpu, cpu.frame, cpu.edge, threshold, min_coverage, relative=rel, scale=scale)
+    result, diff = compare.compare(gpu, cpu.frame, cpu.edge, threshold, min_coverage, relative=rel, scale=scale,
+                                   fragments=cpu.fragments)
     case = Case(
         scene=str(path),
         shading=scene.shading.model,
@@ -198,7 +216,9 @@ def compare_case(path: Path, scene: Scene, renderer: str, gpu: Frame, gpu_ms: fl
 def run_case(path: Path, scene: Scene, ctx, options: pipeline.CpuOptions, vert, frag,
              threshold: float, min_coverage: int = compare.DEFAULT_MIN_COVERAGE,
              relative: float | None = None) -> CaseResult:
-    """Render one scene on both backends, in this process, and compare."""
+    """Render one scene on both backends, in this process, and compare; the CPU reference
+    snaps to the context's sub-pixel bits."""
+    options = driver_options(options, ctx)
     prepared = pipeline.prepare(scene)  # one mesh and one set of matrices for both
     gpu_frame, gpu_ms = _warm_ms(gpu_render.render, prepared, ctx, vert=vert, frag=frag)
     return compare_case(path, scene, ctx.info["GL_RENDERER"], gpu_frame, gpu_ms, render_cpu(prepared, options),
@@ -212,6 +232,7 @@ def run_cases(paths: list[Path], scenes: list[Scene], ctx, options: pipeline.Cpu
     ``jobs`` worker processes when jobs > 1, meanwhile."""
     from tqdm import tqdm
 
+    options = driver_options(options, ctx)
     bar = tqdm(total=len(scenes), desc="check", unit="scene", disable=not progress, file=sys.stderr)
     renderer = ctx.info["GL_RENDERER"]
     results = []
@@ -374,7 +395,8 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
         page = write_html_report(report, results, {"threshold": threshold,
                                                    "relative_threshold": "derived" if relative is None else relative,
                                                    "min_coverage": min_coverage,
-                                                   "edge_margin": compare.EDGE_MARGIN})
+                                                   "edge_margin": compare.edge_margin(
+                                                       driver_options(options, ctx).subpixel_bits)})
     passed = all(r.case.comparison.passed and (ref is None or ref.passed) for r, ref in zip(results, stored))
     if junit is not None:
         ci.write_junit_xml(junit, results, stored, time.perf_counter() - started)

@@ -11,12 +11,26 @@ is added here:
   not count them;
 - coverage (alpha) is compared on its own;
 - pixels are classified in the spirit of the CTS rasterization verifier.  An
-  *edge* pixel has its centre within ``EDGE_MARGIN`` pixels of an edge of a
-  drawn primitive: its coverage, and which primitive it belongs to, may
-  depend on sub-pixel rounding, so it passes when it matches (coverage, and
-  all three channels within the threshold) one pixel in the other image's 3x3
-  neighbourhood, checked in both directions.  Every other pixel must have the
-  same coverage and every channel within the threshold;
+  *edge* pixel has its centre within :func:`edge_margin` pixels (4 steps of
+  the driver's sub-pixel grid) of an edge of a drawn primitive: its
+  coverage, and which primitive it belongs to, may depend on sub-pixel
+  rounding (the GPU snaps its float32 window coordinates, the CPU reference
+  its float64 ones, and a vertex within float32 rounding of a half-step
+  snaps to different grid points).  Such a pixel passes when either
+
+  * the GPU leaves it uncovered, or shows the value of one of the primitives
+    that may own it: the CPU reference's own, or one of the reference's
+    :class:`~phongref.cpu_ref.pipeline.EdgeFragments` there (the value a
+    nearby primitive gives at that centre, its plane extrapolated), every
+    channel within the threshold (the CTS verifier's check of partial
+    pixels against the primitive's own interpolation); or
+  * it matches (coverage, and all three channels within the threshold) one
+    pixel in the other image's 3x3 neighbourhood, checked in both directions
+    (an edge moved by a whole pixel, and the rule that serves where no edge
+    fragments are known: stored references, plain arrays).
+
+  Every other pixel must have the same coverage and every channel within
+  the threshold;
 - a frame whose CPU reference covers fewer than ``min_coverage`` pixels fails
   (an empty frame proves nothing); ``Comparison.reasons`` says which rules a
   failing case broke.
@@ -34,10 +48,19 @@ from phongref.cpu_ref.output import Frame
 # (1/255), so outputs that pass are identical in 8 bits except on rounding
 # boundaries, and 50x the 2e-5 a float64 reference and llvmpipe reach.
 DEFAULT_THRESHOLD = 1e-3
-# Sub-pixel margin around edges: 4 units of the 8-bit sub-pixel grid.  Snapping
-# moves an edge by at most 1/512 px; the GPU's float32 window coordinates add
-# far less at these sizes.
-EDGE_MARGIN = 4 / 256
+# Sub-pixel margin around edges, in steps of the driver's sub-pixel grid.  The
+# GPU's float32 window coordinates can snap a vertex one step away from the
+# CPU reference's (when the exact position lies within their rounding error,
+# ~1e-5 px, of a half-step), which moves an edge by at most one step; snapping
+# itself moves it by half a step, which the reference predicts.
+EDGE_MARGIN_STEPS = 4
+# The margin on llvmpipe's 8-bit grid (1/64 px), the default.
+EDGE_MARGIN = EDGE_MARGIN_STEPS / 256
+
+
+def edge_margin(subpixel_bits: int) -> float:
+    """The edge margin in pixels for a driver snapping to ``subpixel_bits`` fractional bits."""
+    return EDGE_MARGIN_STEPS / 2.0 ** subpixel_bits
 # A case whose CPU reference covers fewer pixels fails: an empty frame (the
 # model off-screen or behind the eye) agrees with anything and proves nothing.
 # 0 turns the rule off (``check --allow-empty``).
@@ -145,9 +168,29 @@ def _neighbourhood_match(value: np.ndarray, covered: np.ndarray, other: np.ndarr
     return match
 
 
+def _fragment_match(g: np.ndarray, gc: np.ndarray, c: np.ndarray, cc: np.ndarray, floor: float, relative: float,
+                    ys: np.ndarray, xs: np.ndarray, fragments) -> np.ndarray:
+    """(N,) bool for the edge pixels (ys, xs): the GPU leaves it uncovered, or every channel is
+    within the threshold of the CPU's own value there or of one of the edge fragments there.
+
+    g, c : (H, W, 3) float; gc, cc : (H, W) bool; fragments : EdgeFragments (rows, cols, rgb)
+    """
+    def close(value, reference):
+        reference = np.where(np.isfinite(reference), reference, 0.0)
+        return np.all(np.abs(value - reference) <= floor + relative * np.abs(reference), axis=-1)
+
+    match = ~gc[ys, xs] | (cc[ys, xs] & close(g[ys, xs], c[ys, xs]))
+    slot = np.full(gc.shape, -1, np.int64)  # each edge pixel's position in (ys, xs)
+    slot[ys, xs] = np.arange(len(ys))
+    k = slot[fragments.rows, fragments.cols]
+    hit = (k >= 0) & close(g[fragments.rows, fragments.cols], np.asarray(fragments.rgb, np.float64))
+    match[k[hit]] = True
+    return match
+
+
 def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT_THRESHOLD,
             min_coverage: int = DEFAULT_MIN_COVERAGE, relative: float = 0.0,
-            scale: float = 0.0) -> tuple[Comparison, np.ndarray]:
+            scale: float = 0.0, fragments=None) -> tuple[Comparison, np.ndarray]:
     """Compare two frames of the same size.
 
     Parameters
@@ -159,6 +202,10 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
     relative, scale : float
         the scale-aware parts (:mod:`phongref.validate.bounds`): a channel fails
         above threshold + scale + relative * |cpu value|; 0, 0: absolute only
+    fragments : EdgeFragments, optional
+        the CPU reference's edge fragments (``render_with_geometry(...,
+        edge_margin=...)`` with the margin ``edge`` was made with): an edge
+        pixel the GPU shows with one of them, or leaves uncovered, passes
 
     Returns
     -------
@@ -182,8 +229,10 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
     ys, xs = np.nonzero(edge)  # the neighbourhood rule, on the edge pixels only
     with np.errstate(invalid="ignore", over="ignore"):
         edge_ok = (_neighbourhood_match(g, gc, c, cc, floor, ys, xs, relative, value_is_reference=False)
-                   & _neighbourhood_match(c, cc, g, gc, floor, ys, xs, relative, value_is_reference=True)
-                   & ~nonfinite[ys, xs])
+                   & _neighbourhood_match(c, cc, g, gc, floor, ys, xs, relative, value_is_reference=True))
+        if fragments is not None:
+            edge_ok |= _fragment_match(g, gc, c, cc, floor, relative, ys, xs, fragments)
+        edge_ok &= ~nonfinite[ys, xs]
     failed[ys, xs] &= ~edge_ok
 
     finite_both = (both & ~nonfinite)[..., None]
