@@ -40,23 +40,30 @@ class CpuOptions:
     precision : "float64" | "float32" (every stage computes in this type)
     evaluation : "direct" (plane equations, or eq. 2.2 per pixel for polygons)
                  | "incremental" (the seed's x += 1/slope, I += dI)
-    subpixel_bits : int  the fractional bits vertices are snapped to before coverage is
-                 decided: the driver's GL_SUBPIXEL_BITS when its coverage is to be
-                 predicted (``check`` reads it from the context), llvmpipe's 8 by default
+    subpixel_bits : int or None  the fractional bits vertices are snapped to before
+                 coverage is decided; None: the driver's GL_SUBPIXEL_BITS where a GL
+                 context is at hand (``check`` reads it), else llvmpipe's 8 (``snap_bits``)
     """
 
     primitive: str = "triangles"
     precision: str = "float64"
     evaluation: str = "direct"
-    subpixel_bits: int = raster.SUBPIXEL_BITS
+    subpixel_bits: int | None = None
 
     def __post_init__(self) -> None:
         for name, allowed in (("primitive", PRIMITIVES), ("precision", PRECISIONS), ("evaluation", EVALUATIONS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         bits = self.subpixel_bits
-        if isinstance(bits, bool) or not isinstance(bits, int) or not 1 <= bits <= raster.MAX_SUBPIXEL_BITS:
-            raise ValueError(f"subpixel_bits must be an int from 1 to {raster.MAX_SUBPIXEL_BITS}, got {bits!r}")
+        if bits is not None and (isinstance(bits, bool) or not isinstance(bits, int)
+                                 or not 1 <= bits <= raster.MAX_SUBPIXEL_BITS):
+            raise ValueError(f"subpixel_bits must be None or an int from 1 to {raster.MAX_SUBPIXEL_BITS}, "
+                             f"got {bits!r}")
+
+    @property
+    def snap_bits(self) -> int:
+        """The sub-pixel bits the rasterizer snaps to: ``subpixel_bits``, or llvmpipe's 8."""
+        return raster.SUBPIXEL_BITS if self.subpixel_bits is None else self.subpixel_bits
 
     @property
     def raster_mode(self) -> int:
@@ -347,7 +354,7 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
         raster_win[:, 2] = -raster_win[:, 2]
     raster.rasterize(
         raster_win, np.ascontiguousarray(var), qual, prims.indices, prims.offsets,
-        options.raster_mode, scene.shading.cull, depth, prim_id, out, ft, bands, options.subpixel_bits,
+        options.raster_mode, scene.shading.cull, depth, prim_id, out, ft, bands, options.snap_bits,
     )
 
     # 5b. For check: the fragments the triangles would give at the pixels near

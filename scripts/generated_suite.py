@@ -1,7 +1,7 @@
 """A generated suite through ``phongref check``'s rules: the false-failure count in the README.
 
     .venv/bin/python -P scripts/generated_suite.py [--count 1000] [--size 512] [--seed 0]
-        [--start 0] [--gl egl|osmesa] [--json FILE]
+        [--start 0] [--gl egl|osmesa] [--driver llvmpipe|softpipe] [--subpixel-bits N] [--json FILE]
 
 Renders scenes ``start`` .. ``start + count - 1`` of the seeded stream of
 phongref/seed/generated.py (random rotations, the built-in meshes and
@@ -9,14 +9,17 @@ icospheres, one or two lights, Phong, Gouraud and flat, both interpolations)
 on the headless GL backend and on the CPU reference (snapped to the
 context's GL_SUBPIXEL_BITS), one case at a time, and prints every failing
 case, the coverage mismatches (all at edge pixels when the suite passes) and
-the totals.  Exit status 1 when a case fails.  Set GALLIUM_DRIVER=softpipe
-to run it on Mesa's softpipe.
+the totals.  Exit status 1 when a case fails.  ``--driver`` picks Mesa's
+gallium driver (GALLIUM_DRIVER, read when the context is made);
+``--subpixel-bits`` snaps the CPU reference to another grid than the
+context's, to measure how a driver positions its geometry.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
@@ -29,6 +32,8 @@ from phongref.gpu import context
 from phongref.seed.generated import write_generated
 from phongref.validate import check, compare
 
+DRIVERS = ("llvmpipe", "softpipe")
+
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -37,11 +42,17 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--start", type=int, default=0)
     parser.add_argument("--gl", default="egl", choices=("egl", "osmesa"))
+    parser.add_argument("--driver", choices=DRIVERS, help="Mesa gallium driver (default: GALLIUM_DRIVER, or Mesa's choice)")
     parser.add_argument("--json", type=Path, help="also write every case's metrics here")
+    parser.add_argument("--subpixel-bits", type=int, metavar="N",
+                        help="snap the CPU reference to N bits instead of the context's GL_SUBPIXEL_BITS")
     args = parser.parse_args()
     reuse_freed_memory()
+    if args.driver:
+        os.environ["GALLIUM_DRIVER"] = args.driver  # before the driver loads, with the first context
     ctx = context.get_context(args.gl)
-    bits = check.driver_options(CpuOptions(), ctx).subpixel_bits
+    options = check.driver_options(CpuOptions(subpixel_bits=args.subpixel_bits), ctx)
+    bits = options.snap_bits
     print(f"GL_RENDERER: {ctx.info['GL_RENDERER']} via {args.gl}; GL_SUBPIXEL_BITS {ctx.info['GL_SUBPIXEL_BITS']} "
           f"(CPU reference snaps to {bits}, edge margin {compare.edge_margin(bits):g} px); "
           f"scenes {args.start}..{args.start + args.count - 1} of seed {args.seed} at {args.size}x{args.size}",
@@ -51,8 +62,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for path in write_generated(Path(tmp), args.count, args.seed, args.size, args.start):
             # One case at a time: only its metrics are kept, not its images.
-            case = check.run_case(path, load_scene(path), ctx, CpuOptions(), None, None,
-                                  compare.DEFAULT_THRESHOLD).case
+            case = check.run_case(path, load_scene(path), ctx, options, None, None, compare.DEFAULT_THRESHOLD).case
             cases.append(case)
             c = case.comparison
             if not c.passed:

@@ -155,7 +155,7 @@ class CpuRender:
 def render_cpu(prepared: pipeline.PreparedScene, options: pipeline.CpuOptions) -> CpuRender:
     """Render the CPU reference with its edge pixels and edge fragments, then time a warm frame."""
     target = pipeline.RasterTarget()
-    margin = compare.edge_margin(options.subpixel_bits)
+    margin = compare.edge_margin(options.snap_bits)
     frame, geometry = pipeline.render_with_geometry(prepared, options, target=target, edge_margin=margin)
     _, ms = _warm_ms(pipeline.render_with_geometry, prepared, options, target=target)
     H, W = frame.alpha.shape
@@ -163,11 +163,13 @@ def render_cpu(prepared: pipeline.PreparedScene, options: pipeline.CpuOptions) -
 
 
 def driver_options(options: pipeline.CpuOptions, ctx) -> pipeline.CpuOptions:
-    """``options`` with the context's sub-pixel precision (GL_SUBPIXEL_BITS), so that the CPU
-    reference predicts the coverage of the driver being checked (at most MAX_SUBPIXEL_BITS:
-    a finer grid than that moves edges by less than the edge margin)."""
+    """``options`` with the context's sub-pixel precision (GL_SUBPIXEL_BITS) unless they name
+    one, so that the CPU reference predicts the coverage of the driver being checked (at most
+    MAX_SUBPIXEL_BITS: a finer grid than that moves edges by less than the edge margin)."""
     from phongref.cpu_ref.raster import MAX_SUBPIXEL_BITS
 
+    if options.subpixel_bits is not None:
+        return options
     bits = min(int(ctx.info["GL_SUBPIXEL_BITS"]), MAX_SUBPIXEL_BITS)
     return dataclasses.replace(options, subpixel_bits=bits)
 
@@ -396,7 +398,7 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
                                                    "relative_threshold": "derived" if relative is None else relative,
                                                    "min_coverage": min_coverage,
                                                    "edge_margin": compare.edge_margin(
-                                                       driver_options(options, ctx).subpixel_bits)})
+                                                       driver_options(options, ctx).snap_bits)})
     passed = all(r.case.comparison.passed and (ref is None or ref.passed) for r, ref in zip(results, stored))
     if junit is not None:
         ci.write_junit_xml(junit, results, stored, time.perf_counter() - started)
