@@ -60,9 +60,14 @@ class Image:
     scene : Scene or None
         The scene it was rendered from; lets :func:`compare` find edge pixels.
     edges : (H, W) bool or None
-        CPU renders: the pixels whose centre lies within 4/256 px of a drawn
-        edge (``phongref.validate.compare.EDGE_MARGIN``), the ones
-        :func:`compare` gives the edge allowance.
+        CPU renders: the pixels whose centre lies within the edge margin of a
+        drawn edge (4 steps of the sub-pixel grid the reference snapped to:
+        4/256 px on the default 8 bits, ``phongref.validate.compare.edge_margin``),
+        the ones :func:`compare` gives the edge allowance.
+    edge_fragments : EdgeFragments or None
+        CPU renders: what the triangles near those pixels give there
+        (:class:`phongref.cpu_ref.pipeline.EdgeFragments`); :func:`compare`
+        accepts an edge pixel that shows one of them.
     """
 
     rgba: np.ndarray
@@ -72,6 +77,7 @@ class Image:
     renderer: str = ""
     scene: Scene | None = None
     edges: np.ndarray | None = field(default=None, repr=False)
+    edge_fragments: Any = field(default=None, repr=False)
     _made_with: dict[str, Any] = field(default_factory=dict, repr=False)  # options or shaders, for provenance
 
     @property
@@ -173,7 +179,7 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
            vert: str | Path | None = None, frag: str | Path | None = None,
            size: tuple[int, int] | None = None, mesh: Mesh | Any | None = None,
            precision: str = "float64", primitive: str = "triangles", evaluation: str = "direct",
-           threads: int | None = None, gl: str | None = None) -> Image:
+           threads: int | None = None, gl: str | None = None, subpixel_bits: int | None = None) -> Image:
     """Render a scene on the GPU (GLSL, headless) or the CPU reference.
 
     Parameters
@@ -195,6 +201,10 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
         or ``$PHONGREF_THREADS``, else :func:`phongref.cpu_ref.threads.default_threads`.
     gl : "auto" | "egl" | "osmesa", optional
         The headless GL backend; default ``$PHONGREF_GL``, else auto.
+    subpixel_bits : int, optional
+        The sub-pixel bits the CPU reference snaps vertices to (1 to 10):
+        the GL_SUBPIXEL_BITS of the driver whose coverage it is to predict;
+        default llvmpipe's 8.
 
     Returns
     -------
@@ -217,7 +227,8 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
         scene = scene.with_overrides(image={"width": width, "height": height})
     if backend == "cpu" and (vert is not None or frag is not None):
         raise ValueError("render: vert= and frag= are GLSL stages; they need backend='gpu'")
-    options = pipeline.CpuOptions(primitive=primitive, precision=precision, evaluation=evaluation)
+    options = pipeline.CpuOptions(primitive=primitive, precision=precision, evaluation=evaluation,
+                                  subpixel_bits=subpixel_bits)
     _tune_process()
     if mesh is not None:  # the only model's mesh; a scene of several models says so
         scene = scene.with_overrides(model={"mesh": _mesh(mesh)})
@@ -227,9 +238,13 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
 
         if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
             raise ValueError(f"render: threads must be an integer >= 1, got {threads!r}")
+        from phongref.validate.compare import edge_margin
+
+        margin = edge_margin(options.snap_bits)
         with render_threads(threads=threads):
-            frame, geometry = pipeline.render_frame(prepared, options, target=_raster_target())
-        return _image(frame, "cpu", CPU_RENDERER, scene, _edge_pixels(geometry, scene), {"options": options})
+            frame, geometry = pipeline.render_frame(prepared, options, target=_raster_target(), edge_margin=margin)
+        return _image(frame, "cpu", CPU_RENDERER, scene, geometry.edge_pixels(*frame.alpha.shape, margin),
+                      {"options": options}, geometry.edge_fragments)
     from phongref.gpu import context
     from phongref.gpu import render as gpu_render
 
@@ -263,14 +278,8 @@ def _raster_target():
     return RasterTarget()
 
 
-def _edge_pixels(geometry, scene: Scene) -> np.ndarray:
-    """(H, W) bool: pixel centres within EDGE_MARGIN of an edge the CPU reference drew."""
-    from phongref.validate.compare import EDGE_MARGIN
-
-    return geometry.edge_pixels(scene.image.height, scene.image.width, EDGE_MARGIN)
-
-
-def _image(frame, backend: str, renderer: str, scene: Scene, edges, made_with: dict[str, Any]) -> Image:
+def _image(frame, backend: str, renderer: str, scene: Scene, edges, made_with: dict[str, Any],
+           edge_fragments=None) -> Image:
     """An Image from a pipeline Frame: contiguous RGBA, depth and coverage."""
     import numpy as np
 
@@ -279,7 +288,7 @@ def _image(frame, backend: str, renderer: str, scene: Scene, edges, made_with: d
     rgba[..., :3] = frame.rgb
     rgba[..., 3] = frame.alpha
     return Image(rgba, np.ascontiguousarray(frame.depth, dtype=np.float32), rgba[..., 3] > 0.5,
-                 backend, renderer, scene, edges, made_with)
+                 backend, renderer, scene, edges, edge_fragments=edge_fragments, _made_with=made_with)
 
 
 def _frame(image: Image):
@@ -335,13 +344,14 @@ def compare(a: Image | np.ndarray, b: Image | np.ndarray, *, threshold: float | 
     fa, fb = _as_frame(a, "a"), _as_frame(b, "b")
     if fa.alpha.shape != fb.alpha.shape:
         raise ValueError(f"compare: a and b differ in size: {fa.alpha.shape[::-1]} and {fb.alpha.shape[::-1]} (W, H)")
+    fragments = None
     if edges is not None:
         edges = np.asarray(edges)
         if edges.dtype != bool or edges.shape != fa.alpha.shape:
             raise ValueError(f"compare: edges must be an (H, W) bool array of the images' size {fa.alpha.shape}, "
                              f"got {edges.dtype} {edges.shape}")
     else:
-        edges = _find_edges(a, b, scene, fa, fb)
+        edges, fragments = _find_edges(a, b, scene, fa, fb)
     scale = 0.0
     known = _known_scene(a, b, scene)
     if derive and known is not None:
@@ -349,7 +359,7 @@ def compare(a: Image | np.ndarray, b: Image | np.ndarray, *, threshold: float | 
 
         derived = bounds.derived(known)
         relative, scale = derived.relative, derived.scale
-    return rules.compare(fa, fb, edges, threshold, relative=relative, scale=scale)[0]
+    return rules.compare(fa, fb, edges, threshold, relative=relative, scale=scale, fragments=fragments)[0]
 
 
 def _known_scene(a, b, scene) -> Scene | None:
@@ -387,23 +397,24 @@ def _as_frame(x: Image | np.ndarray, name: str):
     return _frame(Image(np.concatenate([rgb, alpha[..., None]], axis=2), np.ones((H, W), np.float32), alpha > 0.5))
 
 
-def _find_edges(a, b, scene, fa, fb) -> np.ndarray:
-    """The edge pixels: of a scene's CPU geometry when one is known, else the silhouettes."""
+def _find_edges(a, b, scene, fa, fb) -> tuple[np.ndarray, Any]:
+    """The edge pixels and the edge fragments: of a scene's CPU render when one is known
+    (the Image's own, or rendered here), else the silhouettes and None."""
     import numpy as np
 
     scene = _known_scene(a, b, scene)
     H, W = fa.alpha.shape
     if scene is not None:
-        stored = next((x.edges for x in (a, b) if isinstance(x, Image) and x.edges is not None
-                       and x.scene == scene), None)
-        if stored is not None and stored.shape == (H, W):
-            return stored
-        return render(scene.with_overrides(image={"width": W, "height": H}), "cpu").edges
+        stored = next((x for x in (a, b) if isinstance(x, Image) and x.edges is not None and x.scene == scene
+                       and x.edges.shape == (H, W)), None)
+        if stored is None:
+            stored = render(scene.with_overrides(image={"width": W, "height": H}), "cpu")
+        return stored.edges, stored.edge_fragments
     covered = np.stack([fa.covered, fb.covered])
     padded = np.pad(covered, ((0, 0), (1, 1), (1, 1)), mode="edge")
     windows = np.lib.stride_tricks.sliding_window_view(padded, (3, 3), axis=(1, 2))
     mixed = windows.any(axis=(-1, -2)) & ~windows.all(axis=(-1, -2))
-    return mixed.any(axis=0)
+    return mixed.any(axis=0), None
 
 
 # --- meshes from arrays -----------------------------------------------------

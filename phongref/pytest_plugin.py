@@ -166,6 +166,7 @@ class _Rendered:
     gpu: Frame
     cpu: Frame
     edge: object  # (H, W) bool
+    fragments: object  # the CPU reference's EdgeFragments
     renderer: str
     gpu_ms: float
     cpu_ms: float
@@ -261,16 +262,20 @@ class Phongref:
         from phongref import api
         from phongref.cpu_ref.pipeline import CpuOptions
 
-        options = options or CpuOptions()
+        from phongref.gpu.context import get_context
+        from phongref.validate.check import driver_options
+
+        # The CPU reference snaps to the sub-pixel grid of the context the GPU frame comes from.
+        options = driver_options(options or CpuOptions(), get_context())
         vert, frag = self._path(vert), self._path(frag)
         start = time.perf_counter()
         gpu = api.render(scene, "gpu", vert=vert, frag=frag)
         middle = time.perf_counter()
         cpu = api.render(scene, "cpu", precision=options.precision, primitive=options.primitive,
-                         evaluation=options.evaluation)
+                         evaluation=options.evaluation, subpixel_bits=options.subpixel_bits)
         end = time.perf_counter()
-        return _Rendered(gpu.frame, cpu.frame, cpu.edges, gpu.renderer, (middle - start) * 1e3, (end - middle) * 1e3,
-                         gpu.provenance(), cpu.provenance())
+        return _Rendered(gpu.frame, cpu.frame, cpu.edges, cpu.edge_fragments, gpu.renderer, (middle - start) * 1e3,
+                         (end - middle) * 1e3, gpu.provenance(), cpu.provenance())
 
     def _against_cpu(self, label: str, scene: Scene, r: _Rendered, threshold: float, min_coverage: int,
                      vert, frag, bounds: tuple[float, float] = (0.0, 0.0)):
@@ -280,7 +285,8 @@ class Phongref:
         from phongref.validate.compare import compare
         from phongref.validate.references import format_metrics
 
-        result, diff = compare(r.gpu, r.cpu, r.edge, threshold, min_coverage, relative=bounds[0], scale=bounds[1])
+        result, diff = compare(r.gpu, r.cpu, r.edge, threshold, min_coverage, relative=bounds[0], scale=bounds[1],
+                               fragments=r.fragments)
         s = scene.shading
         case = Case(scene=str(scene.source), shading=s.model, interpolation=s.interpolation, renderer=r.renderer,
                     comparison=result, gpu_ms=r.gpu_ms, cpu_ms=r.cpu_ms, specular=s.specular,

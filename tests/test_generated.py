@@ -172,3 +172,12 @@ def test_check_fails_a_pixel_covered_outside_the_edge_margin(gl_context):
     rgb[y, x], alpha[y, x] = 0.3, 1.0
     result = _check(scene, dataclasses.replace(gpu, rgb=rgb, alpha=alpha), cpu)
     assert not result.passed and result.nfail == 1 and result.coverage_mismatch == 1
+
+
+def test_the_api_compares_with_the_edge_fragments_too():
+    import phongref
+
+    scene = phongref.load_scene(generated_scene(49, size=512))
+    cpu = phongref.render(scene, "cpu")
+    assert cpu.edge_fragments is not None and len(cpu.edge_fragments.rows) > 0
+    assert phongref.compare(phongref.render(scene, "gpu"), cpu).passed

@@ -225,3 +225,17 @@ def test_the_fixture_takes_checks_scale_aware_rule(suite):
                 phongref.check("bright.toml", relative=-1)
     """)
     run(suite).assert_outcomes(passed=3)
+
+
+def test_a_scene_whose_silhouette_pixel_changes_hands_by_snapping_passes(suite):
+    # Generated scene 49 of seed 0 at 512x512: a vertex within float32 rounding of a
+    # half-step of the sub-pixel grid (tests/test_generated.py); it failed by one pixel.
+    from phongref.seed.generated import generated_scene
+    from phongref.seed.suite import to_toml
+
+    (suite.path / "generated.toml").write_text(to_toml(generated_scene(49, size=512)))
+    suite.makepyfile(test_user="""
+        def test_generated(phongref):
+            assert phongref.check("generated.toml").cpu.passed
+    """)
+    run(suite).assert_outcomes(passed=1)
