@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from phongref.cpu_ref import pipeline, raster
+from phongref.cpu_ref.geometry import vertex_inputs
 from phongref.cpu_ref.output import Frame
 from phongref.cpu_ref.scene import load_scene, parse_scene
 from phongref.gpu.render import render as gpu_render
@@ -62,6 +63,52 @@ def test_the_scenes_that_failed_by_one_pixel_pass(gl_context, index):
     result = check.run_case(Path(f"gen_{index}"), scene, gl_context, pipeline.CpuOptions(), None, None,
                             compare.DEFAULT_THRESHOLD)
     assert result.case.comparison.passed, result.case.comparison.reasons
+
+
+# The pixel (row from the top, column) each of them failed on, at 512x512.
+FAILED_PIXELS = {49: (304, 394), 50: (221, 68), 174: (416, 239)}
+
+
+def _exactly_covered(scene, row: int, col: int) -> bool:
+    """Whether the pixel is covered with every window position computed exactly (rational
+    arithmetic on the float64 matrices and positions), snapped to the 8-bit grid (half to
+    even) and tested with the fill rule: the coverage without any rounding but the snap's."""
+    from fractions import Fraction
+
+    prepared = pipeline.prepare(scene)
+    t = prepared.models[0].transforms
+    inputs = vertex_inputs(prepared.models[0].mesh, ("in_position", "in_normal"))
+    M = [[Fraction(float(v)) for v in r] for r in t.model]
+    VP = [[Fraction(float(v)) for v in r] for r in t.view_projection]
+    W, H = scene.image.width, scene.image.height
+
+    def snapped(p):
+        p = [Fraction(float(v)) for v in p] + [Fraction(1)]
+        world = [sum(M[r][k] * p[k] for k in range(4)) for r in range(4)]
+        clip = [sum(VP[r][k] * world[k] for k in range(4)) for r in range(4)]
+        return [round((clip[0] / clip[3] + 1) * W / 2 * 256), round((clip[1] / clip[3] + 1) * H / 2 * 256)]
+
+    Xc, Yc = 256 * col + 128, 256 * (H - 1 - row) + 128
+    for tri in inputs.primitives.indices.reshape(-1, 3):
+        S = [snapped(inputs.attributes["in_position"][c]) for c in tri]
+        if sum(S[v][0] * S[(v + 1) % 3][1] - S[(v + 1) % 3][0] * S[v][1] for v in range(3)) <= 0:
+            continue  # culled
+        crossings = [Fraction(a[0]) + Fraction((Yc - a[1]) * (b[0] - a[0]), b[1] - a[1])
+                     for a, b in (sorted((S[v], S[(v + 1) % 3]), key=lambda q: q[1]) for v in range(3))
+                     if a[1] <= Yc < b[1]]
+        if len(crossings) == 2 and min(crossings) <= Xc < max(crossings):
+            return True
+    return False
+
+
+@pytest.mark.parametrize("index", sorted(FAILED_PIXELS))
+def test_the_reference_covers_those_pixels_as_exact_arithmetic_does(index):
+    # Which renderer was right: the float64 reference, whose coverage is the exact one
+    # (the GPU's float32 window position snapped one step away; a legitimate difference).
+    scene = parse_scene(generated_scene(index, size=512), f"generated {index}")
+    row, col = FAILED_PIXELS[index]
+    cpu = pipeline.render(pipeline.prepare(scene))
+    assert cpu.covered[row, col] == _exactly_covered(scene, row, col)
 
 
 # --- the edge rule on a hand-made case, independent of any driver -----------------
