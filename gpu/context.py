@@ -156,6 +156,23 @@ _CONTEXTS: dict[str, moderngl.Context] = {}
 _LOADERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
+# Mesa's software gallium drivers, in the libgl1-mesa-dri package: GALLIUM_DRIVER picks one.
+GALLIUM_DRIVERS = ("llvmpipe", "softpipe")
+
+
+def select_gallium_driver(name: str) -> None:
+    """Have Mesa load the gallium driver ``name`` (sets GALLIUM_DRIVER).
+
+    Mesa reads the variable when it loads its driver, with the process's first
+    context, so this must run before any context is made here.
+    """
+    if name not in GALLIUM_DRIVERS:
+        raise ValueError(f"unknown gallium driver {name!r}; use one of {GALLIUM_DRIVERS}")
+    if _CONTEXTS:
+        raise RuntimeError("select_gallium_driver: a GL context exists already; Mesa has loaded its driver")
+    os.environ["GALLIUM_DRIVER"] = name
+
+
 def resolve_backend(backend: str | None) -> str:
     """Check a backend name; None reads PHONGREF_GL, which defaults to "auto".
 

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import tempfile
 from pathlib import Path
@@ -29,21 +28,20 @@ from phongref.gpu import context
 from phongref.validate import check, compare
 from phongref.seed.suite import CASES, INTERPOLATIONS, MODELS, write_suite
 
-DRIVERS = ("llvmpipe", "softpipe")
-
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", type=int, default=128)
     parser.add_argument("--gl", default="egl", choices=("egl", "osmesa"))
-    parser.add_argument("--driver", choices=DRIVERS, help="Mesa gallium driver (default: GALLIUM_DRIVER, or Mesa's choice)")
+    parser.add_argument("--driver", choices=context.GALLIUM_DRIVERS,
+                        help="Mesa gallium driver (default: GALLIUM_DRIVER, or Mesa's choice)")
     parser.add_argument("--json", type=Path, help="also write every case's metrics here")
     parser.add_argument("--subpixel-bits", type=int, metavar="N",
                         help="snap the CPU reference to N bits instead of the context's GL_SUBPIXEL_BITS")
     parser.add_argument("--specular-eval", choices=SPECULAR_EVALS, help="override every case's [shading] specular_eval")
     args = parser.parse_args()
     if args.driver:
-        os.environ["GALLIUM_DRIVER"] = args.driver  # before the driver loads, with the first context
+        context.select_gallium_driver(args.driver)
     ctx = context.get_context(args.gl)
     with tempfile.TemporaryDirectory() as tmp:
         paths = write_suite(Path(tmp), args.size)

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import tempfile
 import time
@@ -32,8 +31,6 @@ from phongref.gpu import context
 from phongref.seed.generated import write_generated
 from phongref.validate import check, compare
 
-DRIVERS = ("llvmpipe", "softpipe")
-
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -42,14 +39,15 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--start", type=int, default=0)
     parser.add_argument("--gl", default="egl", choices=("egl", "osmesa"))
-    parser.add_argument("--driver", choices=DRIVERS, help="Mesa gallium driver (default: GALLIUM_DRIVER, or Mesa's choice)")
+    parser.add_argument("--driver", choices=context.GALLIUM_DRIVERS,
+                        help="Mesa gallium driver (default: GALLIUM_DRIVER, or Mesa's choice)")
     parser.add_argument("--json", type=Path, help="also write every case's metrics here")
     parser.add_argument("--subpixel-bits", type=int, metavar="N",
                         help="snap the CPU reference to N bits instead of the context's GL_SUBPIXEL_BITS")
     args = parser.parse_args()
     reuse_freed_memory()
     if args.driver:
-        os.environ["GALLIUM_DRIVER"] = args.driver  # before the driver loads, with the first context
+        context.select_gallium_driver(args.driver)
     ctx = context.get_context(args.gl)
     options = check.driver_options(CpuOptions(subpixel_bits=args.subpixel_bits), ctx)
     bits = options.snap_bits
@@ -58,16 +56,18 @@ def main() -> int:
           f"scenes {args.start}..{args.start + args.count - 1} of seed {args.seed} at {args.size}x{args.size}",
           flush=True)
     started = time.perf_counter()
-    cases = []
+    cases, neighbourhood_only = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for path in write_generated(Path(tmp), args.count, args.seed, args.size, args.start):
             # One case at a time: only its metrics are kept, not its images.
-            case = check.run_case(path, load_scene(path), ctx, options, None, None, compare.DEFAULT_THRESHOLD).case
+            result = check.run_case(path, load_scene(path), ctx, options, None, None, compare.DEFAULT_THRESHOLD)
+            case, c = result.case, result.case.comparison
             cases.append(case)
-            c = case.comparison
             if not c.passed:
                 print(f"FAIL {path.stem} [{case.variant}]: {'; '.join(c.reasons)}; max_abs {c.max_abs:.2e} "
                       f"at {c.max_at}, coverage mismatches {c.coverage_mismatch}", flush=True)
+            if not _neighbourhood_rule_passes(result):
+                neighbourhood_only.append(path.stem)
     elapsed = time.perf_counter() - started
     failed = [c for c in cases if not c.comparison.passed]
     mismatch = [c for c in cases if c.comparison.coverage_mismatch]
@@ -76,9 +76,19 @@ def main() -> int:
           f"coverage mismatches in {len(mismatch)} cases (edge pixels); worst max_abs "
           f"{worst.comparison.max_abs:.2e} ({Path(worst.scene).stem}, {worst.shading}/{worst.interpolation}); "
           f"{elapsed:.0f} s")
+    print(f"with the neighbourhood rule alone (no edge fragments) {len(neighbourhood_only)} would fail"
+          + (f": {', '.join(neighbourhood_only)}" if neighbourhood_only else ""))
     if args.json:
         args.json.write_text(json.dumps([c.as_json() for c in cases], indent=1))
     return 1 if failed else 0
+
+
+def _neighbourhood_rule_passes(result: check.CaseResult) -> bool:
+    """Whether the case passes check's rules without the edge fragments (the rule before them)."""
+    c = result.case.comparison
+    again, _ = compare.compare(result.gpu, result.cpu, result.edge, c.threshold, c.min_coverage,
+                               relative=c.relative_threshold, scale=c.scale_threshold)
+    return again.passed
 
 
 if __name__ == "__main__":

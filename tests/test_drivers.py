@@ -17,6 +17,7 @@ import pytest
 
 from phongref.cpu_ref import raster
 from phongref.cpu_ref.pipeline import CpuOptions
+from phongref.gpu import context
 from phongref.validate import check, compare
 
 SCRIPTS = Path(__file__).parent.parent / "scripts"
@@ -76,3 +77,10 @@ def test_the_agreement_suite_passes_on_each_driver_and_backend(driver, gl):
 def test_a_generated_suite_passes_on_each_driver_and_backend(driver, gl):
     out = _run("generated_suite.py", driver, gl, "--count", str(GENERATED_COUNT), "--size", str(SIZE))
     assert f"{GENERATED_COUNT} cases, 0 failed" in out
+
+
+def test_a_driver_is_chosen_only_before_the_first_context(gl_context):
+    with pytest.raises(ValueError, match="gallium driver"):
+        context.select_gallium_driver("swrast")
+    with pytest.raises(RuntimeError, match="exists already"):
+        context.select_gallium_driver("softpipe")

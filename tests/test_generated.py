@@ -153,7 +153,8 @@ HALF_STEP_ABOVE = 5.5 + 0.5 / 256 + 1e-6
 HALF_STEP_BELOW = 5.5 + 0.5 / 256 - 1e-6
 
 
-@pytest.mark.parametrize("gpu_right, cpu_right", [(HALF_STEP_BELOW, HALF_STEP_ABOVE), (HALF_STEP_ABOVE, HALF_STEP_BELOW)])
+@pytest.mark.parametrize("gpu_right, cpu_right",
+                         [(HALF_STEP_BELOW, HALF_STEP_ABOVE), (HALF_STEP_ABOVE, HALF_STEP_BELOW)])
 def test_a_pixel_handed_over_by_snapping_passes_with_the_value_its_triangle_gives_there(gpu_right, cpu_right):
     gpu, _ = _render(gpu_right)
     cpu, fragments = _render(cpu_right, compare.EDGE_MARGIN)
