@@ -44,7 +44,8 @@ def seen(monkeypatch):
     rasterize = raster.rasterize
 
     def watching(*args):
-        frames.append({"threads": numba.get_num_threads(), "bands": args[-1], "blas": blas_threads()})
+        # rasterize(win, var, qual, indices, offsets, mode, cull, depth, prim_id, out, ft, bands, subpixel_bits)
+        frames.append({"threads": numba.get_num_threads(), "bands": args[11], "blas": blas_threads()})
         return rasterize(*args)
 
     monkeypatch.setattr(raster, "rasterize", watching)
@@ -231,7 +232,7 @@ def test_a_pixel_does_not_depend_on_the_band_split(mode, precision):
         original = raster.rasterize
 
         def with_bands(*args, bands=bands):
-            return original(*args[:-1], bands)
+            return original(*args[:11], bands, *args[12:])  # bands: rasterize's twelfth argument
 
         raster.rasterize = with_bands
         try:
