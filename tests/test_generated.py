@@ -7,8 +7,9 @@ to the next on the GPU (float32), which moves an edge by one step and hands a
 pixel centre within that step of it to the other side.  Such a pixel is an
 edge pixel; before edge fragments, check asked its value to match one of the
 other image's 3x3 neighbours, which differ by the image's gradient (0.004 to
-0.016 per pixel on a shaded sphere at 512x512), and failed: 3 of 200
-generated scenes at 512x512 (scenes 49, 50 and 174 of seed 0), one pixel each.
+0.016 per pixel on a shaded sphere at 512x512), or for flat shading show
+neither face's colour, and failed: 3 of 200 generated scenes at 512x512
+(scenes 49, 50 and 174 of seed 0), one pixel each, and 6 of 1,000.
 """
 
 import dataclasses
@@ -57,7 +58,7 @@ def test_check_passes_a_generated_suite_without_a_false_failure(gl_context, tmp_
     assert not failed, "\n".join(failed)
 
 
-@pytest.mark.parametrize("index", [49, 50, 174])
+@pytest.mark.parametrize("index", [49, 50, 174, 407, 654, 690])
 def test_the_scenes_that_failed_by_one_pixel_pass(gl_context, index):
     scene = parse_scene(generated_scene(index, size=512), f"generated {index}")
     result = check.run_case(Path(f"gen_{index}"), scene, gl_context, pipeline.CpuOptions(), None, None,
@@ -65,8 +66,9 @@ def test_the_scenes_that_failed_by_one_pixel_pass(gl_context, index):
     assert result.case.comparison.passed, result.case.comparison.reasons
 
 
-# The pixel (row from the top, column) each of them failed on, at 512x512.
-FAILED_PIXELS = {49: (304, 394), 50: (221, 68), 174: (416, 239)}
+# Scene, and the row (from the top) and column of a pixel it failed on at 512x512, whose
+# coverage differed (the first 1,000 scenes; 407 and 690 also swapped two flat faces' colours).
+FAILED_PIXELS = [(49, 304, 394), (50, 221, 68), (174, 416, 239), (407, 404, 160), (654, 341, 358)]
 
 
 def _exactly_covered(scene, row: int, col: int) -> bool:
@@ -101,12 +103,11 @@ def _exactly_covered(scene, row: int, col: int) -> bool:
     return False
 
 
-@pytest.mark.parametrize("index", sorted(FAILED_PIXELS))
-def test_the_reference_covers_those_pixels_as_exact_arithmetic_does(index):
+@pytest.mark.parametrize("index, row, col", FAILED_PIXELS)
+def test_the_reference_covers_those_pixels_as_exact_arithmetic_does(index, row, col):
     # Which renderer was right: the float64 reference, whose coverage is the exact one
     # (the GPU's float32 window position snapped one step away; a legitimate difference).
     scene = parse_scene(generated_scene(index, size=512), f"generated {index}")
-    row, col = FAILED_PIXELS[index]
     cpu = pipeline.render(pipeline.prepare(scene))
     assert cpu.covered[row, col] == _exactly_covered(scene, row, col)
 
