@@ -323,11 +323,14 @@ def compare(a: Image | np.ndarray, b: Image | np.ndarray, *, threshold: float | 
         (:mod:`phongref.validate.bounds`); with no scene, 1e-3 alone.
     edges : (H, W) bool, optional
         Pixels given the edge allowance (they pass when they match a pixel of
-        the other image's 3x3 neighbourhood, both ways).  Default: the
-        pixels within 4/256 px of an edge drawn by the CPU reference for the
-        scene (``scene=``, else the scene an Image was rendered from); for
-        plain arrays with no scene, the pixels whose 3x3 neighbourhood in
-        either image mixes covered and uncovered ones (silhouettes only).
+        the other image's 3x3 neighbourhood, both ways).  Default: the CPU
+        reference's edge pixels for the scene (``scene=``, else the scene an
+        Image was rendered from: its own when it is a CPU Image, within 4/256
+        px of a drawn edge on the default 8 sub-pixel bits), which also pass
+        when ``a`` leaves them uncovered or shows one of the reference's edge
+        fragments there; for plain arrays with no scene, the pixels whose 3x3
+        neighbourhood in either image mixes covered and uncovered ones
+        (silhouettes only).
 
     Returns
     -------
