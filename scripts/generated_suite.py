@@ -32,6 +32,10 @@ from phongref.seed.generated import write_generated
 from phongref.validate import check, compare
 
 
+# The cases the neighbourhood rule alone would fail are named up to this many.
+LISTED = 12
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--count", type=int, default=1000)
@@ -76,8 +80,9 @@ def main() -> int:
           f"coverage mismatches in {len(mismatch)} cases (edge pixels); worst max_abs "
           f"{worst.comparison.max_abs:.2e} ({Path(worst.scene).stem}, {worst.shading}/{worst.interpolation}); "
           f"{elapsed:.0f} s")
+    listed = ", ".join(neighbourhood_only[:LISTED]) + (", ..." if len(neighbourhood_only) > LISTED else "")
     print(f"with the neighbourhood rule alone (no edge fragments) {len(neighbourhood_only)} would fail"
-          + (f": {', '.join(neighbourhood_only)}" if neighbourhood_only else ""))
+          + (f": {listed}" if neighbourhood_only else ""))
     if args.json:
         args.json.write_text(json.dumps([c.as_json() for c in cases], indent=1))
     return 1 if failed else 0
