@@ -230,3 +230,13 @@ def test_the_api_compares_with_the_edge_fragments_too():
     cpu = phongref.render(scene, "cpu")
     assert cpu.edge_fragments is not None and len(cpu.edge_fragments.rows) > 0
     assert phongref.compare(phongref.render(scene, "gpu"), cpu).passed
+
+
+def test_check_fails_an_interior_pixel_left_uncovered(gl_context):
+    # An edge pixel may be left uncovered (its coverage is the driver's to decide); one off the edges may not.
+    scene, gpu, cpu = _case(gl_context)
+    y, x = np.argwhere(cpu.frame.covered & ~cpu.edge)[0]
+    rgb, alpha = gpu.rgb.copy(), gpu.alpha.copy()
+    rgb[y, x], alpha[y, x] = 0.0, 0.0
+    result = _check(scene, dataclasses.replace(gpu, rgb=rgb, alpha=alpha), cpu)
+    assert not result.passed and result.nfail == 1 and result.coverage_mismatch == 1
