@@ -252,3 +252,17 @@ def test_a_user_model_is_checked_by_the_fixture_and_a_twinless_golden_image_says
                          capture_output=True, text=True, check=True).stdout
     assert out.strip() == "none (gpu frame stored without a CPU check)"
     run(suite).assert_outcomes(passed=2)
+
+
+def test_a_scene_whose_silhouette_pixel_changes_hands_by_snapping_passes(suite):
+    # Generated scene 49 of seed 0 at 512x512: a vertex within float32 rounding of a
+    # half-step of the sub-pixel grid (tests/test_generated.py); it failed by one pixel.
+    from phongref.seed.generated import generated_scene
+    from phongref.seed.suite import to_toml
+
+    (suite.path / "generated.toml").write_text(to_toml(generated_scene(49, size=512)))
+    suite.makepyfile(test_user="""
+        def test_generated(phongref):
+            assert phongref.check("generated.toml").cpu.passed
+    """)
+    run(suite).assert_outcomes(passed=1)

@@ -156,22 +156,40 @@ class CpuRender:
     """The CPU reference's part of a case; made in a worker process with --jobs.
 
     frame : Frame
-    edge : (H, W) bool   pixels within EDGE_MARGIN of a drawn edge
+    edge : (H, W) bool   pixels within the edge margin (compare.edge_margin of the
+                         options' sub-pixel bits) of a drawn edge
     ms : float           warm frame time
     options : CpuOptions the switches it was rendered with
+    fragments : EdgeFragments   what nearby triangles give at the edge pixels
     """
 
     frame: Frame
     edge: np.ndarray
     ms: float
     options: pipeline.CpuOptions = pipeline.CpuOptions()
+    fragments: pipeline.EdgeFragments | None = None
 
 
 def render_cpu(prepared: pipeline.PreparedScene, options: pipeline.CpuOptions) -> CpuRender:
-    """Render the CPU reference (warm timing) and mark its edge pixels."""
-    (frame, geometry), ms = _warm_ms(pipeline.render_with_geometry, prepared, options, target=pipeline.RasterTarget())
+    """Render the CPU reference with its edge pixels and edge fragments, then time a warm frame."""
+    target = pipeline.RasterTarget()
+    margin = compare.edge_margin(options.snap_bits)
+    frame, geometry = pipeline.render_with_geometry(prepared, options, target=target, edge_margin=margin)
+    _, ms = _warm_ms(pipeline.render_with_geometry, prepared, options, target=target)
     H, W = frame.alpha.shape
-    return CpuRender(frame, geometry.edge_pixels(H, W, compare.EDGE_MARGIN), ms, options)
+    return CpuRender(frame, geometry.edge_pixels(H, W, margin), ms, options, geometry.edge_fragments)
+
+
+def driver_options(options: pipeline.CpuOptions, ctx) -> pipeline.CpuOptions:
+    """``options`` with the context's sub-pixel precision (GL_SUBPIXEL_BITS) unless they name
+    one, so that the CPU reference predicts the coverage of the driver being checked (at most
+    MAX_SUBPIXEL_BITS: a finer grid than that moves edges by less than the edge margin)."""
+    from phongref.cpu_ref.raster import MAX_SUBPIXEL_BITS
+
+    if options.subpixel_bits is not None:
+        return options
+    bits = min(int(ctx.info["GL_SUBPIXEL_BITS"]), MAX_SUBPIXEL_BITS)
+    return dataclasses.replace(options, subpixel_bits=bits)
 
 
 def scene_bounds(scene: Scene, relative: float | None = None) -> tuple[float, float]:
@@ -191,7 +209,8 @@ def compare_case(path: Path, scene: Scene, renderer: str, gpu: Frame, gpu_ms: fl
     ``relative`` None: the scene's derived float32 bound on top of ``threshold``;
     a number: that relative part and no other (0: absolute only)."""
     rel, scale = scene_bounds(scene, relative)
-    result, diff = compare.compare(gpu, cpu.frame, cpu.edge, threshold, min_coverage, relative=rel, scale=scale)
+    result, diff = compare.compare(gpu, cpu.frame, cpu.edge, threshold, min_coverage, relative=rel, scale=scale,
+                                   fragments=cpu.fragments)
     case = Case(
         scene=str(path),
         shading=model_label(scene.shading.model),
@@ -212,7 +231,9 @@ def compare_case(path: Path, scene: Scene, renderer: str, gpu: Frame, gpu_ms: fl
 def run_case(path: Path, scene: Scene, ctx, options: pipeline.CpuOptions, vert, frag,
              threshold: float, min_coverage: int = compare.DEFAULT_MIN_COVERAGE,
              relative: float | None = None) -> CaseResult:
-    """Render one scene on both backends, in this process, and compare."""
+    """Render one scene on both backends, in this process, and compare; the CPU reference
+    snaps to the context's sub-pixel bits."""
+    options = driver_options(options, ctx)
     prepared = pipeline.prepare(scene)  # one mesh and one set of matrices for both
     gpu_frame, gpu_ms = _warm_ms(gpu_render.render, prepared, ctx, vert=vert, frag=frag)
     return compare_case(path, scene, ctx.info["GL_RENDERER"], gpu_frame, gpu_ms, render_cpu(prepared, options),
@@ -299,8 +320,9 @@ def _run_job(job: Job, state: _WorkerState, reporter: workers.Reporter) -> Outco
     reporter.timed(True)  # only the GPU work is bounded by --timeout: the CPU reference's cost is known
     gpu_frame, gpu_ms = _gpu_frame(job, prepared, state, reporter)
     reporter.timed(False)
+    cpu = render_cpu(prepared, driver_options(s.options, state.ctx))  # the worker's driver's sub-pixel bits
     result = compare_case(job.path, job.scene, state.ctx.info["GL_RENDERER"], gpu_frame, gpu_ms,
-                          render_cpu(prepared, s.options), s.threshold, s.min_coverage, s.vert, s.frag, s.relative)
+                          cpu, s.threshold, s.min_coverage, s.vert, s.frag, s.relative)
     if not s.cpu_checked:
         result = dataclasses.replace(result, case=dataclasses.replace(result.case, cpu_checked=False))
     ref = None
@@ -637,8 +659,9 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
     if args.references:  # every stored reference is checked before anything is rendered
         locations = references.locate_all(args.references, [(p.stem, s) for p, s in zip(paths, scenes)],
                                           renderer, args.update)
+    margin = compare.edge_margin(driver_options(options, ctx).snap_bits)
     thresholds = {"threshold": threshold, "relative_threshold": "derived" if relative is None else relative,
-                  "min_coverage": min_coverage, "edge_margin": compare.EDGE_MARGIN}
+                  "min_coverage": min_coverage, "edge_margin": margin}
     jobs = [Job(i, p, s, loc) for i, (p, s, loc) in enumerate(zip(paths, scenes, locations), 1)]
     cpu_checked = not args.no_cpu
     with staged_report(args.report) as staging:
