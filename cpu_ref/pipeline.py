@@ -17,19 +17,18 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from . import raster, threads
+from . import raster, representable, threads
 from .clip import clip, clip_planes
 from .geometry import Primitives, VertexInputs, vertex_inputs
 from .lighting import LightingUniforms
 from .mesh import Mesh, fan_triangles
+from .options import EVALUATIONS, PRECISIONS, PRIMITIVES
 from .output import Frame
-from .programs import Program, Uniforms, link, program
+from .errors import InputError
+from .programs import Program, Uniforms, link, program, uniform_values
 from .scene import Scene, loaded_models
 from .transforms import Transforms, model_transforms, standard_depth, viewport
 
-PRIMITIVES = ("triangles", "polygons")
-PRECISIONS = ("float64", "float32")
-EVALUATIONS = ("direct", "incremental")
 
 
 @dataclass(frozen=True)
@@ -40,16 +39,30 @@ class CpuOptions:
     precision : "float64" | "float32" (every stage computes in this type)
     evaluation : "direct" (plane equations, or eq. 2.2 per pixel for polygons)
                  | "incremental" (the seed's x += 1/slope, I += dI)
+    subpixel_bits : int or None  the fractional bits vertices are snapped to before
+                 coverage is decided; None: the driver's GL_SUBPIXEL_BITS where a GL
+                 context is at hand (``check`` reads it), else llvmpipe's 8 (``snap_bits``)
     """
 
     primitive: str = "triangles"
     precision: str = "float64"
     evaluation: str = "direct"
+    subpixel_bits: int | None = None
 
     def __post_init__(self) -> None:
         for name, allowed in (("primitive", PRIMITIVES), ("precision", PRECISIONS), ("evaluation", EVALUATIONS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        bits = self.subpixel_bits
+        if bits is not None and (isinstance(bits, bool) or not isinstance(bits, int)
+                                 or not 1 <= bits <= raster.MAX_SUBPIXEL_BITS):
+            raise ValueError(f"subpixel_bits must be None or an int from 1 to {raster.MAX_SUBPIXEL_BITS}, "
+                             f"got {bits!r}")
+
+    @property
+    def snap_bits(self) -> int:
+        """The sub-pixel bits the rasterizer snaps to: ``subpixel_bits``, or llvmpipe's 8."""
+        return raster.SUBPIXEL_BITS if self.subpixel_bits is None else self.subpixel_bits
 
     @property
     def raster_mode(self) -> int:
@@ -102,6 +115,10 @@ class PreparedScene:
     def lighting(self) -> LightingUniforms:
         return self._only().lighting
 
+    def require_float32(self) -> None:
+        """Raise InputError when float32 cannot represent this scene (see :mod:`cpu_ref.representable`)."""
+        representable.require_float32(self.scene, self.models)
+
     @property
     def channels(self) -> int:
         """1 when every colour of every model is grey (the CPU computes R and replicates it), else 3."""
@@ -131,16 +148,21 @@ def _relative_lighting(light: LightingUniforms, t: Transforms) -> LightingUnifor
     return dataclasses.replace(light, u_light_position=light.u_light_position - t.origin)
 
 
-def uniforms(prepared: PreparedModel, dtype) -> Uniforms:
-    """A model's program uniforms in the given precision."""
+def uniforms(prepared: PreparedModel, dtype, channels: int | None = None,
+             values: dict | None = None) -> Uniforms:
+    """A model's program uniforms in the given precision, for a program computing
+    ``channels`` (default: the lighting's) with its own uniforms ``values``."""
     t = prepared.transforms
     light = prepared.lighting
+    if channels is not None and channels != light.channels:
+        light = dataclasses.replace(light, channels=channels)
     cast = lambda a: np.asarray(a, dtype=dtype)  # noqa: E731
     return Uniforms(
         u_model=cast(t.model),
         u_normal_matrix=cast(t.normal),
         u_view_projection=cast(t.view_projection),
         lighting=light,
+        values=values or {},
     )
 
 
@@ -152,17 +174,39 @@ def qualifiers(prog: Program, interpolation: str) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class EdgeFragments:
+    """What the triangles would give at the pixels sub-pixel rounding may hand them.
+
+    For every pixel whose centre lies within the render's ``edge_margin`` of
+    a drawn triangle that did not win it (and that would pass the depth test
+    there), the colour that triangle gives at the centre, its plane equations
+    extrapolated: the value a renderer that covers the pixel with that
+    triangle must show (:func:`raster.edge_fragments`).  A pixel may have
+    several (one per triangle near it).
+
+    rows, cols : (N,) int64   the pixels, row 0 at the top
+    rgb : (N, 3) float        their colours, in the render's precision
+    """
+
+    rows: np.ndarray
+    cols: np.ndarray
+    rgb: np.ndarray
+
+
+@dataclass(frozen=True)
 class WindowGeometry:
     """The primitives as the rasterizer saw them (after clipping), for image comparison.
 
     win : (C, 4) float       window x, y (y up), z, 1/w
     primitives : Primitives
     cull : bool
+    edge_fragments : EdgeFragments or None   when the render was given an edge margin
     """
 
     win: np.ndarray
     primitives: Primitives
     cull: bool
+    edge_fragments: EdgeFragments | None = None
 
     def edge_pixels(self, height: int, width: int, margin: float) -> np.ndarray:
         """(H, W) bool, row 0 at the top: centres within `margin` pixels of a drawn edge."""
@@ -230,17 +274,19 @@ def render(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
 
 def render_with_geometry(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
                          inputs: VertexInputs | Sequence[VertexInputs] | None = None,
-                         target: RasterTarget | None = None) -> tuple[Frame, WindowGeometry]:
-    """Render, and also return the window-space primitives that were rasterized (every model's).
+                         target: RasterTarget | None = None,
+                         edge_margin: float | None = None) -> tuple[Frame, WindowGeometry]:
+    """Render, and also return the window-space primitives that were rasterized (every model's)
+    and, given ``edge_margin`` (pixels), the :class:`EdgeFragments` within it.
 
     The frame runs under the thread settings of :mod:`cpu_ref.threads`.
     """
     with threads.render_threads():
-        return render_frame(prepared, options, inputs, target)
+        return render_frame(prepared, options, inputs, target, edge_margin)
 
 
 def _model_primitives(prepared: PreparedModel, prog: Program, qual: np.ndarray, options: CpuOptions,
-                      inputs: VertexInputs | None, dtype: np.dtype, planes: np.ndarray):
+                      inputs: VertexInputs | None, dtype: np.dtype, planes: np.ndarray, values: dict):
     """Vertex stage and clipping of one model: gl_Position (C, 4), varyings (C, K), primitives."""
     # 1. Vertex inputs: per-corner attributes and the primitives over them.
     if inputs is None:
@@ -248,8 +294,8 @@ def _model_primitives(prepared: PreparedModel, prog: Program, qual: np.ndarray, 
     attrs = {k: v.astype(dtype) for k, v in inputs.attributes.items()}
 
     # 2. Vertex stage: gl_Position and the varyings, packed (C, K) in declaration order.
-    u = uniforms(prepared, dtype)
-    gl_Position, outputs = prog.vertex(attrs, u)
+    u = uniforms(prepared, dtype, prog.channels, values)
+    gl_Position, outputs = _vertex_stage(prog, attrs, u)
     var = np.concatenate([outputs[v.name].reshape(len(gl_Position), v.size) for v in prog.vertex_outputs], axis=1)
 
     # 3. Clip against near, far and the guard band; fan-split again what clipping produced.
@@ -257,6 +303,38 @@ def _model_primitives(prepared: PreparedModel, prog: Program, qual: np.ndarray, 
     if options.primitive == "triangles" and np.any(np.diff(prims.offsets) != 3):
         prims = Primitives.triangles(prims.indices[fan_triangles(prims.indices, prims.offsets)])
     return gl_Position, var, prims, u
+
+
+def _stage_error(prog: Program, stage: str, what: str) -> InputError:
+    return InputError(f"{prog.source or prog.name}: {type(prog).__name__}.{stage}: {what}")
+
+
+def _vertex_stage(prog: Program, attrs: dict, u: Uniforms):
+    """The program's vertex stage, its results checked against its declarations:
+    gl_Position (C, 4) and every declared varying (C, size), in the frame's dtype."""
+    corners = len(next(iter(attrs.values())))
+    gl_Position, outputs = prog.vertex(attrs, u)
+    dtype = attrs["in_position"].dtype
+    gl_Position = np.asarray(gl_Position)
+    if gl_Position.shape != (corners, 4):
+        raise _stage_error(prog, "vertex", f"gl_Position has shape {gl_Position.shape}, expected ({corners}, 4)")
+    checked = {}
+    for v in prog.vertex_outputs:
+        if v.name not in outputs:
+            raise _stage_error(prog, "vertex", f"does not write the declared varying {v.name}")
+        value = np.asarray(outputs[v.name])
+        if value.reshape(corners, -1).shape != (corners, v.size):
+            raise _stage_error(prog, "vertex", f"varying {v.name} has shape {value.shape}, expected ({corners}, {v.size})")
+        checked[v.name] = value.astype(dtype, copy=False)
+    return gl_Position.astype(dtype, copy=False), checked
+
+
+def _fragment_stage(prog: Program, fragments: dict, u: Uniforms, count: int, dtype) -> np.ndarray:
+    """The program's fragment stage, its colour checked to be (count, channels)."""
+    colour = np.asarray(prog.fragment(fragments, u))
+    if colour.shape != (count, prog.channels):
+        raise _stage_error(prog, "fragment", f"returned shape {colour.shape}, expected ({count}, {prog.channels})")
+    return colour.astype(dtype, copy=False)
 
 
 def _concatenate(parts) -> tuple[np.ndarray, np.ndarray, Primitives]:
@@ -271,14 +349,18 @@ def _concatenate(parts) -> tuple[np.ndarray, np.ndarray, Primitives]:
 
 def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
                  inputs: VertexInputs | Sequence[VertexInputs] | None = None,
-                 target: RasterTarget | None = None) -> tuple[Frame, WindowGeometry]:
+                 target: RasterTarget | None = None,
+                 edge_margin: float | None = None) -> tuple[Frame, WindowGeometry]:
     """:func:`render_with_geometry` under the thread settings in force (numba's count
     for this thread, the BLAS pools as they are): for callers that set them."""
     scene = prepared.scene
     dtype = np.dtype(options.precision)
+    if dtype == np.float32:
+        prepared.require_float32()
     ft = dtype.type
     W, H = scene.image.width, scene.image.height
-    prog = program(scene.shading.model, prepared.channels)
+    prog = program(scene, prepared.channels)
+    values = uniform_values(type(prog), scene, dtype)
     qual = qualifiers(prog, scene.shading.interpolation)
     if inputs is None or isinstance(inputs, VertexInputs):
         inputs = [inputs] * len(prepared.models)
@@ -288,7 +370,8 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
     # 1 to 3 per model, each with its own matrices and material: vertex stage, clipping.
     depth_mode = scene.camera.depth
     planes = clip_planes(W, H, dtype, depth_mode)
-    parts = [_model_primitives(m, prog, qual, options, i, dtype, planes) for m, i in zip(prepared.models, inputs)]
+    parts = [_model_primitives(m, prog, qual, options, i, dtype, planes, values)
+             for m, i in zip(prepared.models, inputs)]
     if len(parts) == 1:
         gl_Position, var, prims, _ = parts[0]
     else:
@@ -315,20 +398,25 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
         raster_win[:, 2] = -raster_win[:, 2]
     raster.rasterize(
         raster_win, np.ascontiguousarray(var), qual, prims.indices, prims.offsets,
-        options.raster_mode, scene.shading.cull, depth, prim_id, out, ft, bands,
+        options.raster_mode, scene.shading.cull, depth, prim_id, out, ft, bands, options.snap_bits,
     )
+
+    # 5b. For check: the fragments the triangles would give at the pixels near
+    #     their edges that they did not win (sub-pixel rounding may hand them over).
+    edges = None
+    if edge_margin is not None:
+        edges = _edge_fragments(prog, qual, parts, raster_win, var, prims, scene.shading.cull, edge_margin,
+                                depth, prim_id, ft)
 
     # 6. Fragment stage on the visible pixels, per model with its uniforms, each varying gathered contiguous.
     visible = np.flatnonzero(prim_id.reshape(-1) >= 0)
     if len(parts) == 1:
         won = [visible]
     else:
-        # The primitives of model k end before prim_ends[k] in the draw list.
-        prim_ends = np.cumsum([p[2].count for p in parts])
-        owner = np.searchsorted(prim_ends, prim_id.reshape(-1)[visible], side="right")
+        owner = _model_of(parts, prim_id.reshape(-1)[visible])
         won = [visible[owner == k] for k in range(len(parts))]
     flat_out = out.reshape(-1, len(qual))
-    channels = prepared.channels
+    channels = prog.channels
     image = np.zeros((H * W, channels), dtype)
     for pixels, part in zip(won, parts):
         if len(pixels) == 0:
@@ -338,7 +426,7 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
             fragments[v.name] = target.fragments(v.name, len(pixels), v.size, dtype)
             raster.gather(flat_out, pixels, start, fragments[v.name])
             start += v.size
-        raster.scatter(prog.fragment(fragments, part[3]), pixels, image)
+        raster.scatter(_fragment_stage(prog, fragments, part[3], len(pixels), dtype), pixels, image)
     image = image.reshape(H, W, channels)
     covered = prim_id >= 0
 
@@ -348,4 +436,50 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
     # The frame's depth is in the standard convention (1 on the background) whichever mode drew it.
     z = standard_depth(-depth if reversed_z else depth, depth_mode)
     frame = Frame(rgb=rgb, alpha=covered[::-1].astype(np.float32), depth=z[::-1].astype(np.float32))
-    return frame, WindowGeometry(win, prims, scene.shading.cull)
+    return frame, WindowGeometry(win, prims, scene.shading.cull, edges)
+
+
+def _model_of(parts, prims: np.ndarray) -> np.ndarray:
+    """(N,) the model each primitive index of the draw list belongs to (the primitives
+    of model k end before prim_ends[k])."""
+    prim_ends = np.cumsum([p[2].count for p in parts])
+    return np.searchsorted(prim_ends, prims, side="right")
+
+
+# Depth rounding an edge fragment may exceed the depth buffer by, on top of the
+# planes' own divergence within the margin (raster.edge_fragments): window
+# depth in [0, 1], 16 float32 steps at 1.
+EDGE_DEPTH_SLACK = 2.0 ** -20
+
+
+def _edge_fragments(prog: Program, qual: np.ndarray, parts, raster_win: np.ndarray, var: np.ndarray,
+                    prims: Primitives, cull: bool, margin: float, depth: np.ndarray, prim_id: np.ndarray,
+                    ft) -> EdgeFragments:
+    """The fragment stage run on :func:`raster.edge_fragments` of the draw list's triangles."""
+    H, W = depth.shape
+    counts = np.diff(prims.offsets)
+    triangles = prims.indices[fan_triangles(prims.indices, prims.offsets)]  # polygons mode: their fans
+    owner = np.repeat(np.arange(prims.count, dtype=np.int64), counts - 2)
+    first = (np.cumsum(counts - 2) - (counts - 2)).astype(np.int64)
+    var = np.ascontiguousarray(var)
+    capacity = 4 * int(np.count_nonzero(prim_id >= 0) ** 0.5 + 16)  # a guess; retried when short
+    while True:
+        pixel = np.empty(capacity, np.int64)
+        tri = np.empty(capacity, np.int64)
+        out = np.empty((capacity, 1, len(qual)), var.dtype)  # (N, 1, K): rasterize's (H, W, K) layout
+        n = raster.edge_fragments(raster_win, var, qual, triangles, owner, first, cull, float(margin), depth,
+                                  prim_id, EDGE_DEPTH_SLACK, ft, pixel, tri, out)
+        if n <= capacity:
+            break
+        capacity = n
+    pixel, model, out = pixel[:n], _model_of(parts, owner[tri[:n]]), out[:n, 0]
+    rgb = np.empty((n, 3), var.dtype)
+    for k, part in enumerate(parts):
+        rows = np.flatnonzero(model == k)
+        fragments, start = {}, 0
+        for v in prog.fragment_inputs:
+            fragments[v.name] = np.ascontiguousarray(out[rows, start:start + v.size])
+            start += v.size
+        rgb[rows] = prog.fragment(fragments, part[3]) if len(rows) else 0.0  # (n, 1) grey broadcasts
+    j, i = np.divmod(pixel, W)
+    return EdgeFragments(rows=H - 1 - j, cols=i, rgb=rgb)

@@ -1,7 +1,11 @@
 """GLSL programs: loading, specialization, ``#include``, error mapping and caching.
 
-The shading models' programs are package files in ``shaders/``; a user may
-replace either stage with a file of their own (``--vert`` / ``--frag``).
+Each shading model's program is the pair of files its CPU twin names
+(:mod:`cpu_ref.programs`): package files in ``shaders/`` for the built-in
+models, files next to a user model's ``.py``; either stage may be replaced
+by a file of the user's own (``--vert`` / ``--frag``).  The interface
+between the stages and with the twin is checked before compiling
+(:mod:`gpu.interface`).
 
 Interface of a program (built-in or user)
 -----------------------------------------
@@ -15,11 +19,22 @@ Defines, set from the scene:
 - ``SPECULAR_BLINN``: defined when ``specular = "blinn"``: (N.H)^n instead of (R.V)^n.
 - ``SPECULAR_NAIVE``: defined when ``specular_eval = "naive"``: the seed's pow(R.V, n)
   instead of exp(n log(1 - d)) with d = |R - V|^2 / 2.
+- ``NO_SPECULAR``: defined when Ks is 0 for every model: the specular term (R or
+  H, the power) is not evaluated; a user shader may use it the same way.
 - ``INTERP``: ``smooth`` for ``interpolation = "perspective"``, ``noperspective``
   for ``"screen"``; put it on the varyings: ``INTERP out vec3 v_normal;``.
+- then the scene's ``[defines]`` and ``-D NAME[=VALUE]``, in that order.
 
 ``#include "file.glsl"`` is resolved by the loader, first next to the including
-file, then in ``shaders/``; so a user shader can ``#include "lighting.glsl"``
+file, then in the folders of ``--include-dir`` / ``$PHONGREF_INCLUDE_PATH``,
+then in ``shaders/``.  An include is read only from inside those folders (or
+the folder of the user's own stage file, for files it includes from
+subfolders): a name that leads elsewhere (``../../etc/passwd``, an absolute
+path, a link out) is refused without being read, so no message ever quotes a
+file from outside them.  Includes nest at most ``limits.MAX_INCLUDE_DEPTH``
+deep, at most ``limits.MAX_INCLUDES`` per stage (repeats counted) and
+``limits.MAX_EXPANDED_BYTES`` of text; a file that includes itself, directly
+or not, is refused.  So a user shader can ``#include "lighting.glsl"``
 and call ``vec3 intensity(vec3 P, vec3 N)``, the reflection model every
 built-in program uses: I = Ia*Ka + sum_i Ip_i*(Kd*(N.L_i) + Ks*(R_i.V)^n) per
 channel, returned as (R, G, B), not clamped; and ``vec3 interpolated_normal(vec3)``,
@@ -51,9 +66,12 @@ Output: ``out vec4 frag_color = vec4(rgb, 1.0)``.  The renderer reads R, G and
 B, all three compared with the CPU reference, and coverage from alpha, so
 alpha must be 1.
 
-A program that reads an attribute or declares a uniform not listed here, or
-declares one with another type (``float u_Ka`` where the renderer sets a
-``vec3``), is refused, as is a file that does not compile or link: the error is one line,
+A program may declare uniforms of its own (``float``, ``int``, ``bool``,
+``vec2``..``vec4``), set from the scene's ``[uniforms]`` and ``-u``; one that
+is not given is refused.  A program that reads an attribute not listed here,
+or declares one of the renderer's uniforms with another type (``float u_Ka``
+where the renderer sets a ``vec3``), is refused, as is a file that does not
+compile or link: the error is one line,
 ``file:LINE: error: message: offending source line``.
 """
 
@@ -71,22 +89,20 @@ from pathlib import Path
 
 import moderngl
 
+from phongref.cpu_ref import limits
+from phongref.cpu_ref import programs as twins
 from phongref.cpu_ref.errors import InputError
-from phongref.cpu_ref.scene import Scene
+from phongref.cpu_ref.programs import scene_defines
+from phongref.cpu_ref.scene import BUILTIN_UNIFORMS, Scene
+
+from . import interface
 
 SHADER_PACKAGE = "phongref.shaders"
-PROGRAM_FILES = {
-    "phong": ("phong.vert", "phong.frag"),
-    "gouraud": ("gouraud.vert", "gouraud.frag"),
-    "flat": ("flat.vert", "flat.frag"),
-}
-INTERPOLATION_QUALIFIERS = {"perspective": "smooth", "screen": "noperspective"}
+# The built-in models' files, as their CPU twins (cpu_ref.programs) name them.
+PROGRAM_FILES = {name: (cls.vertex_shader, cls.fragment_shader) for name, cls in twins.PROGRAMS.items()}
 
 ATTRIBUTES = ("in_position", "in_normal", "in_face_center")
-UNIFORMS = (
-    "u_model", "u_normal_matrix", "u_view_projection",
-    "u_eye", "u_light_position", "u_light_ip", "u_Ia", "u_Ka", "u_Kd", "u_Ks", "u_n",
-)  # fmt: skip
+UNIFORMS = BUILTIN_UNIFORMS  # the renderer's, set from the scene
 # The GLSL type the renderer writes to each uniform, and its float components.
 UNIFORM_TYPES = {
     "u_model": ("mat4", 16), "u_normal_matrix": ("mat3", 9), "u_view_projection": ("mat4", 16),
@@ -107,6 +123,10 @@ _INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"\s*(//.*)?$')
 _LOG_LOCATION = re.compile(r"^(\d+):(\d+)\(\d+\): ((?:preprocessor )?error): (.*)$")
 
 
+class LinkError(InputError):
+    """Both stages compiled, the program did not link."""
+
+
 @dataclass(frozen=True)
 class ShaderFile:
     """One GLSL file as read.
@@ -114,12 +134,15 @@ class ShaderFile:
     path : str                     shown in messages (the user's path, or the package file's)
     text : str
     directory : Traversable | None where its own includes are looked up first
+    roots : tuple of Path          folders its includes may come from besides the include
+                                   path and the package: the user stage file's folder
     """
 
     path: str
     text: str
     directory: Traversable | None = None
     packaged: bool = False  # shipped in shaders/
+    roots: tuple[Path, ...] = ()
 
     @property
     def lines(self) -> list[str]:
@@ -154,7 +177,8 @@ class GpuProgram:
     program : moderngl.Program
     vert, frag : Source
     attributes : tuple of str   the active attributes, in ATTRIBUTES order
-    uniforms : frozenset of str the active uniforms
+    uniforms : frozenset of str the active uniforms the renderer sets
+    user_uniforms : {name: GLSL type}  the active uniforms of the program's own, set from the scene
     """
 
     program: moderngl.Program
@@ -162,6 +186,7 @@ class GpuProgram:
     frag: Source
     attributes: tuple[str, ...]
     uniforms: frozenset[str]
+    user_uniforms: dict[str, str] = dataclasses.field(default_factory=dict)
 
 
 # Compiled programs per context, keyed by the expanded texts (which hold the
@@ -183,29 +208,21 @@ def package_file(name: str) -> ShaderFile:
 def user_file(path: str | Path) -> ShaderFile:
     """A shader file given by the user; its includes are looked up next to it first."""
     path = Path(path)
-    return _read(path, path.parent)
+    return _read(path, path.parent, (path.parent,))
 
 
-def _read(resource: Traversable, directory: Traversable) -> ShaderFile:
+def _read(resource: Traversable, directory: Traversable, roots: tuple[Path, ...] = ()) -> ShaderFile:
+    """A shader file as text: a regular file of at most limits.MAX_FILE_BYTES["shader file"], UTF-8."""
     try:
-        text = resource.read_text(encoding="utf-8")
+        if isinstance(resource, Path):
+            data = limits.read_user_file(resource, "shader file")
+        else:  # a package file inside an archive: ours, small
+            data = resource.read_bytes()
+        text = data.decode("utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
         raise InputError(f"{resource}: cannot read shader file: {reason}") from None
-    return ShaderFile(str(resource), text, directory)
-
-
-def scene_defines(scene: Scene) -> tuple[tuple[str, str], ...]:
-    """The defines that specialize a program for a scene, as (name, value) pairs."""
-    defines = [
-        ("NUM_LIGHTS", str(len(scene.lights.points))),
-        ("INTERP", INTERPOLATION_QUALIFIERS[scene.shading.interpolation]),
-    ]
-    if scene.shading.specular == "blinn":
-        defines.append(("SPECULAR_BLINN", "1"))
-    if scene.shading.specular_eval == "naive":
-        defines.append(("SPECULAR_NAIVE", "1"))
-    return tuple(defines)
+    return ShaderFile(str(resource), text, directory, roots=roots)
 
 
 def expand(file: ShaderFile, defines: tuple[tuple[str, str], ...]) -> Source:
@@ -225,13 +242,22 @@ def expand(file: ShaderFile, defines: tuple[tuple[str, str], ...]) -> Source:
     out = lines[: version + 1]
     out += [f"#define {name} {value}" for name, value in defines]
     out.append(f"#line {version + 2} 0")
-    out += _with_includes(file, 0, lines, version + 1, files, (file.path,))
+    out += _with_includes(file, 0, lines, version + 1, files, (file.path,), _include_places())
     return Source("\n".join(out) + "\n", tuple(files))
 
 
+def _include_places() -> tuple[Traversable, ...]:
+    """Where includes are looked up after the including file's folder: the include path, then the package."""
+    return (*limits.env_folders(limits.INCLUDE_PATH_ENV), importlib.resources.files(SHADER_PACKAGE))
+
+
 def _with_includes(file: ShaderFile, number: int, lines: list[str], start: int,
-                   files: list[ShaderFile], chain: tuple[str, ...]) -> list[str]:
-    """Lines ``start..`` of a file (source string ``number``) with their includes expanded."""
+                   files: list[ShaderFile], chain: tuple[str, ...], places: tuple[Traversable, ...]) -> list[str]:
+    """Lines ``start..`` of a file (source string ``number``) with their includes expanded.
+
+    ``chain``: the files including this one, outermost first; ``places``: where
+    includes are looked up after the including file's folder.
+    """
     if len(lines) >= LINE_BLOCK:
         raise InputError(f"{file.path}: error: longer than {LINE_BLOCK - 1} lines")
     out = []
@@ -242,24 +268,51 @@ def _with_includes(file: ShaderFile, number: int, lines: list[str], start: int,
                 raise InputError(f"{file.path}:{i + 1}: error: #version in an included file")
             out.append(lines[i])
             continue
-        included = _find_include(match.group(1), file, i + 1)
+        at = f"{file.path}:{i + 1}: error: #include \"{match.group(1)}\""
+        if len(chain) > limits.MAX_INCLUDE_DEPTH:
+            raise InputError(f"{at}: includes nest more than {limits.MAX_INCLUDE_DEPTH} deep")
+        included = _find_include(match.group(1), file, i + 1, places)
         if included.path in chain:
-            raise InputError(f"{file.path}:{i + 1}: error: #include \"{match.group(1)}\" includes itself")
+            raise InputError(f"{at} includes itself")
         files.append(included)
+        _check_expansion(files, at)
         k = len(files) - 1
         out.append(f"#line {k * LINE_BLOCK + 1} {k}")
-        out += _with_includes(included, k, included.lines, 0, files, (*chain, included.path))
+        out += _with_includes(included, k, included.lines, 0, files, (*chain, included.path), places)
         out.append(f"#line {number * LINE_BLOCK + i + 2} {number}")
     return out
 
 
-def _find_include(name: str, parent: ShaderFile, line: int) -> ShaderFile:
-    """An included file: next to the including file, then in the package."""
-    places = [p for p in (parent.directory, importlib.resources.files(SHADER_PACKAGE)) if p is not None]
+def _check_expansion(files: list[ShaderFile], at: str) -> None:
+    """Refuse a stage past MAX_INCLUDES included files or MAX_EXPANDED_BYTES of text (repeats counted)."""
+    if len(files) - 1 > limits.MAX_INCLUDES:
+        raise InputError(f"{at}: more than {limits.MAX_INCLUDES} #includes in one stage (repeats counted)")
+    size = sum(len(f.text) for f in files)
+    if size > limits.MAX_EXPANDED_BYTES:
+        raise InputError(f"{at}: the stage expands to more than {limits.MAX_EXPANDED_BYTES // limits.MiB} MiB "
+                         f"of text")
+
+
+def _find_include(name: str, parent: ShaderFile, line: int, places: tuple[Traversable, ...]) -> ShaderFile:
+    """An included file: next to the including file, then in the include path, then in the package.
+
+    Only a file inside one of those folders (or the parent's roots) is read;
+    the check is made on the path, links followed, before anything is opened.
+    """
+    places = tuple(p for p in (parent.directory, *places) if p is not None)
+    allowed = (*parent.roots, *places)
+    outside = False
     for place in places:
-        if (place / name).is_file():
-            return _read(place / name, place)
+        candidate = place / name
+        if isinstance(candidate, Path) and not limits.inside(candidate, [a for a in allowed if isinstance(a, Path)]):
+            outside = True
+            continue
+        if candidate.is_file():
+            return _read(candidate, place, parent.roots)
     looked = ", ".join(str(p) for p in places)
+    if outside:
+        raise InputError(f"{parent.path}:{line}: error: #include \"{name}\" leads outside the folders includes are "
+                         f"read from ({looked}); name its folder with --include-dir or ${limits.INCLUDE_PATH_ENV}")
     raise InputError(f"{parent.path}:{line}: error: cannot find #include \"{name}\" (looked in {looked})")
 
 
@@ -281,7 +334,7 @@ def compile_program(ctx: moderngl.Context, vert: ShaderFile, frag: ShaderFile,
             program = ctx.program(vertex_shader=vs.text, fragment_shader=fs.text)
         except moderngl.Error as error:
             raise compile_error(str(error), vs, fs) from None
-        cache[key] = _checked(program, vs, fs)
+        cache[key] = _checked(program, vs, fs, interface.user_uniforms_declared(vs, fs, UNIFORMS))
     return cache[key]
 
 
@@ -298,11 +351,30 @@ def _expand_package(file: ShaderFile, defines: tuple[tuple[str, str], ...]) -> S
 
 def stage_files(scene: Scene, vert: str | Path | None = None,
                 frag: str | Path | None = None) -> tuple[ShaderFile, ShaderFile]:
-    """The vertex and fragment files for a scene: its shading model's pair, or user files."""
-    vert_name, frag_name = PROGRAM_FILES[scene.shading.model]
-    vs = user_file(vert) if vert is not None else package_file(vert_name)
-    fs = user_file(frag) if frag is not None else package_file(frag_name)
+    """The vertex and fragment files for a scene: its shading model's pair, or user files.
+
+    A model's files are those its CPU twin names (cpu_ref.programs): for a user
+    model, next to its .py file first, then in ``shaders/``.
+    """
+    cls = twins.program_class(scene.shading.model)
+    vs = user_file(vert) if vert is not None else model_file(cls, "vertex_shader", "vert")
+    fs = user_file(frag) if frag is not None else model_file(cls, "fragment_shader", "frag")
     return vs, fs
+
+
+def model_file(cls: type, attribute: str, suffix: str) -> ShaderFile:
+    """A shading model's stage file: ``cls.<attribute>``, by default ``<module>.<suffix>`` next to it."""
+    name = getattr(cls, attribute)
+    if not cls.source:  # a built-in model: a package file
+        return package_file(name)
+    here = Path(cls.source).parent
+    name = name if name is not None else f"{Path(cls.source).stem}.{suffix}"
+    if (here / name).is_file():
+        return user_file(here / name)
+    if (importlib.resources.files(SHADER_PACKAGE) / name).is_file():
+        return package_file(name)
+    raise InputError(f"{cls.source}: {cls.__name__}.{attribute}: {name} is neither next to it ({here}) "
+                     f"nor a built-in shader")
 
 
 def program_for(ctx: moderngl.Context, scene: Scene, vert: str | Path | None = None,
@@ -313,11 +385,34 @@ def program_for(ctx: moderngl.Context, scene: Scene, vert: str | Path | None = N
     ------
     InputError
         As compile_program; or, before compiling, more lights than the program takes
-        (:func:`check_light_count`).
+        (:func:`check_light_count`) or an interface mismatch (:func:`check_interface`).
     """
     check_light_count(ctx, scene, vert, frag)
     vs, fs = stage_files(scene, vert, frag)
-    return compile_program(ctx, vs, fs, scene_defines(scene))
+    defines = scene_defines(scene)
+    try:
+        check_interface(scene, _expand_stage(vs, defines), _expand_stage(fs, defines), vert is None and frag is None)
+    except InputError as mismatch:
+        try:
+            compile_program(ctx, vs, fs, defines)  # a compile error, if any, is the first thing to fix
+        except LinkError:
+            raise mismatch from None  # the interface's message names both sides' lines
+        raise
+    return compile_program(ctx, vs, fs, defines)
+
+
+def check_interface(scene: Scene, vs: Source, fs: Source, own_stages: bool = True) -> dict[str, str]:
+    """The rules of :mod:`gpu.interface` for a scene's program; returns its own uniforms' types.
+
+    ``own_stages`` False (``--vert``/``--frag`` replace a stage): the program is
+    no longer the model's twin; its stages still have to match each other, and
+    its own uniforms' types are the GLSL ones.
+    """
+    cls = twins.program_class(scene.shading.model)
+    interface.check_stages(vs, fs, scene.shading.interpolation)
+    if own_stages:
+        interface.check_twin(cls, vs, scene.shading.interpolation)
+    return interface.user_uniforms(vs, fs, cls if own_stages else None, UNIFORMS, scene)
 
 
 # The per-stage limits on default-block uniforms, in float components.  Mesa
@@ -393,7 +488,7 @@ def check_light_count(ctx: moderngl.Context, scene: Scene, vert: str | Path | No
     limit, budget = max_lights(ctx, scene, vert, frag)
     if limit is not None and lights > limit:
         raise InputError(
-            f"{scene.source}: {lights} lights, more than the {limit} the {scene.shading.model} program takes here "
+            f"{scene.source}: {lights} lights, more than the {limit} the {twins.model_label(scene.shading.model)} program takes here "
             f"({STAGE_LIMITS[budget.stage]} = {budget.limit}: {budget.per_light} per light, "
             f"{budget.fixed} for the other uniforms)")
 
@@ -433,15 +528,18 @@ def compile_error(log: str, vert: Source, frag: Source) -> InputError:
     both = f"{vert.files[0].path}, {frag.files[0].path}"
     if "Linker failed" in log:
         detail = next((t for t in lines if "error" in t.lower() and "failed" not in t), "link failed")
-        return InputError(f"{both}: link error: {detail.removeprefix('error: ')}")
+        return LinkError(f"{both}: link error: {detail.removeprefix('error: ')}")
     return InputError(f"{both}: error: {' '.join(t for t in lines if t and not t.startswith('==='))}")
 
 
-def _checked(program: moderngl.Program, vert: Source, frag: Source) -> GpuProgram:
-    """Wrap a linked program, refusing members outside the documented interface."""
+def _checked(program: moderngl.Program, vert: Source, frag: Source, own: dict[str, str]) -> GpuProgram:
+    """Wrap a linked program, refusing members outside the documented interface
+    (the renderer's uniforms and the program's own, ``own``: {name: GLSL type})."""
     members = {name: program[name] for name in program}
     attributes = {n for n, m in members.items() if isinstance(m, moderngl.Attribute)}
     uniforms = {n for n, m in members.items() if isinstance(m, moderngl.Uniform)}
+    user = {n: t for n, t in own.items() if n in uniforms}
+    uniforms -= set(user)
     unknown_attributes, unknown_uniforms = sorted(attributes - set(ATTRIBUTES)), sorted(uniforms - set(UNIFORMS))
     if unknown_attributes or unknown_uniforms:
         program.release()
@@ -458,4 +556,5 @@ def _checked(program: moderngl.Program, vert: Source, frag: Source) -> GpuProgra
             raise InputError(f"{vert.files[0].path}, {frag.files[0].path}: error: uniform {name} has "
                              f"{declared} component{'s' if declared != 1 else ''}; the renderer sets {glsl} {name}"
                              + (" (R, G, B)" if name in ("u_light_ip", "u_Ia", "u_Ka", "u_Kd", "u_Ks") else ""))
-    return GpuProgram(program, vert, frag, tuple(a for a in ATTRIBUTES if a in attributes), frozenset(uniforms))
+    return GpuProgram(program, vert, frag, tuple(a for a in ATTRIBUTES if a in attributes), frozenset(uniforms),
+                      user)

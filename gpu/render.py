@@ -50,10 +50,12 @@ from pathlib import Path
 import moderngl
 import numpy as np
 
+from phongref.cpu_ref.errors import InputError
 from phongref.cpu_ref.geometry import vertex_inputs
 from phongref.cpu_ref.mesh import Mesh
 from phongref.cpu_ref.output import Frame
 from phongref.cpu_ref.pipeline import PreparedModel, PreparedScene
+from phongref.cpu_ref.programs import typed_uniform
 
 from .context import get_context, gl_function
 from .programs import GpuProgram, program_for
@@ -125,9 +127,12 @@ def render(prepared: PreparedScene, ctx: moderngl.Context | None = None,
     Raises
     ------
     InputError
-        A shader that cannot be read, compiled or linked, or that leaves the
-        documented interface.
+        A scene float32 cannot represent (:mod:`phongref.cpu_ref.representable`),
+        a shader that cannot be read, compiled or linked, or that leaves the
+        documented interface; a frame larger than the context renders
+        (:func:`check_target_size`).
     """
+    prepared.require_float32()
     ctx = ctx if ctx is not None else get_context()
     with ctx:
         prog = program_for(ctx, prepared.scene, vert, frag)
@@ -136,6 +141,7 @@ def render(prepared: PreparedScene, ctx: moderngl.Context | None = None,
         _set_state(ctx, prepared.scene.shading.cull, reversed_z)
         target.fbo.use()
         target.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=0.0 if reversed_z else 1.0)
+        _set_user_uniforms(prog, prepared.scene)
         for model in prepared.models:
             vao = _geometry(ctx, prog, model.mesh).vao
             _set_uniforms(prog, model)
@@ -158,6 +164,28 @@ def warm_frame_ms(prepared: PreparedScene, ctx: moderngl.Context | None = None, 
     return 1000.0 * float(np.median(times))
 
 
+def max_target_size(info: dict) -> tuple[int, int]:
+    """The largest (width, height) this context can render into: its texture, renderbuffer
+    and viewport limits (GL_MAX_TEXTURE_SIZE, GL_MAX_RENDERBUFFER_SIZE, GL_MAX_VIEWPORT_DIMS)."""
+    side = min(int(info["GL_MAX_TEXTURE_SIZE"]), int(info["GL_MAX_RENDERBUFFER_SIZE"]))
+    viewport_w, viewport_h = (int(v) for v in info["GL_MAX_VIEWPORT_DIMS"])
+    return min(side, viewport_w), min(side, viewport_h)
+
+
+def check_target_size(info: dict, width: int, height: int) -> None:
+    """Refuse a frame larger than the context's limits (``ctx.info``), before allocating it.
+
+    Raises
+    ------
+    InputError
+        Naming the size, the renderer and its limit.
+    """
+    max_w, max_h = max_target_size(info)
+    if width > max_w or height > max_h:
+        raise InputError(f"image size {width}x{height}: {info['GL_RENDERER']} renders at most {max_w}x{max_h} "
+                         f"(GL_MAX_TEXTURE_SIZE, GL_MAX_RENDERBUFFER_SIZE, GL_MAX_VIEWPORT_DIMS)")
+
+
 def _target(ctx: moderngl.Context, width: int, height: int) -> _Target:
     """The framebuffer of this size, made on first use; at most MAX_CACHED_TARGETS kept."""
     targets = _RESOURCES.setdefault(ctx, _Resources()).targets
@@ -165,6 +193,7 @@ def _target(ctx: moderngl.Context, width: int, height: int) -> _Target:
     if key in targets:
         targets.move_to_end(key)
         return targets[key]
+    check_target_size(ctx.info, width, height)
     colour = ctx.texture((width, height), 4, dtype="f4")
     depth = _float_depth_texture(ctx, width, height)
     targets[key] = _Target(colour, depth, ctx.framebuffer([colour], depth))
@@ -260,6 +289,15 @@ def _set_uniforms(prog: GpuProgram, prepared: PreparedModel) -> None:
     }
     for name in prog.uniforms:
         prog.program[name].write(values[name].tobytes())
+
+
+def _set_user_uniforms(prog: GpuProgram, scene) -> None:
+    """Upload the program's own uniforms from the scene, as their declared GLSL types
+    (floats rounded to float32 as the CPU twin's float32 frames are)."""
+    given = dict(scene.uniforms)
+    for name, glsl in prog.user_uniforms.items():
+        value = typed_uniform(name, glsl, given[name], np.float32, f"{scene.source}: uniform {name}")
+        prog.program[name].value = value.tolist() if isinstance(value, np.generic | np.ndarray) else value
 
 
 GL_LOWER_LEFT, GL_NEGATIVE_ONE_TO_ONE, GL_ZERO_TO_ONE = 0x8CA1, 0x935E, 0x935F

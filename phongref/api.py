@@ -22,7 +22,6 @@ the command line prints.
 from __future__ import annotations
 
 import functools
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 from phongref.cpu_ref.errors import InputError
 from phongref.cpu_ref.provenance import CPU_RENDERER
-from phongref.cpu_ref.scene import SECTIONS, Scene, parse_scene, read_scene_document
+from phongref.cpu_ref.scene import SECTIONS, Scene, parse_scene, parse_toml, read_scene_document
 
 if TYPE_CHECKING:
     import numpy as np
@@ -60,9 +59,14 @@ class Image:
     scene : Scene or None
         The scene it was rendered from; lets :func:`compare` find edge pixels.
     edges : (H, W) bool or None
-        CPU renders: the pixels whose centre lies within 4/256 px of a drawn
-        edge (``phongref.validate.compare.EDGE_MARGIN``), the ones
-        :func:`compare` gives the edge allowance.
+        CPU renders: the pixels whose centre lies within the edge margin of a
+        drawn edge (4 steps of the sub-pixel grid the reference snapped to:
+        4/256 px on the default 8 bits, ``phongref.validate.compare.edge_margin``),
+        the ones :func:`compare` gives the edge allowance.
+    edge_fragments : EdgeFragments or None
+        CPU renders: what the triangles near those pixels give there
+        (:class:`phongref.cpu_ref.pipeline.EdgeFragments`); :func:`compare`
+        accepts an edge pixel that shows one of them.
     """
 
     rgba: np.ndarray
@@ -72,6 +76,7 @@ class Image:
     renderer: str = ""
     scene: Scene | None = None
     edges: np.ndarray | None = field(default=None, repr=False)
+    edge_fragments: Any = field(default=None, repr=False)
     _made_with: dict[str, Any] = field(default_factory=dict, repr=False)  # options or shaders, for provenance
 
     @property
@@ -114,7 +119,8 @@ class Image:
         return write_image(self.frame, path, self.provenance())
 
 
-def load_scene(source: str | Path | Mapping[str, Any], **overrides: Mapping[str, Any]) -> Scene:
+def load_scene(source: str | Path | Mapping[str, Any], *, mesh_dirs: Sequence[str | Path] = (),
+               **overrides: Mapping[str, Any]) -> Scene:
     """A validated scene from a file, a TOML text or a dict, with sections overridden.
 
     Parameters
@@ -124,6 +130,9 @@ def load_scene(source: str | Path | Mapping[str, Any], **overrides: Mapping[str,
         relative to it); a string holding TOML text; or a mapping shaped like
         the TOML document (``{"shading": {"model": "flat"}}``, OBJ paths
         relative to the current folder).
+    mesh_dirs : paths, optional
+        Folders OBJ paths may lead into besides the scene file's (or the
+        current folder); also ``$PHONGREF_MESH_PATH``.  Any other is refused.
     **overrides : mapping per section
         Keys replacing the source's, e.g. ``image={"width": 64}``; validated
         with the same rules as the file.
@@ -139,17 +148,14 @@ def load_scene(source: str | Path | Mapping[str, Any], **overrides: Mapping[str,
         if not isinstance(value, Mapping):
             raise ValueError(f"load_scene: {name}= must be a mapping of keys to values, got {type(value).__name__}")
     if isinstance(source, Mapping):
-        return parse_scene(_merged(dict(source), overrides), "<dict>", Path.cwd())
+        return parse_scene(_merged(dict(source), overrides), "<dict>", Path.cwd(), tuple(mesh_dirs))
     if isinstance(source, str) and _is_toml_text(source):
-        try:
-            doc = tomllib.loads(source)
-        except tomllib.TOMLDecodeError as exc:
-            raise InputError(f"<toml text>: TOML syntax error: {exc}") from None
-        return parse_scene(_merged(doc, overrides), "<toml text>", Path.cwd())
+        doc = parse_toml(source, "<toml text>")
+        return parse_scene(_merged(doc, overrides), "<toml text>", Path.cwd(), tuple(mesh_dirs))
     if not isinstance(source, (str, Path)):
         raise ValueError(f"load_scene: source must be a path, TOML text or a mapping, got {type(source).__name__}")
     path = Path(source)
-    return parse_scene(_merged(read_scene_document(path), overrides), str(path), path.parent)
+    return parse_scene(_merged(read_scene_document(path), overrides), str(path), path.parent, tuple(mesh_dirs))
 
 
 def _is_toml_text(text: str) -> bool:
@@ -170,21 +176,32 @@ def _scene(scene: Scene | str | Path | Mapping[str, Any]) -> Scene:
 
 
 def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", *,
+           model: str | Path | None = None, uniforms: Mapping[str, Any] | None = None,
+           defines: Mapping[str, Any] | None = None,
            vert: str | Path | None = None, frag: str | Path | None = None,
            size: tuple[int, int] | None = None, mesh: Mesh | Any | None = None,
            precision: str = "float64", primitive: str = "triangles", evaluation: str = "direct",
-           threads: int | None = None, gl: str | None = None) -> Image:
+           threads: int | None = None, gl: str | None = None, subpixel_bits: int | None = None) -> Image:
     """Render a scene on the GPU (GLSL, headless) or the CPU reference.
 
     Parameters
     ----------
     scene : Scene, or anything :func:`load_scene` takes
     backend : "gpu" | "cpu"
+    model : str, optional
+        The shading model: a built-in name, or your own as ``"path/to/toon.py:Toon"``
+        (relative to the current folder): its GLSL program on the GPU, its CPU
+        twin (:mod:`phongref.cpu_ref.programs`) on the CPU.
+    uniforms : mapping, optional
+        The model's own uniforms, ``{"u_bands": 4}``, added to the scene's ``[uniforms]``.
+    defines : mapping, optional
+        Program defines, ``{"BANDS": 4}`` (``True``: 1), added to the scene's ``[defines]``.
     vert, frag : path, optional
         Your own GLSL stages replacing the shading model's (GPU only); the
         interface is documented in :mod:`phongref.gpu.programs`.
     size : (width, height), optional
-        Overrides the scene's image size.
+        Overrides the scene's image size: integers from 1 to 8192
+        (:data:`phongref.cpu_ref.limits.MAX_IMAGE_SIZE`), as in scene files.
     mesh : Mesh or trimesh.Trimesh, optional
         Replaces the mesh of a one-model scene (see :func:`mesh_from_arrays`).
     precision, primitive, evaluation : str
@@ -195,10 +212,20 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
         or ``$PHONGREF_THREADS``, else :func:`phongref.cpu_ref.threads.default_threads`.
     gl : "auto" | "egl" | "osmesa", optional
         The headless GL backend; default ``$PHONGREF_GL``, else auto.
+    subpixel_bits : int, optional
+        The sub-pixel bits the CPU reference snaps vertices to (1 to 10):
+        the GL_SUBPIXEL_BITS of the driver whose coverage it is to predict;
+        default llvmpipe's 8.
 
     Returns
     -------
     Image
+
+    Raises
+    ------
+    InputError
+        Also for a frame whose estimated memory exceeds the memory available
+        (:func:`phongref.cpu_ref.limits.check_frame_memory`), before anything is allocated.
 
     Notes
     -----
@@ -207,17 +234,19 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
     the process (:mod:`phongref.cpu_ref.allocator`), so that frame-sized
     arrays reuse memory instead of faulting in fresh pages every frame.
     """
-    from phongref.cpu_ref import pipeline
+    from phongref.cpu_ref import limits, pipeline
 
     if backend not in BACKENDS:
         raise ValueError(f"render: backend must be one of {BACKENDS}, got {backend!r}")
-    scene = _scene(scene)
+    scene = with_model(_scene(scene), model, uniforms, defines)
     if size is not None:
         width, height = _size(size)
         scene = scene.with_overrides(image={"width": width, "height": height})
     if backend == "cpu" and (vert is not None or frag is not None):
         raise ValueError("render: vert= and frag= are GLSL stages; they need backend='gpu'")
-    options = pipeline.CpuOptions(primitive=primitive, precision=precision, evaluation=evaluation)
+    options = pipeline.CpuOptions(primitive=primitive, precision=precision, evaluation=evaluation,
+                                  subpixel_bits=subpixel_bits)
+    limits.check_frame_memory(scene.image.width, scene.image.height)
     _tune_process()
     if mesh is not None:  # the only model's mesh; a scene of several models says so
         scene = scene.with_overrides(model={"mesh": _mesh(mesh)})
@@ -227,9 +256,13 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
 
         if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
             raise ValueError(f"render: threads must be an integer >= 1, got {threads!r}")
+        from phongref.validate.compare import edge_margin
+
+        margin = edge_margin(options.snap_bits)
         with render_threads(threads=threads):
-            frame, geometry = pipeline.render_frame(prepared, options, target=_raster_target())
-        return _image(frame, "cpu", CPU_RENDERER, scene, _edge_pixels(geometry, scene), {"options": options})
+            frame, geometry = pipeline.render_frame(prepared, options, target=_raster_target(), edge_margin=margin)
+        return _image(frame, "cpu", CPU_RENDERER, scene, geometry.edge_pixels(*frame.alpha.shape, margin),
+                      {"options": options}, geometry.edge_fragments)
     from phongref.gpu import context
     from phongref.gpu import render as gpu_render
 
@@ -238,14 +271,39 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
     return _image(frame, "gpu", ctx.info["GL_RENDERER"], scene, None, {"vert": vert, "frag": frag})
 
 
-def _size(size: Any) -> tuple[int, int]:
-    from phongref.cpu_ref.scene import MAX_IMAGE_SIZE
+def with_model(scene: Scene, model: str | Path | None = None, uniforms: Mapping[str, Any] | None = None,
+               defines: Mapping[str, Any] | None = None, base_dir: Path | None = None) -> Scene:
+    """The scene with another shading model (a user model's file relative to ``base_dir``,
+    default the current folder) and more uniforms and defines, validated as in a scene file."""
+    from phongref.cpu_ref.scene import Where, define_value, shading_model, uniform_value
 
-    if (not isinstance(size, Sequence) or len(size) != 2
-            or not all(isinstance(v, int) and not isinstance(v, bool) and 0 < v <= MAX_IMAGE_SIZE for v in size)):
-        raise ValueError(f"render: size must be (width, height), two integers from 1 to {MAX_IMAGE_SIZE}, "
+    shading = {}
+    if model is not None:
+        try:
+            shading["model"] = shading_model(str(model), base_dir)
+        except InputError as exc:
+            raise InputError(f"model={str(model)!r}: {exc}") from None
+    for name, values in (("uniforms", uniforms), ("defines", defines)):
+        if values is not None and not isinstance(values, Mapping):
+            raise ValueError(f"render: {name}= must be a mapping of names to values, got {type(values).__name__}")
+    where = Where("render", None)
+    given = {k: v for k, v in (uniform_value(k, list(v) if isinstance(v, tuple) else v, where)
+                                for k, v in (uniforms or {}).items())}
+    defined = dict(define_value(k, v, where) for k, v in (defines or {}).items())
+    return scene.with_overrides(shading=shading, uniforms=given, defines=defined)
+
+
+def _size(size: Any) -> tuple[int, int]:
+    """(width, height) checked by the one image-size rule (limits.check_image_size)."""
+    from phongref.cpu_ref import limits
+
+    if not isinstance(size, Sequence) or len(size) != 2:
+        raise ValueError(f"render: size must be (width, height), two integers from 1 to {limits.MAX_IMAGE_SIZE}, "
                          f"got {size!r}")
-    return size[0], size[1]
+    try:
+        return limits.check_image_size(size[0], size[1])
+    except InputError as exc:
+        raise InputError(f"render: size must be (width, height) within the cap: {exc}") from None
 
 
 @functools.cache
@@ -263,14 +321,8 @@ def _raster_target():
     return RasterTarget()
 
 
-def _edge_pixels(geometry, scene: Scene) -> np.ndarray:
-    """(H, W) bool: pixel centres within EDGE_MARGIN of an edge the CPU reference drew."""
-    from phongref.validate.compare import EDGE_MARGIN
-
-    return geometry.edge_pixels(scene.image.height, scene.image.width, EDGE_MARGIN)
-
-
-def _image(frame, backend: str, renderer: str, scene: Scene, edges, made_with: dict[str, Any]) -> Image:
+def _image(frame, backend: str, renderer: str, scene: Scene, edges, made_with: dict[str, Any],
+           edge_fragments=None) -> Image:
     """An Image from a pipeline Frame: contiguous RGBA, depth and coverage."""
     import numpy as np
 
@@ -279,7 +331,7 @@ def _image(frame, backend: str, renderer: str, scene: Scene, edges, made_with: d
     rgba[..., :3] = frame.rgb
     rgba[..., 3] = frame.alpha
     return Image(rgba, np.ascontiguousarray(frame.depth, dtype=np.float32), rgba[..., 3] > 0.5,
-                 backend, renderer, scene, edges, made_with)
+                 backend, renderer, scene, edges, edge_fragments=edge_fragments, _made_with=made_with)
 
 
 def _frame(image: Image):
@@ -314,11 +366,14 @@ def compare(a: Image | np.ndarray, b: Image | np.ndarray, *, threshold: float | 
         (:mod:`phongref.validate.bounds`); with no scene, 1e-3 alone.
     edges : (H, W) bool, optional
         Pixels given the edge allowance (they pass when they match a pixel of
-        the other image's 3x3 neighbourhood, both ways).  Default: the
-        pixels within 4/256 px of an edge drawn by the CPU reference for the
-        scene (``scene=``, else the scene an Image was rendered from); for
-        plain arrays with no scene, the pixels whose 3x3 neighbourhood in
-        either image mixes covered and uncovered ones (silhouettes only).
+        the other image's 3x3 neighbourhood, both ways).  Default: the CPU
+        reference's edge pixels for the scene (``scene=``, else the scene an
+        Image was rendered from: its own when it is a CPU Image, within 4/256
+        px of a drawn edge on the default 8 sub-pixel bits), which also pass
+        when ``a`` leaves them uncovered or shows one of the reference's edge
+        fragments there; for plain arrays with no scene, the pixels whose 3x3
+        neighbourhood in either image mixes covered and uncovered ones
+        (silhouettes only).
 
     Returns
     -------
@@ -335,13 +390,14 @@ def compare(a: Image | np.ndarray, b: Image | np.ndarray, *, threshold: float | 
     fa, fb = _as_frame(a, "a"), _as_frame(b, "b")
     if fa.alpha.shape != fb.alpha.shape:
         raise ValueError(f"compare: a and b differ in size: {fa.alpha.shape[::-1]} and {fb.alpha.shape[::-1]} (W, H)")
+    fragments = None
     if edges is not None:
         edges = np.asarray(edges)
         if edges.dtype != bool or edges.shape != fa.alpha.shape:
             raise ValueError(f"compare: edges must be an (H, W) bool array of the images' size {fa.alpha.shape}, "
                              f"got {edges.dtype} {edges.shape}")
     else:
-        edges = _find_edges(a, b, scene, fa, fb)
+        edges, fragments = _find_edges(a, b, scene, fa, fb)
     scale = 0.0
     known = _known_scene(a, b, scene)
     if derive and known is not None:
@@ -349,7 +405,7 @@ def compare(a: Image | np.ndarray, b: Image | np.ndarray, *, threshold: float | 
 
         derived = bounds.derived(known)
         relative, scale = derived.relative, derived.scale
-    return rules.compare(fa, fb, edges, threshold, relative=relative, scale=scale)[0]
+    return rules.compare(fa, fb, edges, threshold, relative=relative, scale=scale, fragments=fragments)[0]
 
 
 def _known_scene(a, b, scene) -> Scene | None:
@@ -387,23 +443,24 @@ def _as_frame(x: Image | np.ndarray, name: str):
     return _frame(Image(np.concatenate([rgb, alpha[..., None]], axis=2), np.ones((H, W), np.float32), alpha > 0.5))
 
 
-def _find_edges(a, b, scene, fa, fb) -> np.ndarray:
-    """The edge pixels: of a scene's CPU geometry when one is known, else the silhouettes."""
+def _find_edges(a, b, scene, fa, fb) -> tuple[np.ndarray, Any]:
+    """The edge pixels and the edge fragments: of a scene's CPU render when one is known
+    (the Image's own, or rendered here), else the silhouettes and None."""
     import numpy as np
 
     scene = _known_scene(a, b, scene)
     H, W = fa.alpha.shape
     if scene is not None:
-        stored = next((x.edges for x in (a, b) if isinstance(x, Image) and x.edges is not None
-                       and x.scene == scene), None)
-        if stored is not None and stored.shape == (H, W):
-            return stored
-        return render(scene.with_overrides(image={"width": W, "height": H}), "cpu").edges
+        stored = next((x for x in (a, b) if isinstance(x, Image) and x.edges is not None and x.scene == scene
+                       and x.edges.shape == (H, W)), None)
+        if stored is None:
+            stored = render(scene.with_overrides(image={"width": W, "height": H}), "cpu")
+        return stored.edges, stored.edge_fragments
     covered = np.stack([fa.covered, fb.covered])
     padded = np.pad(covered, ((0, 0), (1, 1), (1, 1)), mode="edge")
     windows = np.lib.stride_tricks.sliding_window_view(padded, (3, 3), axis=(1, 2))
     mixed = windows.any(axis=(-1, -2)) & ~windows.all(axis=(-1, -2))
-    return mixed.any(axis=0)
+    return mixed.any(axis=0), None
 
 
 # --- meshes from arrays -----------------------------------------------------

@@ -1,4 +1,4 @@
-"""The ``phongref`` command line: render, check, demos, doctor.
+"""The ``phongref`` command line: render, check, watch, demos, doctor.
 
 Unusable input or environment prints one line on stderr and exits 2 (a
 traceback only with ``--debug``); ``check`` exits 1 when a case fails.
@@ -6,21 +6,35 @@ Ctrl-C exits 130 and SIGTERM 143, both after removing the run's temporary
 files (:mod:`cpu_ref.tempfiles`).
 argparse's errors name the command once (``phongref check: argument ...``),
 other input errors start with ``phongref:``; ``--version`` prints the version.
+Besides :class:`InputError`, an ``OSError`` (a folder that cannot be written,
+a disk that is full) and ``MemoryError`` are the user's environment, not a
+bug: one line and exit 2 as well.  Every line printed is made safe for a
+terminal (:mod:`phongref.validate.terminal`).
+
+Building the parser and ``--help`` load neither numpy nor numba: the
+command's modules are imported when it runs.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno
+import os
 import signal
 import sys
+import tomllib
 from pathlib import Path
 
 from phongref import __version__
-from phongref.cpu_ref import tempfiles, threads
+from phongref.cpu_ref import limits, tempfiles, threads
 from phongref.cpu_ref.allocator import reuse_freed_memory
 from phongref.cpu_ref.errors import InputError
-from phongref.cpu_ref.pipeline import EVALUATIONS, PRECISIONS, PRIMITIVES, CpuOptions
-from phongref.cpu_ref.scene import INTERPOLATIONS, SHADING_MODELS, SPECULAR_EVALS, SPECULARS, Scene, load_scene
+from phongref.cpu_ref.limits import INCLUDE_PATH_ENV, MESH_PATH_ENV
+from phongref.cpu_ref.options import EVALUATIONS, PRECISIONS, PRIMITIVES
+from phongref.cpu_ref.scene import (INTERPOLATIONS, SHADING_MODELS, SPECULAR_EVALS, SPECULARS, Scene, Where,
+                                    define_value, load_scene, shading_model, uniform_value)
+from phongref.validate import terminal
 
 EXIT_OK, EXIT_FAILED, EXIT_UNUSABLE = 0, 1, 2
 
@@ -37,19 +51,26 @@ class _Parser(argparse.ArgumentParser):
 
 
 def parse_size(text: str) -> tuple[int, int]:
-    """'WxH' -> (W, H), both 1 or more."""
+    """'WxH' -> (W, H), both 1 to limits.MAX_IMAGE_SIZE."""
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
         raise InputError(f"--size: expected WIDTHxHEIGHT such as 512x512, got {text!r}") from None
-    if w <= 0 or h <= 0:
-        raise InputError(f"--size: width and height must be positive, got {text!r}")
-    return w, h
+    try:
+        return limits.check_image_size(w, h)
+    except InputError as exc:
+        raise InputError(f"--size: {exc}") from None
 
 
 def _scene_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("scene overrides")
-    g.add_argument("--shading", choices=SHADING_MODELS, help="shading model")
+    g.add_argument("--shading", choices=SHADING_MODELS, help="built-in shading model")
+    g.add_argument("--model", metavar="FILE.py:CLASS",
+                   help="shading model: a built-in name or your own (GLSL pair + CPU twin), relative to the current folder")
+    g.add_argument("-u", "--uniform", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a uniform of the model's own (a number, true/false or [x, y, z]); repeatable")
+    g.add_argument("-D", "--define", action="append", default=[], metavar="NAME[=VALUE]",
+                   help="insert #define NAME VALUE (default 1) after #version in both stages; repeatable")
     g.add_argument("--interpolation", choices=INTERPOLATIONS, help="perspective (smooth) or screen (noperspective)")
     g.add_argument("--specular", choices=SPECULARS, help="phong (R.V)^n or blinn (N.H)^n")
     g.add_argument("--specular-eval", choices=SPECULAR_EVALS, help="stable exp(n log(1 - |R - V|^2/2)) or the seed's naive pow")
@@ -76,6 +97,12 @@ def _render_options(p: argparse.ArgumentParser) -> None:
     """What render and check share: user shaders, scene overrides, CPU switches, GL backend."""
     p.add_argument("--vert", type=Path, help="user vertex shader (GPU side)")
     p.add_argument("--frag", type=Path, help="user fragment shader (GPU side)")
+    p.add_argument("--include-dir", type=Path, action="append", default=[], metavar="DIR",
+                   help=f"a folder #include may also read from, besides the including file's and the built-in "
+                        f"shaders (repeatable; also ${INCLUDE_PATH_ENV})")
+    p.add_argument("--mesh-dir", type=Path, action="append", default=[], metavar="DIR",
+                   help=f"a folder OBJ meshes may also come from, besides the scene file's (repeatable; "
+                        f"also ${MESH_PATH_ENV})")
     _scene_options(p)
     _cpu_options(p)
     _gl_options(p)
@@ -85,15 +112,45 @@ def _render_options(p: argparse.ArgumentParser) -> None:
 def apply_overrides(scene: Scene, args: argparse.Namespace) -> Scene:
     """Command-line options override the scene file."""
     shading = {k: getattr(args, k) for k in ("interpolation", "specular", "specular_eval") if getattr(args, k, None)}
+    if getattr(args, "shading", None) and getattr(args, "model", None):
+        raise InputError("--shading and --model: give one of them (--model takes built-in names too)")
     if getattr(args, "shading", None):
         shading["model"] = args.shading
+    if getattr(args, "model", None):
+        try:
+            shading["model"] = shading_model(args.model)
+        except InputError as exc:
+            raise InputError(f"--model {args.model}: {exc}") from None
     image = {}
     if getattr(args, "size", None):
         image["width"], image["height"] = parse_size(args.size)
-    return scene.with_overrides(shading=shading, image=image)
+    uniforms = dict(parse_uniform(text) for text in getattr(args, "uniform", []))
+    defines = dict(parse_define(text) for text in getattr(args, "define", []))
+    return scene.with_overrides(shading=shading, image=image, uniforms=uniforms, defines=defines)
 
 
-def cpu_options(args: argparse.Namespace) -> CpuOptions:
+def parse_uniform(text: str) -> tuple[str, object]:
+    """``-u NAME=VALUE``: VALUE as in a scene's [uniforms] (TOML: 4, 0.5, true, [1, 0.5, 0])."""
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip():
+        raise InputError(f"-u {text}: expected NAME=VALUE, such as -u u_bands=4")
+    try:
+        parsed = tomllib.loads(f"v = {value.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        raise InputError(f"-u {text}: {value!r} is not a number, true/false or an array [x, y, z]") from None
+    return uniform_value(name.strip(), parsed, Where(f"-u {text}", None))
+
+
+def parse_define(text: str) -> tuple[str, str]:
+    """``-D NAME[=VALUE]``: VALUE as written (default 1)."""
+    name, sep, value = text.partition("=")
+    return define_value(name.strip(), value if sep else True, Where(f"-D {text}", None))
+
+
+def cpu_options(args: argparse.Namespace):
+    """The CPU reference's switches (a pipeline.CpuOptions) from the options."""
+    from phongref.cpu_ref.pipeline import CpuOptions
+
     return CpuOptions(primitive=args.primitive, precision=args.precision, evaluation=args.evaluation)
 
 
@@ -112,14 +169,24 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="render scenes on both backends and compare them")
     c.add_argument("scenes", nargs="+", type=Path)
     c.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    c.add_argument("-q", "--quiet", action="store_true",
+                   help="no progress bar; of the summary, only the failures and the totals line")
     c.add_argument("--report", type=Path, metavar="DIR", help="write an HTML report (index.html, failures first) and each failing case's images here")
     c.add_argument("--references", type=Path, metavar="DIR",
                    help="also compare the GPU images with stored EXR references (DIR/<renderer>/ first)")
     c.add_argument("--update", action="store_true",
                    help="with --references: write missing and failing references, and say which")
+    c.add_argument("--no-cpu", action="store_true",
+                   help="with --references: judge the GPU frames by the stored references alone; --update then "
+                        "stores them without a CPU check (for a shader the CPU reference does not model), "
+                        "saying so in their metadata")
     c.add_argument("--jobs", type=int, default=1, metavar="N",
                    help="render the cases in N worker processes, each with its own GL context (default 1); "
                         "a case whose worker dies fails with the reason and the others go on")
+    c.add_argument("--cluster", metavar="ADDRESS",
+                   help="render the cases on a Dask distributed cluster instead: a scheduler's address "
+                        "(tcp://host:8786) or local:N for N local worker processes; paths must be the "
+                        "same on every worker")
     c.add_argument("--timeout", type=float, metavar="SECONDS",
                    help="fail a case whose GPU work (compile, warm-up and timed frame) takes longer "
                         "(default 60; 0: no limit); its worker is killed and the others go on")
@@ -135,10 +202,20 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--junit-xml", type=Path, metavar="FILE", help="write a JUnit XML file, one testcase per case")
     _render_options(c)
 
+    w = sub.add_parser("watch", help="render and check a scene again whenever it, a shader or the CPU twin changes")
+    w.add_argument("scene", type=Path)
+    w.add_argument("-o", "--output", type=Path, default=Path("phongref-watch"), metavar="DIR",
+                   help="where the latest gpu, cpu and diff_heat images go (default: ./phongref-watch)")
+    w.add_argument("--sweep", metavar="NAME=LO:HI:log|lin:N",
+                   help="also render NAME (u_n, a uniform of the model's or a define) at N values, with a contact sheet")
+    w.add_argument("--once", action="store_true", help="run once and exit (status as check's)")
+    _render_options(w)
+
     d = sub.add_parser("demos", help="the seed's demos A to H, Phong and Gouraud")
     d.add_argument("-o", "--output", type=Path, required=True, metavar="DIR")
     d.add_argument("--backend", choices=("cpu", "gpu", "both"), default="both")
     d.add_argument("--size", type=str, metavar="WxH", default="512x512")
+    d.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     _gl_options(d)
     _threads_option(d)
 
@@ -153,10 +230,20 @@ def cmd_render(args: argparse.Namespace) -> int:
     from phongref import api
     from phongref.cpu_ref.output import check_output_path
 
-    scene = apply_overrides(load_scene(args.scene), args)
+    scene = apply_overrides(load_scene(args.scene, args.mesh_dir), args)
     check_output_path(args.output)
     if args.backend == "cpu" and (args.vert or args.frag):
         raise InputError("--vert/--frag: user shaders need --backend gpu")
+    if args.backend == "cpu" and scene.uniforms:
+        from phongref.cpu_ref.programs import program_class
+
+        if not program_class(scene.shading.model).source:
+            # the built-in models take none of a scene's uniforms; only user GLSL stages (GPU) read them
+            names = ", ".join(name for name, _ in scene.uniforms)
+            one = len(scene.uniforms) == 1
+            raise InputError(f"{scene.source}: {'uniform' if one else 'uniforms'} {names} "
+                             f"{'is' if one else 'are'} given but the shading model {scene.shading.model} "
+                             f"declares none; the CPU reference would ignore {'it' if one else 'them'}")
     options = cpu_options(args)
     image = api.render(scene, args.backend, vert=args.vert, frag=args.frag, precision=options.precision,
                        primitive=options.primitive, evaluation=options.evaluation, gl=args.gl)
@@ -168,14 +255,28 @@ def cmd_check(args: argparse.Namespace) -> int:
     from phongref.validate import check
 
     paths = check.scene_paths(args.scenes)
-    scenes = [apply_overrides(load_scene(p), args) for p in paths]  # all validated before rendering
+    scenes = [apply_overrides(load_scene(p, args.mesh_dir), args) for p in paths]  # all validated before rendering
+    largest = max(scenes, key=lambda s: s.image.width * s.image.height)
+    # one case at a time is rendered, on the CPU side in each of --jobs workers
+    limits.check_frame_memory(largest.image.width, largest.image.height, frames=max(1, args.jobs))
     return check.main(args, paths, scenes, cpu_options(args))
+
+
+def cmd_watch(args: argparse.Namespace) -> int:
+    from phongref import watch
+
+    load = lambda: apply_overrides(load_scene(args.scene), args)  # noqa: E731 - read again on every run
+    apply_overrides(Scene(), args)  # the options themselves are checked before anything runs
+    sweep = watch.Sweep.parse(args.sweep) if args.sweep else None
+    session = watch.Session(args.scene, load, args.output, args.vert, args.frag, cpu_options(args), args.gl, sweep,
+                            echo=lambda line: print(line, flush=True))
+    return watch.watch(session, runs=1 if args.once else None)
 
 
 def cmd_demos(args: argparse.Namespace) -> int:
     from phongref.seed import demos
 
-    demos.write_demos(args.output, args.backend, parse_size(args.size), args.gl)
+    demos.write_demos(args.output, args.backend, parse_size(args.size), args.gl, quiet=args.quiet)
     return EXIT_OK
 
 
@@ -187,27 +288,66 @@ def cmd_doctor(args: argparse.Namespace) -> int:
     return EXIT_OK if ok else EXIT_UNUSABLE
 
 
-COMMANDS = {"render": cmd_render, "check": cmd_check, "demos": cmd_demos, "doctor": cmd_doctor}
+COMMANDS = {"render": cmd_render, "check": cmd_check, "watch": cmd_watch, "demos": cmd_demos, "doctor": cmd_doctor}
+
+
+def os_error_message(exc: OSError) -> str:
+    """One line for an OSError: the file or folder, what failed (``strerror``), and a hint where one helps."""
+    where = ": ".join(str(f) for f in (exc.filename, exc.filename2) if f is not None)
+    reason = exc.strerror or str(exc)
+    hint = {errno.ENOSPC: "free some space or write elsewhere", errno.EROFS: "write elsewhere",
+            errno.EACCES: "check the folder's permissions", errno.EPERM: "check the folder's permissions"}
+    text = f"{where}: {reason}" if where else reason
+    return text + (f"; {hint[exc.errno]}" if exc.errno in hint else "")
+
+
+@contextlib.contextmanager
+def _search_folders(args: argparse.Namespace):
+    """--include-dir and --mesh-dir join their variables while the command runs: every stage
+    (and every --jobs worker) reads them there; afterwards the variables are as they were."""
+    saved = {v: os.environ.get(v) for v in (INCLUDE_PATH_ENV, MESH_PATH_ENV)}
+    try:
+        for variable, folders in ((INCLUDE_PATH_ENV, getattr(args, "include_dir", [])),
+                                  (MESH_PATH_ENV, getattr(args, "mesh_dir", []))):
+            if folders:
+                given = [str(f) for f in folders] + [p for p in (saved[variable] or "").split(os.pathsep) if p]
+                os.environ[variable] = os.pathsep.join(given)
+        yield
+    finally:
+        for variable, value in saved.items():
+            if value is None:
+                os.environ.pop(variable, None)
+            else:
+                os.environ[variable] = value
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    reuse_freed_memory()
     debug = "--debug" in argv
     try:
         try:
             args = build_parser().parse_args(argv)
         except SystemExit as exc:  # --help, --version
             return exc.code if isinstance(exc.code, int) else EXIT_OK
+        reuse_freed_memory()
         if hasattr(args, "threads"):  # render, check, demos: the thread settings are checked before anything runs
             threads.from_environment()
             threads.set_threads(args.threads)
-        with tempfiles.sigterm_raises():  # so that SIGTERM, like Ctrl-C, removes temporary files on its way out
+        # SIGTERM raises, like Ctrl-C, so that temporary files are removed on the way out
+        with _search_folders(args), tempfiles.sigterm_raises():
             return COMMANDS[args.command](args)
-    except InputError as exc:
+    except (InputError, OSError, MemoryError) as exc:
         if debug:
             raise
-        print(exc if isinstance(exc, UsageError) else f"phongref: {exc}", file=sys.stderr)
+        if isinstance(exc, UsageError):
+            message = str(exc)
+        elif isinstance(exc, OSError):
+            message = f"phongref: {os_error_message(exc)}"
+        elif isinstance(exc, MemoryError):
+            message = "phongref: out of memory; render a smaller image (--size) or fewer scenes at a time"
+        else:
+            message = f"phongref: {exc}"
+        print(terminal.one_line(message), file=sys.stderr)
         return EXIT_UNUSABLE
     except KeyboardInterrupt:
         return 130

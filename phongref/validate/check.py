@@ -34,6 +34,7 @@ import glob
 import json
 import math
 import os
+import re
 import shutil
 import signal
 import sys
@@ -45,12 +46,13 @@ import numpy as np
 
 from phongref.cpu_ref import pipeline, provenance, tempfiles, threads
 from phongref.cpu_ref.errors import InputError
-from phongref.cpu_ref.output import Frame
+from phongref.cpu_ref.output import Frame, check_writable_folder
+from phongref.cpu_ref.programs import model_label, program_class, uniform_values
 from phongref.cpu_ref.scene import Scene
 
 from phongref.gpu import context, programs
 from phongref.gpu import render as gpu_render
-from . import bounds, ci, compare, references, report as html_report, workers
+from . import bounds, ci, compare, references, report as html_report, terminal, workers
 
 
 @dataclass(frozen=True)
@@ -67,6 +69,12 @@ class Case:
     specular: str = "phong"
     vert: str | None = None  # user shader files as given; None: the built-in stage
     frag: str | None = None
+    cpu_checked: bool = True  # False (--no-cpu): the comparison is shown, not applied
+
+    @property
+    def cpu_ok(self) -> bool:
+        """Nothing against the case from the CPU side: it agreed, or was not checked."""
+        return not self.cpu_checked or self.comparison.passed
 
     @property
     def variant(self) -> str:
@@ -84,7 +92,8 @@ class Case:
         doc["max_at"] = self.comparison.max_at  # the worst pixel and channel, as idiff prints it
         doc.update({k: c[k] for k in ("nfail", "threshold", "relative_threshold", "scale_threshold", "min_coverage")})
         doc.update({"passed": self.comparison.passed, "reasons": self.comparison.reasons,
-                    "gpu_ms": round(self.gpu_ms, 3), "cpu_ms": round(self.cpu_ms, 3)})
+                    "gpu_ms": round(self.gpu_ms, 3), "cpu_ms": round(self.cpu_ms, 3),
+                    "cpu_checked": self.cpu_checked})
         return doc
 
 
@@ -147,22 +156,40 @@ class CpuRender:
     """The CPU reference's part of a case; made in a worker process with --jobs.
 
     frame : Frame
-    edge : (H, W) bool   pixels within EDGE_MARGIN of a drawn edge
+    edge : (H, W) bool   pixels within the edge margin (compare.edge_margin of the
+                         options' sub-pixel bits) of a drawn edge
     ms : float           warm frame time
     options : CpuOptions the switches it was rendered with
+    fragments : EdgeFragments   what nearby triangles give at the edge pixels
     """
 
     frame: Frame
     edge: np.ndarray
     ms: float
     options: pipeline.CpuOptions = pipeline.CpuOptions()
+    fragments: pipeline.EdgeFragments | None = None
 
 
 def render_cpu(prepared: pipeline.PreparedScene, options: pipeline.CpuOptions) -> CpuRender:
-    """Render the CPU reference (warm timing) and mark its edge pixels."""
-    (frame, geometry), ms = _warm_ms(pipeline.render_with_geometry, prepared, options, target=pipeline.RasterTarget())
+    """Render the CPU reference with its edge pixels and edge fragments, then time a warm frame."""
+    target = pipeline.RasterTarget()
+    margin = compare.edge_margin(options.snap_bits)
+    frame, geometry = pipeline.render_with_geometry(prepared, options, target=target, edge_margin=margin)
+    _, ms = _warm_ms(pipeline.render_with_geometry, prepared, options, target=target)
     H, W = frame.alpha.shape
-    return CpuRender(frame, geometry.edge_pixels(H, W, compare.EDGE_MARGIN), ms, options)
+    return CpuRender(frame, geometry.edge_pixels(H, W, margin), ms, options, geometry.edge_fragments)
+
+
+def driver_options(options: pipeline.CpuOptions, ctx) -> pipeline.CpuOptions:
+    """``options`` with the context's sub-pixel precision (GL_SUBPIXEL_BITS) unless they name
+    one, so that the CPU reference predicts the coverage of the driver being checked (at most
+    MAX_SUBPIXEL_BITS: a finer grid than that moves edges by less than the edge margin)."""
+    from phongref.cpu_ref.raster import MAX_SUBPIXEL_BITS
+
+    if options.subpixel_bits is not None:
+        return options
+    bits = min(int(ctx.info["GL_SUBPIXEL_BITS"]), MAX_SUBPIXEL_BITS)
+    return dataclasses.replace(options, subpixel_bits=bits)
 
 
 def scene_bounds(scene: Scene, relative: float | None = None) -> tuple[float, float]:
@@ -182,10 +209,11 @@ def compare_case(path: Path, scene: Scene, renderer: str, gpu: Frame, gpu_ms: fl
     ``relative`` None: the scene's derived float32 bound on top of ``threshold``;
     a number: that relative part and no other (0: absolute only)."""
     rel, scale = scene_bounds(scene, relative)
-    result, diff = compare.compare(gpu, cpu.frame, cpu.edge, threshold, min_coverage, relative=rel, scale=scale)
+    result, diff = compare.compare(gpu, cpu.frame, cpu.edge, threshold, min_coverage, relative=rel, scale=scale,
+                                   fragments=cpu.fragments)
     case = Case(
         scene=str(path),
-        shading=scene.shading.model,
+        shading=model_label(scene.shading.model),
         interpolation=scene.shading.interpolation,
         renderer=renderer,
         comparison=result,
@@ -203,7 +231,9 @@ def compare_case(path: Path, scene: Scene, renderer: str, gpu: Frame, gpu_ms: fl
 def run_case(path: Path, scene: Scene, ctx, options: pipeline.CpuOptions, vert, frag,
              threshold: float, min_coverage: int = compare.DEFAULT_MIN_COVERAGE,
              relative: float | None = None) -> CaseResult:
-    """Render one scene on both backends, in this process, and compare."""
+    """Render one scene on both backends, in this process, and compare; the CPU reference
+    snaps to the context's sub-pixel bits."""
+    options = driver_options(options, ctx)
     prepared = pipeline.prepare(scene)  # one mesh and one set of matrices for both
     gpu_frame, gpu_ms = _warm_ms(gpu_render.render, prepared, ctx, vert=vert, frag=frag)
     return compare_case(path, scene, ctx.info["GL_RENDERER"], gpu_frame, gpu_ms, render_cpu(prepared, options),
@@ -248,6 +278,7 @@ class Settings:
     update: bool = False
     report: Path | None = None
     thresholds: dict = field(default_factory=dict)
+    cpu_checked: bool = True  # False (--no-cpu): GPU frames stored without the CPU reference's say
 
 
 @dataclass(frozen=True)
@@ -289,13 +320,19 @@ def _run_job(job: Job, state: _WorkerState, reporter: workers.Reporter) -> Outco
     reporter.timed(True)  # only the GPU work is bounded by --timeout: the CPU reference's cost is known
     gpu_frame, gpu_ms = _gpu_frame(job, prepared, state, reporter)
     reporter.timed(False)
+    cpu = render_cpu(prepared, driver_options(s.options, state.ctx))  # the worker's driver's sub-pixel bits
     result = compare_case(job.path, job.scene, state.ctx.info["GL_RENDERER"], gpu_frame, gpu_ms,
-                          render_cpu(prepared, s.options), s.threshold, s.min_coverage, s.vert, s.frag, s.relative)
+                          cpu, s.threshold, s.min_coverage, s.vert, s.frag, s.relative)
+    if not s.cpu_checked:
+        result = dataclasses.replace(result, case=dataclasses.replace(result.case, cpu_checked=False))
     ref = None
-    if job.location is not None:  # an update records only GPU frames that agree with the CPU reference
+    if job.location is not None:
+        # An update records only GPU frames that agree with the CPU reference (all of them with --no-cpu).
         ref = references.check_reference(gpu_frame, job.location, result.edge, s.threshold,
-                                         update=s.update and result.case.comparison.passed,
-                                         attributes=result.gpu_attributes, bounds=scene_bounds(job.scene, s.relative))
+                                         update=s.update and result.case.cpu_ok,
+                                         attributes=provenance.reference_attributes(result.gpu_attributes,
+                                                                                    s.cpu_checked),
+                                         bounds=scene_bounds(job.scene, s.relative))
     if s.report is not None:
         _write_report_part(s.report, job.index, result, ref, s.thresholds)
     return Outcome(result.case, ref and dataclasses.replace(ref, reference=None, diff=None))
@@ -356,7 +393,7 @@ def faulted(job: Job, reason: str, threshold: float, min_coverage: int, renderer
 
 
 def run_jobs(jobs: list[Job], settings: Settings, workers_n: int, timeout: float | None, renderer: str,
-             progress: bool = False) -> list[Outcome]:
+             progress: bool = False, cluster: str | None = None) -> list[Outcome]:
     """Every case in ``workers_n`` worker processes (phongref.validate.workers); outcomes in the jobs' order.
 
     A case whose worker dies or whose GPU work overruns ``timeout`` fails with
@@ -373,10 +410,16 @@ def run_jobs(jobs: list[Job], settings: Settings, workers_n: int, timeout: float
                 shutil.rmtree(folder, ignore_errors=True)
         return faulted(job, reason, settings.threshold, settings.min_coverage, renderer)
 
+    on_result = lambda outcome: bar.update()  # noqa: E731
+    on_note = lambda text: print(f"phongref: {text}", file=sys.stderr, flush=True)  # noqa: E731
     try:
+        if cluster is not None:  # the same jobs on a Dask cluster (phongref.validate.cluster)
+            from . import cluster as dask_cluster
+            with dask_cluster.client_for(cluster) as client:
+                return dask_cluster.run_batch(client, jobs, _worker_setup, _run_job, settings, timeout, fault,
+                                              on_result=on_result, on_note=on_note)
         return workers.run_batch(jobs, _worker_setup, _run_job, settings, workers_n, timeout, fault,
-                                 on_result=lambda outcome: bar.update(),
-                                 on_note=lambda text: print(f"phongref: {text}", file=sys.stderr, flush=True))
+                                 on_result=on_result, on_note=on_note)
     finally:
         bar.close()
 
@@ -417,6 +460,8 @@ def staged_report(report: Path | None):
 def _check_report_target(report: Path) -> None:
     if report.exists() and not report.is_dir():
         raise InputError(f"{report}: cannot create report folder: it is a file")
+    if report.is_dir():  # it is replaced at the end: refuse up front what could not be
+        check_writable_folder(report, "report folder")
     if report.is_dir() and any(report.iterdir()) and not _is_report(report):
         raise InputError(f"{report}: report folder holds files that are not a phongref report; "
                          "give a new or empty folder")
@@ -454,7 +499,7 @@ def _swap_in(staging: Path, report: Path) -> None:
 def _write_report_part(report: Path, index: int, result: CaseResult, ref: references.ReferenceResult | None,
                        thresholds: dict) -> None:
     """A finished case's failure images and its section of the page, written at once."""
-    if not result.case.comparison.passed:
+    if not result.case.cpu_ok:
         write_failure(report, index, result)
     if ref is not None and ref.status == "failed":
         write_reference_failure(report, index, result, ref)
@@ -464,7 +509,7 @@ def _write_report_part(report: Path, index: int, result: CaseResult, ref: refere
 def write_failure(report: Path, index: int, result: CaseResult) -> Path:
     """GPU and CPU images, the difference and its heat map of a failing case, in its own folder."""
     case = result.case
-    folder = report / f"{index:03d}_{Path(case.scene).stem}_{case.shading}_{case.interpolation}"
+    folder = report / re.sub(r"[^\w.-]", "_", f"{index:03d}_{Path(case.scene).stem}_{case.shading}_{case.interpolation}")
     attributes = {"gpu": result.gpu_attributes, "cpu": result.cpu_attributes,
                   "diff": provenance.difference_attributes(result.gpu_attributes, "|gpu - cpu|")}
     references.write_comparison_images(folder, result.diff, threshold=case.comparison.threshold,
@@ -484,8 +529,11 @@ def write_reference_failure(report: Path, index: int, result: CaseResult, ref: r
 
 
 def summary_table(cases: list[Case], threshold: float = compare.DEFAULT_THRESHOLD,
-                  min_coverage: int = compare.DEFAULT_MIN_COVERAGE, relative: float | None = 0.0) -> str:
-    """A fixed-width table, failures first, then why each failing case failed and the totals line."""
+                  min_coverage: int = compare.DEFAULT_MIN_COVERAGE, relative: float | None = 0.0,
+                  quiet: bool = False) -> str:
+    """A fixed-width table, failures first, then why each failing case failed and the totals line
+    (``quiet``: without the table).  Scene names are shown made safe for a terminal."""
+    cases = [dataclasses.replace(c, scene=terminal.safe(c.scene)) for c in cases]
     ordered = sorted(cases, key=lambda c: c.comparison.passed)
     rows = [("", "scene", "shading", "size", "max_abs", "at", "nfail", "cov.mis", "nonfin", "gpu ms", "cpu ms")]
     for c in ordered:
@@ -496,6 +544,8 @@ def summary_table(cases: list[Case], threshold: float = compare.DEFAULT_THRESHOL
                      f"{c.gpu_ms:.1f}", f"{c.cpu_ms:.1f}"))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     lines = ["  ".join(v.ljust(w) if i < 4 else v.rjust(w) for i, (v, w) in enumerate(zip(r, widths))).rstrip() for r in rows]
+    if quiet:
+        lines = []
     lines += [f"FAIL {c.scene} [{c.variant}]: {'; '.join(c.comparison.reasons)}" for c in ordered if not c.comparison.passed]
     # A derived bound this wide checks little: say so (float32 pow(s, n) at a large n).
     lines += [f"NOTE {c.scene} [{c.variant}]: the float32 bound allows {c.comparison.relative_threshold:.2g} relative "
@@ -563,6 +613,23 @@ def parse_timeout(value: float | None) -> float | None:
     return value or None
 
 
+def check_programs(ctx, scenes: list[Scene], vert: Path | None, frag: Path | None) -> None:
+    """Load, compile and check every scene's program and CPU twin before anything is drawn:
+    the interface between the stages and with the twin, the uniforms' types and values, and
+    float32's and the context's limits (light count).
+
+    Raises
+    ------
+    InputError
+        The first problem, in one line naming the files.
+    """
+    for scene in scenes:
+        pipeline.prepare(scene).require_float32()
+        programs.check_light_count(ctx, scene, vert, frag)
+        programs.program_for(ctx, scene, vert, frag)
+        uniform_values(program_class(scene.shading.model), scene)
+
+
 def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], options: pipeline.CpuOptions) -> int:
     """``phongref check`` on scenes the command line has loaded, validated and overridden."""
     started = time.perf_counter()
@@ -570,6 +637,11 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
         raise InputError(f"--jobs: expected 1 or more worker processes, got {args.jobs}")
     if args.update and not args.references:
         raise InputError("--update: needs --references DIR")
+    if args.cluster is not None:
+        from .cluster import parse_address
+        parse_address(args.cluster)
+        if args.jobs != 1:
+            raise InputError("--cluster: the cluster's workers replace --jobs; give one of them")
     threshold = compare.DEFAULT_THRESHOLD if args.threshold is None else parse_threshold(args.threshold)
     # The derived bound unless a number is given: --threshold alone is absolute only.
     relative = parse_relative(args.relative) if args.relative is not None else (
@@ -577,28 +649,33 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
     min_coverage = coverage_rule(args.min_coverage, args.allow_empty)
     timeout = parse_timeout(args.timeout)
     junit = ci.check_junit_path(args.junit_xml) if args.junit_xml else None
+    if args.no_cpu and not args.references:
+        raise InputError("--no-cpu: needs --references DIR; without the CPU reference only stored references "
+                         "check anything")
     ctx = context.get_context(args.gl)
-    for scene in scenes:  # every program compiled (and its light count checked) before anything is rendered
-        programs.program_for(ctx, scene, args.vert, args.frag)
+    check_programs(ctx, scenes, args.vert, args.frag)  # every program compiled and checked before rendering
     renderer = ctx.info["GL_RENDERER"]
     locations = [None] * len(scenes)
     if args.references:  # every stored reference is checked before anything is rendered
         locations = references.locate_all(args.references, [(p.stem, s) for p, s in zip(paths, scenes)],
                                           renderer, args.update)
+    margin = compare.edge_margin(driver_options(options, ctx).snap_bits)
     thresholds = {"threshold": threshold, "relative_threshold": "derived" if relative is None else relative,
-                  "min_coverage": min_coverage, "edge_margin": compare.EDGE_MARGIN}
+                  "min_coverage": min_coverage, "edge_margin": margin}
     jobs = [Job(i, p, s, loc) for i, (p, s, loc) in enumerate(zip(paths, scenes, locations), 1)]
+    cpu_checked = not args.no_cpu
     with staged_report(args.report) as staging:
         settings = Settings(args.gl, options, args.vert, args.frag, threshold, min_coverage, relative,
                             threads=1 if args.jobs > 1 else args.threads,
                             threads_source="check --jobs worker" if args.jobs > 1 else "--threads",
-                            update=args.update, report=staging, thresholds=thresholds)
-        outcomes = run_jobs(jobs, settings, args.jobs, timeout, renderer, progress=sys.stderr.isatty())
+                            update=args.update, report=staging, thresholds=thresholds, cpu_checked=cpu_checked)
+        outcomes = run_jobs(jobs, settings, args.jobs, timeout, renderer,
+                            progress=terminal.progress_wanted(sys.stderr, args.quiet), cluster=args.cluster)
         if staging is not None:
             html_report.write_index(staging, [o.case for o in outcomes], thresholds)
     page = args.report / "index.html" if args.report else None
     results, stored = outcomes, [o.reference for o in outcomes]
-    passed = all(r.case.comparison.passed and (ref is None or ref.passed) for r, ref in zip(results, stored))
+    passed = all(r.case.cpu_ok and (ref is None or ref.passed) for r, ref in zip(results, stored))
     if junit is not None:
         ci.write_junit_xml(junit, results, stored, time.perf_counter() - started)
     if args.json:
@@ -610,21 +687,24 @@ def main(args: argparse.Namespace, paths: list[Path], scenes: list[Scene], optio
             docs.append(doc)
         print(json.dumps({"cases": docs, "passed": passed}, indent=2))
     else:
-        print(summary_table([r.case for r in results], threshold, min_coverage, relative))
+        if cpu_checked:
+            print(summary_table([r.case for r in results], threshold, min_coverage, relative, quiet=args.quiet))
+        else:
+            print(f"check: {len(results)} GPU frames rendered, not compared with the CPU reference (--no-cpu)")
         refs = [(r, ref) for r, ref in zip(results, stored) if ref is not None]
         for result, ref in refs:
             if ref.status != "matched":
-                print(ref.describe(refused=_refused(result) if args.update else None))
+                print(terminal.safe(ref.describe(refused=_refused(result) if args.update else None)))
         if refs:
             counts = {status: sum(ref.status == status for _, ref in refs)
                       for status in ("matched", "written", "missing", "failed")}
             print("references: " + ", ".join(f"{n} {status}" for status, n in counts.items() if n))
         if page is not None:
-            print(f"report: {page}")
+            print(terminal.safe(f"report: {page}"))
     if ci.in_github_actions():
         annotations = ci.github_annotations(results, stored, os.environ.get("GITHUB_WORKSPACE"))
         if annotations:
-            print("\n".join(annotations), file=sys.stderr if args.json else sys.stdout, flush=True)
+            print(terminal.safe("\n".join(annotations)), file=sys.stderr if args.json else sys.stdout, flush=True)
     return 0 if passed else 1
 
 

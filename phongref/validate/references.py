@@ -78,7 +78,9 @@ import numpy as np
 
 from phongref.cpu_ref import tempfiles
 from phongref.cpu_ref.errors import InputError
+from phongref.cpu_ref.limits import require_regular_file
 from phongref.cpu_ref.output import Frame, read_image, write_image, write_pixels
+from phongref.cpu_ref.programs import model_label
 from phongref.cpu_ref.scene import Scene
 
 from . import compare
@@ -87,9 +89,11 @@ REQUIRED_CHANNELS = ("R", "G", "B", "A", "Z")
 
 
 def reference_name(stem: str, scene: Scene) -> str:
-    """The file name of a case's reference: ``<stem>.<shading>.<interpolation>.<specular>.<W>x<H>.exr``."""
+    """The file name of a case's reference: ``<stem>.<shading>.<interpolation>.<specular>.<W>x<H>.exr``;
+    a user model's ``<shading>`` is ``<module>.<Class>`` (``toon.Toon``)."""
     s = scene.shading
-    return f"{stem}.{s.model}.{s.interpolation}.{s.specular}.{scene.image.width}x{scene.image.height}.exr"
+    model = re.sub(r"[^\w.-]+", "_", model_label(s.model).replace(".py:", "."))
+    return f"{stem}.{model}.{s.interpolation}.{s.specular}.{scene.image.width}x{scene.image.height}.exr"
 
 
 def variant_name(renderer: str) -> str:
@@ -454,6 +458,7 @@ def _header(path: Path) -> tuple[int, int, tuple[str, ...]]:
     """(W, H, channel names) from an image's header, without reading its pixels; only OpenEXR is accepted."""
     import OpenImageIO as oiio
 
+    require_regular_file(path, "reference")  # OpenImageIO would block on a FIFO
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
         raise InputError(f"{path}: cannot read reference: {_first_line(oiio.geterror())}; "
