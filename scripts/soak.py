@@ -7,8 +7,8 @@ pixels a side, more sizes than the GPU renderer keeps framebuffers for),
 the dodecahedron, the cube or an icosphere, a random rotation, one or two
 lights, and every shading model, interpolation and specular form.  Each is
 rendered on the GPU (one context per backend, alternating between the two
-with ``--gl both``) and by the CPU reference, and the two are compared as
-``check`` compares them.  At each checkpoint the script prints the resident
+with ``--gl both``) and by the CPU reference, and compared, by check's own
+:func:`phongref.validate.check.run_case` (warm frames: each render twice).  At each checkpoint the script prints the resident
 memory (VmRSS, and the peak ru_maxrss), the live GL objects of each context
 (:func:`gpu.render.gl_object_counts`) and the warm frame time of one fixed
 probe scene (128x128 Phong, median of 7) on each backend, so that drift is
@@ -29,6 +29,7 @@ import resource
 import statistics
 import sys
 import time
+from pathlib import Path
 
 from phongref.cpu_ref import pipeline
 from phongref.cpu_ref.allocator import reuse_freed_memory
@@ -36,7 +37,7 @@ from phongref.cpu_ref.scene import parse_scene
 from phongref.gpu import context
 from phongref.gpu import render as gpu_render
 from phongref.validate import compare
-from phongref.validate.check import scene_bounds
+from phongref.validate import check
 
 SIZES = [16 + 4 * k for k in range(47)] + [200]  # 48 sizes
 MESHES = ("dodecahedron", "cube", "icosphere:1", "icosphere:2")
@@ -66,15 +67,9 @@ def rss_kb() -> int:
 
 
 def check_one(scene, ctx) -> bool:
-    """Render on both backends and compare, by check's rules; True when it passes."""
-    prepared = pipeline.prepare(scene)
-    gpu = gpu_render.render(prepared, ctx)
-    cpu, geometry = pipeline.render_with_geometry(prepared)
-    H, W = cpu.alpha.shape
-    relative, scale = scene_bounds(scene)
-    result, _ = compare.compare(gpu, cpu, geometry.edge_pixels(H, W, compare.EDGE_MARGIN),
-                                compare.DEFAULT_THRESHOLD, relative=relative, scale=scale)
-    return result.passed
+    """Render on both backends and compare, exactly as ``check`` does (in this process); True when it passes."""
+    return check.run_case(Path(scene.source), scene, ctx, pipeline.CpuOptions(), None, None,
+                          compare.DEFAULT_THRESHOLD).case.comparison.passed
 
 
 def probe_ms(ctx) -> float:
