@@ -11,6 +11,7 @@ buffer, and runs the fragment stage per model on the pixels it won.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -117,7 +118,12 @@ class PreparedScene:
 
     def require_float32(self) -> None:
         """Raise InputError when float32 cannot represent this scene (see :mod:`cpu_ref.representable`)."""
+        self._representable_in_float32  # noqa: B018 (checked once: warm frames redraw one prepared scene)
+
+    @functools.cached_property
+    def _representable_in_float32(self) -> bool:
         representable.require_float32(self.scene, self.models)
+        return True
 
     @property
     def channels(self) -> int:

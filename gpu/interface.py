@@ -25,6 +25,7 @@ Rules:
 
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass
 
@@ -65,20 +66,29 @@ def declarations(source, interpolation: str) -> list[Declaration]:
     read as the scene's qualifier for ``interpolation``."""
     found = []
     for file in source.files:
-        code = _COMMENT.sub(lambda m: re.sub(r"[^\n]", " ", m.group(0)), file.text)  # keep line numbers
-        for m in _DECLARATION.finditer(code):
-            words = m["qualifiers"].split()
+        for storage, words, type_, name, line in _file_declarations(file.text):
             qualifier = ""
-            if m["storage"] != "uniform":
+            if storage != "uniform":
                 qualifier = "smooth"
                 for word in words:
                     if word in ("flat", "smooth", "noperspective"):
                         qualifier = word
                     elif word == "INTERP":
                         qualifier = INTERPOLATION_QUALIFIERS[interpolation]
-            line = code.count("\n", 0, m.start("storage")) + 1
-            found.append(Declaration(m["storage"], qualifier, m["type"], m["name"], file.path, line))
+            found.append(Declaration(storage, qualifier, type_, name, file.path, line))
     return found
+
+
+@functools.lru_cache(maxsize=256)
+def _file_declarations(text: str) -> tuple[tuple[str, tuple[str, ...], str, str, int], ...]:
+    """(storage, qualifier words, type, name, line) of each declaration in one file's text.
+
+    Parsed once per text: a program is checked on every frame it draws, and the
+    parse (regular expressions over the whole file) would otherwise cost more
+    than a small frame."""
+    code = _COMMENT.sub(lambda m: re.sub(r"[^\n]", " ", m.group(0)), text)  # keep line numbers
+    return tuple((m["storage"], tuple(m["qualifiers"].split()), m["type"], m["name"],
+                  code.count("\n", 0, m.start("storage")) + 1) for m in _DECLARATION.finditer(code))
 
 
 def _by_name(decls: list[Declaration], storage: str) -> dict[str, Declaration]:
