@@ -440,10 +440,12 @@ class UniformBudget:
         return None if not self.per_light else max(0, (self.limit - self.fixed) // self.per_light)
 
 
+@functools.lru_cache(maxsize=256)
 def uniform_budget(text: str, stage: str, limit: int) -> UniformBudget:
     """Count the interface uniforms an expanded stage declares (comments removed);
     the per-light arrays apart.  Declared but unused uniforms count too, so the
-    count may refuse a few lights the compiler would have taken, never the reverse."""
+    count may refuse a few lights the compiler would have taken, never the reverse.
+    Counted once per text (the light count is checked on every frame drawn)."""
     code = _LINE_COMMENT.sub("", _BLOCK_COMMENT.sub("", text))
     fixed = per_light = 0
     for name, array in dict(_UNIFORM.findall(code)).items():  # a name declared twice counts once
