@@ -233,6 +233,8 @@ class _Terminal(io.StringIO):
 def test_progress_bar_is_drawn_on_a_terminal(tmp_path, monkeypatch, capfd):
     terminal = _Terminal()
     monkeypatch.setattr("sys.stderr", terminal)
+    monkeypatch.delenv("CI", raising=False)  # a user's terminal, even when the suite runs in CI
+    monkeypatch.setenv("TERM", "xterm")
     demos.write_demos(tmp_path, "cpu", DEMO_SIZE, echo=False)
     assert "phongref demos" in terminal.getvalue()
     assert capfd.readouterr() == ("", "")
