@@ -5,6 +5,7 @@ run them; every way a model can be unusable gets its one-line message and
 exit status 2, before anything is drawn or written.
 """
 
+import importlib.resources
 import json
 import textwrap
 from pathlib import Path
@@ -244,8 +245,9 @@ def test_a_user_fragment_shader_on_the_other_models_vertex_shader_is_refused(cap
     frag.write_text((SHADERS / "phong.frag").read_text())
     message = _error(capsys, "check", "--size", "32x32", "--shading", "gouraud", "--frag", frag,
                      EXAMPLES / "broken" / "scene.toml")
+    installed = Path(str(importlib.resources.files("phongref.shaders").joinpath("gouraud.vert")))  # the wheel's too
     assert message == (f"phongref: {frag}:5: error: fragment input smooth vec3 v_position is not written by the "
-                       f"vertex shader {SHADERS / 'gouraud.vert'} (it writes smooth vec3 v_intensity)")
+                       f"vertex shader {installed} (it writes smooth vec3 v_intensity)")
 
 
 def test_a_varying_whose_qualifiers_differ_between_the_stages_is_refused(capsys, tint):
