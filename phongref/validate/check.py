@@ -625,8 +625,7 @@ def check_programs(ctx, scenes: list[Scene], vert: Path | None, frag: Path | Non
     """
     for scene in scenes:
         pipeline.prepare(scene).require_float32()
-        programs.check_light_count(ctx, scene, vert, frag)
-        programs.program_for(ctx, scene, vert, frag)
+        programs.program_for(ctx, scene, vert, frag)  # the light count first, then interface and compile
         uniform_values(program_class(scene.shading.model), scene)
 
 
