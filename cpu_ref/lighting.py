@@ -49,6 +49,10 @@ class LightingUniforms:
     channels : int                    channels the CPU computes: 3, or 1 when every
                                       colour is grey (R = G = B; then R is computed
                                       and replicated)
+    skip_zero_terms : bool            a term whose coefficient is 0 in every channel is
+                                      not evaluated (the GLSL's NO_DIFFUSE, NO_SPECULAR,
+                                      AMBIENT_ONLY); False evaluates every term, which
+                                      gives the same values (for tests and benchmarks)
     """
 
     u_eye: np.ndarray
@@ -62,11 +66,22 @@ class LightingUniforms:
     blinn: bool = False
     stable: bool = True
     channels: int = 3
+    skip_zero_terms: bool = True
+
+    @property
+    def diffuse_on(self) -> bool:
+        """Whether the diffuse term Kd (N.L) is evaluated: Kd is not 0 in every channel."""
+        return not self.skip_zero_terms or bool(np.any(self.u_Kd[:self.channels] != 0))
 
     @property
     def specular_on(self) -> bool:
         """Whether the specular term is evaluated: Ks is not 0 in every channel."""
-        return bool(np.any(self.u_Ks[:self.channels] != 0))
+        return not self.skip_zero_terms or bool(np.any(self.u_Ks[:self.channels] != 0))
+
+    @property
+    def ambient_only(self) -> bool:
+        """No light term is evaluated (no light, or neither term on): I = Ia Ka, N not read."""
+        return len(self.u_light_position) == 0 or not (self.diffuse_on or self.specular_on)
 
     def __post_init__(self) -> None:
         if self.channels not in (1, 3):
@@ -102,8 +117,10 @@ def intensity(P: np.ndarray, N: np.ndarray, u: LightingUniforms) -> np.ndarray:
     Parameters
     ----------
     P : (..., 3) float32 or float64   world-space positions
-    N : (..., 3) same dtype           unit normals, world space
-    u : LightingUniforms
+    N : (..., 3) same dtype           unit normals, world space (not read when
+                                      ``u.ambient_only``)
+    u : LightingUniforms              terms whose coefficient is 0 are not evaluated
+                                      (``u.diffuse_on``, ``u.specular_on``)
 
     Returns
     -------
@@ -121,7 +138,7 @@ def intensity(P: np.ndarray, N: np.ndarray, u: LightingUniforms) -> np.ndarray:
     _intensity_batch(
         flat_P, flat_N, u.u_eye.astype(P.dtype), u.u_light_position.astype(P.dtype), cast(u.u_light_ip).reshape(-1, C),
         values(u.u_Ia), values(u.u_Ka), values(u.u_Kd), values(u.u_Ks), ft(u.u_n), u.blinn, u.stable,
-        u.specular_on, ft, I,
+        u.diffuse_on, u.specular_on, ft, I,
     )
     return I.reshape(*P.shape[:-1], C)
 
@@ -199,7 +216,7 @@ def interpolated_normal(v: np.ndarray) -> np.ndarray:
 
 @numba.njit(cache=True)
 def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u_Ia, u_Ka, u_Kd, u_Ks, u_n, blinn,
-                  stable, specular_on, ft, I, k):
+                  stable, diffuse_on, specular_on, ft, I, k):
     """The equation at one point into I[k, :C]; the same steps as shaders/lighting.glsl.
 
     u_light_ip : (L, C) array, u_Ia ... u_Ks : C-tuples; the geometry once per
@@ -215,20 +232,27 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
     so no diffuse and no specular; n = 0 gives 1 where R.V > 0 (the limit
     n -> 0+), 0 where R.V <= 0.
 
-    specular_on: False when Ks is 0 in every channel: no R (or H) and no power
-    are formed, as the GLSL's NO_SPECULAR (the term is 0 either way).
+    Only what the scene uses, as the GLSL's defines (each term is 0 either way,
+    so the values are the same): specular_on False (Ks 0 in every channel, GLSL
+    NO_SPECULAR): no R (or H) and no power; diffuse_on False (NO_DIFFUSE): no
+    Kd (N.L); both False (AMBIENT_ONLY): no light loop and no V, N not read.
+    Runtime switches, so that every scene runs the same compiled kernel.
 
     stable: the specular power as exp(n * log(1 - d)) with d = 1 - R.V formed
     as |R - V|^2 / 2 (1 - N.H as |N - H|^2 / 2), no cancellation; otherwise
     the seed's pow(max(R.V, 0), n).
     """
     rgb = len(u_Ka) == 3  # tuples: known when compiling, so a grey scene's kernel has no G or B
-    # V = normalize(u_eye - P), scaled first; zero only with the eye exactly at P
-    Vx, Vy, Vz, has_V = _unit(u_eye[0] - Px, u_eye[1] - Py, u_eye[2] - Pz, ft(0), ft)
     r = g = b = u_Ia[0] * u_Ka[0]  # ambient term (eq. 1.4)
     if rgb:
         g, b = u_Ia[1] * u_Ka[1], u_Ia[2] * u_Ka[2]
-    for i in range(u_light_position.shape[0]):
+    lights = u_light_position.shape[0] if diffuse_on or specular_on else 0  # else ambient only
+    Vx = Vy = Vz = ft(0)
+    has_V = False
+    if lights:
+        # V = normalize(u_eye - P), scaled first; zero only with the eye exactly at P
+        Vx, Vy, Vz, has_V = _unit(u_eye[0] - Px, u_eye[1] - Py, u_eye[2] - Pz, ft(0), ft)
+    for i in range(lights):
         # L = normalize(light - P), scaled first; a light at P contributes nothing
         Qx, Qy, Qz = u_light_position[i, 0], u_light_position[i, 1], u_light_position[i, 2]
         # TINY is taken against the points' eye-relative magnitude, so that the
@@ -269,7 +293,17 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
             else:
                 specular = s ** u_n if s > ft(0) else ft(0)  # pow(0, n) -> 0
         # A light behind the surface, or in its plane, contributes neither diffuse nor specular.
-        if above:
+        if above and not diffuse_on:
+            r += u_light_ip[i, 0] * (u_Ks[0] * specular)
+            if rgb:
+                g += u_light_ip[i, 1] * (u_Ks[1] * specular)
+                b += u_light_ip[i, 2] * (u_Ks[2] * specular)
+        elif above and not specular_on:
+            r += u_light_ip[i, 0] * (u_Kd[0] * NdotL)
+            if rgb:
+                g += u_light_ip[i, 1] * (u_Kd[1] * NdotL)
+                b += u_light_ip[i, 2] * (u_Kd[2] * NdotL)
+        elif above:
             r += u_light_ip[i, 0] * (u_Kd[0] * NdotL + u_Ks[0] * specular)
             if rgb:
                 g += u_light_ip[i, 1] * (u_Kd[1] * NdotL + u_Ks[1] * specular)
@@ -281,10 +315,10 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
 
 @numba.njit(cache=True, parallel=True)
 def _intensity_batch(P, N, u_eye, u_light_position, u_light_ip, u_Ia, u_Ka, u_Kd, u_Ks, u_n, blinn, stable,
-                     specular_on, ft, I):
+                     diffuse_on, specular_on, ft, I):
     for k in numba.prange(P.shape[0]):
         _intensity_at(P[k, 0], P[k, 1], P[k, 2], N[k, 0], N[k, 1], N[k, 2], u_eye, u_light_position,
-                      u_light_ip, u_Ia, u_Ka, u_Kd, u_Ks, u_n, blinn, stable, specular_on, ft, I, k)
+                      u_light_ip, u_Ia, u_Ka, u_Kd, u_Ks, u_n, blinn, stable, diffuse_on, specular_on, ft, I, k)
 
 
 @numba.njit(cache=True, parallel=True)

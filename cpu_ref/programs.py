@@ -26,7 +26,11 @@ and two stages over whole batches (numpy, numba optional):
 :class:`Uniforms`: the transforms, ``u.lighting`` and the model's own uniforms
 as attributes (``u.u_bands``), each in the frame's precision;
 ``self.defines`` holds every define the GLSL program is compiled with
-(``NUM_LIGHTS``, ``INTERP``, the scene's and ``-D``'s), as strings.
+(``NUM_LIGHTS``, ``INTERP``, the terms the scene does not use: ``NO_DIFFUSE``,
+``NO_SPECULAR``, ``AMBIENT_ONLY``, then the scene's and ``-D``'s), as strings;
+a twin may read them as its GLSL does (``Phong`` interpolates no normal under
+``AMBIENT_ONLY``).  :func:`intensity` skips the zero terms by itself, from the
+lighting uniforms.
 
 Colour: the GLSL programs' colours are ``vec3`` (R, G, B).  A built-in
 program (``grey = True``) built for a grey scene (``channels = 1``, see
@@ -180,13 +184,25 @@ class Phong(Program):
     varyings = (Varying("v_position", 3), Varying("v_normal", 3))
     grey = True
 
+    def __init__(self, channels: int = 3, defines: Mapping[str, str] | None = None) -> None:
+        super().__init__(channels, defines)
+        # AMBIENT_ONLY: phong.frag does not read v_normal, so it is not interpolated.
+        self.ambient_only = "AMBIENT_ONLY" in self.defines
+        if self.ambient_only:
+            self.vertex_outputs = self.fragment_inputs = tuple(
+                v for v in self.vertex_outputs if v.name != "v_normal")
+
     def vertex(self, attrs, u):
         P, N = world(attrs, u)
         return clip_position(attrs, u), {"v_position": P, "v_normal": N}
 
     def fragment(self, varyings, u):
-        N = interpolated_normal(varyings["v_normal"])  # interpolation shortens normals; (0, 0, 0) if they cancel
-        return intensity(varyings["v_position"], N, u.lighting)
+        P = varyings["v_position"]
+        if self.ambient_only:
+            N = np.zeros(P.shape, P.dtype)  # as phong.frag: no light term, the normal is not read
+        else:
+            N = interpolated_normal(varyings["v_normal"])  # interpolation shortens normals; (0, 0, 0) if they cancel
+        return intensity(P, N, u.lighting)
 
 
 class Flat(Program):
@@ -300,7 +316,8 @@ def model_label(model: str) -> str:
 
 def scene_defines(scene: Scene) -> tuple[tuple[str, str], ...]:
     """The defines that specialize a program for a scene, as (name, value) pairs: the
-    renderer's (light count, interpolation, specular form), then the scene's own."""
+    renderer's (light count, interpolation, specular form, the terms the scene does not
+    use: NO_DIFFUSE, NO_SPECULAR, AMBIENT_ONLY), then the scene's own."""
     defines = [
         ("NUM_LIGHTS", str(len(scene.lights.points))),
         ("INTERP", INTERPOLATION_QUALIFIERS[scene.shading.interpolation]),
@@ -309,9 +326,21 @@ def scene_defines(scene: Scene) -> tuple[tuple[str, str], ...]:
         defines.append(("SPECULAR_BLINN", "1"))
     if scene.shading.specular_eval == "naive":
         defines.append(("SPECULAR_NAIVE", "1"))
-    if not any(np.any(np.asarray(scene.material_of(m).ks) != 0) for m in scene.models):
-        defines.append(("NO_SPECULAR", "1"))  # only what the scene uses: Ks = 0 everywhere
+    # Only what the scene uses: a term whose coefficient is 0 on every model and
+    # channel is not evaluated; with neither term, or no light, only the ambient.
+    no_diffuse, no_specular = _zero_everywhere(scene, "kd"), _zero_everywhere(scene, "ks")
+    if no_diffuse:
+        defines.append(("NO_DIFFUSE", "1"))
+    if no_specular:
+        defines.append(("NO_SPECULAR", "1"))
+    if not scene.lights.points or (no_diffuse and no_specular):
+        defines.append(("AMBIENT_ONLY", "1"))
     return (*defines, *scene.defines)
+
+
+def _zero_everywhere(scene: Scene, coefficient: str) -> bool:
+    """Whether a material coefficient ("kd", "ks") is 0 in every channel of every model."""
+    return not any(np.any(np.asarray(getattr(scene.material_of(m), coefficient)) != 0) for m in scene.models)
 
 
 def program(model: str | Scene, channels: int = 3) -> Program:

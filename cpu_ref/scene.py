@@ -39,7 +39,8 @@ IDENTIFIER = re.compile(r"^[A-Za-z_]\w*$")
 # Set by the renderer or from the scene: a scene may not give them again.
 BUILTIN_UNIFORMS = ("u_model", "u_normal_matrix", "u_view_projection", "u_eye", "u_light_position", "u_light_ip",
                     "u_Ia", "u_Ka", "u_Kd", "u_Ks", "u_n")
-BUILTIN_DEFINES = ("NUM_LIGHTS", "INTERP", "SPECULAR_BLINN", "SPECULAR_NAIVE")
+BUILTIN_DEFINES = ("NUM_LIGHTS", "INTERP", "SPECULAR_BLINN", "SPECULAR_NAIVE",
+                   "NO_DIFFUSE", "NO_SPECULAR", "AMBIENT_ONLY")
 INTERPOLATIONS = ("perspective", "screen")
 SPECULARS = ("phong", "blinn")
 DEPTH_MODES = ("standard", "reversed")
@@ -570,7 +571,7 @@ def _defines(doc: dict, source: str) -> tuple[tuple[str, str], ...]:
 def define_value(name: str, value: Any, where: "Where") -> tuple[str, str]:
     """One program define as (NAME, text)."""
     _require(bool(IDENTIFIER.match(name)), name, "expected an identifier as the define's name", where)
-    _require(name not in BUILTIN_DEFINES, name, "is set from the scene ([lights], [shading]); it cannot be given",
+    _require(name not in BUILTIN_DEFINES, name, "is set from the scene ([lights], [material], [shading]); it cannot be given",
              where)
     if value is True:
         return name, "1"

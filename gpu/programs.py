@@ -19,11 +19,22 @@ Defines, set from the scene:
 - ``SPECULAR_BLINN``: defined when ``specular = "blinn"``: (N.H)^n instead of (R.V)^n.
 - ``SPECULAR_NAIVE``: defined when ``specular_eval = "naive"``: the seed's pow(R.V, n)
   instead of exp(n log(1 - d)) with d = |R - V|^2 / 2.
-- ``NO_SPECULAR``: defined when Ks is 0 for every model: the specular term (R or
-  H, the power) is not evaluated; a user shader may use it the same way.
+- ``NO_SPECULAR``: defined when Ks is 0 in every channel of every model: the
+  specular term (R or H, the power) is not evaluated.
+- ``NO_DIFFUSE``: defined when Kd is 0 in every channel of every model: the
+  diffuse term Kd (N.L) is not evaluated.
+- ``AMBIENT_ONLY``: defined when the scene has no light, or both of the above:
+  ``intensity`` is Ia Ka, without the per-light loop, V or N (phong.frag does
+  not read ``v_normal``).
+
+  These three change no value (each skipped term is 0).  A user shader gets
+  them as well: ``intensity`` from ``lighting.glsl`` follows them, and the
+  shader may test them to skip work of its own; one that ignores them computes
+  the zero terms itself, with the same result.
 - ``INTERP``: ``smooth`` for ``interpolation = "perspective"``, ``noperspective``
   for ``"screen"``; put it on the varyings: ``INTERP out vec3 v_normal;``.
-- then the scene's ``[defines]`` and ``-D NAME[=VALUE]``, in that order.
+- then the scene's ``[defines]`` and ``-D NAME[=VALUE]``, in that order (not the
+  names above, which come from the scene).
 
 ``#include "file.glsl"`` is resolved by the loader, first next to the including
 file, then in the folders of ``--include-dir`` / ``$PHONGREF_INCLUDE_PATH``,

@@ -13,7 +13,10 @@
 //   SPECULAR_BLINN   defined: (N.H)^n, the seed's equation 1.7, H = normalize(L + V)
 //   SPECULAR_NAIVE   defined: the seed's pow(max(R.V, 0), n); otherwise the stable
 //                    form exp(n * log(1 - d)), d = 1 - R.V formed as |R - V|^2 / 2
-//   NO_SPECULAR      defined when Ks is 0 for every model: no R (or H), no power
+//   NO_SPECULAR      defined when Ks is 0 in every channel of every model: no R (or H), no power
+//   NO_DIFFUSE       defined when Kd is 0 in every channel of every model: no Kd*(N.L) term
+//   AMBIENT_ONLY     defined with no lights, or with both of the above: I = Ia*Ka, no
+//                    per-light loop, no V, and N is not read
 //
 // Defined values (README "Conventions"): a light at the shaded point
 // (|light - P| <= TINY * the points' magnitude relative to the eye, L = 0/0)
@@ -86,11 +89,11 @@ float log1m(float d)
 // I (R, G, B) at world position P with unit world normal N; not clamped.
 vec3 intensity(vec3 P, vec3 N)
 {
+    vec3 I = u_Ia * u_Ka;  // ambient term (eq. 1.4)
+#if NUM_LIGHTS > 0 && !defined(AMBIENT_ONLY)
     // V = normalize(u_eye - P), scaled first; zero only with the eye exactly at P
     vec3 V = unit_or_zero(u_eye - P, 0.0);
     bool has_V = V != vec3(0.0);
-    vec3 I = u_Ia * u_Ka;  // ambient term (eq. 1.4)
-#if NUM_LIGHTS > 0
     for (int i = 0; i < NUM_LIGHTS; ++i) {
         // L = normalize(light - P), scaled first; a light at P contributes nothing
         vec3 Q = u_light_position[i];
@@ -131,10 +134,16 @@ vec3 intensity(vec3 P, vec3 N)
 #endif
         }
 #endif
+#if defined(NO_DIFFUSE)
+        vec3 lit = u_light_ip[i] * (u_Ks * specular);
+#elif defined(NO_SPECULAR)
+        vec3 lit = u_light_ip[i] * (u_Kd * NdotL);
+#else
         vec3 lit = u_light_ip[i] * (u_Kd * NdotL + u_Ks * specular);
+#endif
         // A light behind the surface, or in its plane, contributes neither diffuse nor specular.
         I += above ? lit : vec3(0.0);
     }
-#endif
+#endif  // AMBIENT_ONLY
     return I;
 }

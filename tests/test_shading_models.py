@@ -360,7 +360,7 @@ def test_a_model_file_saved_again_is_imported_again_and_built_in_names_are_the_b
     ("[uniforms]\nu_tint = 'red'\n", "[uniforms] u_tint: expected a number, got string 'red'"),
     ('[uniforms]\n"2x" = 1.0\n', "[uniforms] 2x: expected a GLSL identifier as the uniform's name"),
     ("[defines]\nSCALE = [1, 2]\n", "[defines] SCALE: expected a string, a number or true, got array of 2"),
-    ("[defines]\nINTERP = 'flat'\n", "[defines] INTERP: is set from the scene ([lights], [shading]); it cannot be given"),
+    ("[defines]\nINTERP = 'flat'\n", "[defines] INTERP: is set from the scene ([lights], [material], [shading]); it cannot be given"),
     ("[shading]\nmodel = 'toon'\n", "[shading] model: expected one of 'phong', 'gouraud', 'flat' or 'file.py:Class' "
                                    "(a user model), got string 'toon'"),
 ])
