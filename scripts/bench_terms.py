@@ -1,54 +1,153 @@
-"""What skipping unused terms saves: warm frames with and without the specular term.
+"""What computing only what the scene uses saves, on both backends side by side.
 
-    .venv/bin/python -P scripts/bench_terms.py [--size 1024] [--repeat 9]
+    .venv/bin/python -P scripts/bench_terms.py [--size 1024] [--mesh-size 512] [--repeat 9]
 
-The seed's dodecahedron, Phong and Gouraud, at SIZE x SIZE: the seed's
-material, Ks = 0 (the specular term not evaluated: NO_SPECULAR in GLSL, no R
-and no power on the CPU), and no lights (ambient only), on the GPU and the CPU
-reference (float64), each case's frames run in turn (medians, see bench_gpu).
+Three tables of warm frame medians (ms), the GPU (llvmpipe) and the CPU
+reference (float64) measured in one process, each case's frames run in turn
+(see bench_gpu):
+
+1. Terms, the seed's dodecahedron at SIZE x SIZE, Phong and Gouraud: the seed's
+   material, Ks = 0, Kd = 0, both, and no lights; each with the skips (the
+   GLSL's NO_SPECULAR, NO_DIFFUSE, AMBIENT_ONLY; the CPU kernel's switches)
+   and with every term evaluated (the defines left out, the switches on).
+2. Shared vertices, Gouraud on icosphere:6 and :7 at MESH_SIZE: the vertex
+   stage once per vertex (the mesh as it is) against once per polygon corner
+   (the same mesh with every corner a vertex of its own).
+3. Channels, the dodecahedron at SIZE: a grey scene as drawn (the CPU carries
+   one channel) against the same scene carried in three; the GPU's programs are
+   vec3 either way, so its two columns time the same frame.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 import sys
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # python -P leaves the script's folder out
 
+from phongref.cpu_ref import programs as cpu_programs  # noqa: E402
 from phongref.cpu_ref.allocator import reuse_freed_memory  # noqa: E402
+from phongref.cpu_ref.mesh import Mesh  # noqa: E402
 from phongref.cpu_ref.pipeline import prepare, render  # noqa: E402
-from phongref.cpu_ref.scene import Image, Lights, Scene, Shading  # noqa: E402
+from phongref.cpu_ref.scene import Image, Model, Scene, Shading  # noqa: E402
 from phongref.gpu import context  # noqa: E402
+from phongref.gpu import programs as gpu_programs  # noqa: E402
 from phongref.gpu import render as gpu_render  # noqa: E402
 from bench_gpu import interleaved_medians_ms  # noqa: E402
 
-CASES = (("the seed's material", {}), ("Ks = 0", {"ks": 0.0}), ("no lights", None))
+TERMS = (("the seed's material", {}), ("Ks = 0", {"ks": 0.0}), ("Kd = 0", {"kd": 0.0}),
+         ("Kd = Ks = 0", {"kd": 0.0, "ks": 0.0}), ("no lights", None))
+SKIPS = ("NO_DIFFUSE", "NO_SPECULAR", "AMBIENT_ONLY")
 
 
-def _scene(size: int, shading: str, material: dict | None) -> Scene:
-    scene = Scene(image=Image(size, size), shading=Shading(model=shading))
+def _scene(size: int, shading: str, material: dict | None, mesh: str = "dodecahedron") -> Scene:
+    scene = Scene(image=Image(size, size), shading=Shading(model=shading), models=(Model(mesh=mesh),))
     if material is None:
         return scene.with_overrides(lights={"points": ()})
     return scene.with_overrides(material=material) if material else scene
 
 
+@contextlib.contextmanager
+def every_term():
+    """Both backends' programs built without the skip defines (the CPU twin reads them too)."""
+    full = cpu_programs.scene_defines
+    without = lambda scene: tuple(d for d in full(scene) if d[0] not in SKIPS)  # noqa: E731
+    gpu_programs.scene_defines = cpu_programs.scene_defines = without
+    try:
+        yield
+    finally:
+        gpu_programs.scene_defines = cpu_programs.scene_defines = full
+
+
+def _lighting(prepared, **changes):
+    """The prepared scene with its models' lighting uniforms changed (skip_zero_terms, channels)."""
+    models = tuple(dataclasses.replace(m, lighting=dataclasses.replace(m.lighting, **changes))
+                   for m in prepared.models)
+    return dataclasses.replace(prepared, models=models)
+
+
+def _per_corner(prepared):
+    """The same scene with every polygon corner a vertex of its own: nothing shared."""
+    def unshared(mesh: Mesh) -> Mesh:
+        return Mesh(mesh.name, mesh.positions[mesh.indices], np.arange(len(mesh.indices)), mesh.offsets,
+                    mesh.corner_normals)
+    models = tuple(dataclasses.replace(m, mesh=unshared(m.mesh)) for m in prepared.models)
+    return dataclasses.replace(prepared, models=models)
+
+
+def _gpu(ctx, prepared, full: bool = False):
+    def frame():
+        with every_term() if full else contextlib.nullcontext():
+            gpu_render.render(prepared, ctx)
+    return frame
+
+
+def _cpu(prepared, full: bool = False):
+    if full:
+        prepared = _lighting(prepared, skip_zero_terms=False)
+
+    def frame():
+        with every_term() if full else contextlib.nullcontext():
+            render(prepared)
+    return frame
+
+
+def _table(title: str, columns: tuple[str, ...]) -> None:
+    print(f"\n{title}\n")
+    print("| " + " | ".join(columns) + " |")
+    print("|" + "---|" * len(columns))
+
+
+def terms(ctx, size: int, repeat: int) -> None:
+    _table(f"Terms: dodecahedron, {size}x{size}",
+           ("shading", "case", "GPU", "GPU, every term", "CPU", "CPU, every term"))
+    for shading in ("phong", "gouraud"):
+        prepared = [prepare(_scene(size, shading, m)) for _, m in TERMS]
+        fns = [f for p in prepared for f in (_gpu(ctx, p), _gpu(ctx, p, True), _cpu(p), _cpu(p, True))]
+        times = interleaved_medians_ms(fns, repeat)
+        for k, (name, _) in enumerate(TERMS):
+            print(f"| {shading} | {name} | " + " | ".join(f"{t:.1f}" for t in times[4 * k:4 * k + 4]) + " |")
+
+
+def shared_vertices(ctx, size: int, repeat: int) -> None:
+    _table(f"Shared vertices: Gouraud, {size}x{size}",
+           ("mesh", "vertices", "corners", "GPU shared", "GPU per corner", "CPU shared", "CPU per corner"))
+    for level in (6, 7):
+        shared = prepare(_scene(size, "gouraud", {}, f"icosphere:{level}"))
+        corners = _per_corner(shared)
+        times = interleaved_medians_ms([_gpu(ctx, shared), _gpu(ctx, corners), _cpu(shared), _cpu(corners)], repeat)
+        mesh = shared.mesh
+        print(f"| icosphere:{level} | {mesh.n_vertices} | {len(mesh.indices)} | "
+              + " | ".join(f"{t:.1f}" for t in times) + " |")
+
+
+def channels(ctx, size: int, repeat: int) -> None:
+    _table(f"Channels: dodecahedron, {size}x{size}, a grey scene",
+           ("shading", "GPU", "GPU (same frame)", "CPU 1 channel", "CPU 3 channels"))
+    for shading in ("phong", "gouraud"):
+        grey = prepare(_scene(size, shading, {}))
+        rgb = _lighting(grey, channels=3)
+        times = interleaved_medians_ms([_gpu(ctx, grey), _gpu(ctx, rgb), _cpu(grey), _cpu(rgb)], repeat)
+        print(f"| {shading} | " + " | ".join(f"{t:.1f}" for t in times) + " |")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", type=int, default=1024)
+    parser.add_argument("--mesh-size", type=int, default=512)
     parser.add_argument("--repeat", type=int, default=9)
     args = parser.parse_args()
     reuse_freed_memory()
     ctx = context.get_context()
-    print(f"{args.size}x{args.size}, {ctx.info['GL_RENDERER']}; warm frame medians of {args.repeat}, ms")
-    print("| shading | case | GPU | CPU |")
-    print("|---|---|---|---|")
-    for shading in ("phong", "gouraud"):
-        prepared = [prepare(_scene(args.size, shading, m)) for _, m in CASES]
-        gpu = interleaved_medians_ms([lambda p=p: gpu_render.render(p, ctx) for p in prepared], args.repeat)
-        cpu = interleaved_medians_ms([lambda p=p: render(p) for p in prepared], args.repeat)
-        for (name, _), g, c in zip(CASES, gpu, cpu):
-            print(f"| {shading} | {name} | {g:.1f} | {c:.1f} |")
+    print(f"{ctx.info['GL_RENDERER']}; warm frame medians of {args.repeat}, ms")
+    terms(ctx, args.size, args.repeat)
+    shared_vertices(ctx, args.mesh_size, args.repeat)
+    channels(ctx, args.size, args.repeat)
     return 0
 
 
