@@ -78,11 +78,6 @@ class LightingUniforms:
         """Whether the specular term is evaluated: Ks is not 0 in every channel."""
         return not self.skip_zero_terms or bool(np.any(self.u_Ks[:self.channels] != 0))
 
-    @property
-    def ambient_only(self) -> bool:
-        """No light term is evaluated (no light, or neither term on): I = Ia Ka, N not read."""
-        return len(self.u_light_position) == 0 or not (self.diffuse_on or self.specular_on)
-
     def __post_init__(self) -> None:
         if self.channels not in (1, 3):
             raise ValueError(f"channels must be 1 or 3, got {self.channels}")
@@ -117,8 +112,8 @@ def intensity(P: np.ndarray, N: np.ndarray, u: LightingUniforms) -> np.ndarray:
     Parameters
     ----------
     P : (..., 3) float32 or float64   world-space positions
-    N : (..., 3) same dtype           unit normals, world space (not read when
-                                      ``u.ambient_only``)
+    N : (..., 3) same dtype           unit normals, world space (not read without a
+                                      light or with Kd and Ks both 0)
     u : LightingUniforms              terms whose coefficient is 0 are not evaluated
                                       (``u.diffuse_on``, ``u.specular_on``)
 
