@@ -321,3 +321,53 @@ def test_the_batch_keeps_each_cases_metrics_not_its_images(tmp_path):
     sizes = [len(pickle.dumps(o)) for o in outcomes]
     assert all(o.case.comparison.passed and o.case.comparison.covered > 0 for o in outcomes)
     assert max(sizes) < 4096 and abs(sizes[1] - sizes[0]) < 64, sizes  # not growing with the 16x pixels
+
+
+def _embedded(frame: Frame, shape: tuple[int, int], at: tuple[int, int]) -> Frame:
+    """``frame`` placed at row, column ``at`` of an empty frame of ``shape``."""
+    (y, x), (h, w) = at, frame.alpha.shape
+    rgb, alpha, depth = np.zeros((*shape, 3)), np.zeros(shape, np.float32), np.ones(shape, np.float32)
+    rgb[y:y + h, x:x + w], alpha[y:y + h, x:x + w], depth[y:y + h, x:x + w] = frame.rgb, frame.alpha, frame.depth
+    return Frame(rgb, alpha, depth)
+
+
+@pytest.mark.parametrize("at", [(0, 0), (9, 23)])
+def test_compare_judges_a_frame_the_same_inside_a_larger_empty_one(at):
+    # The rules run on the rectangle around what is covered, non-finite or an edge: the
+    # empty frame around it changes nothing but the frame-wide PSNR.  The GPU misses the
+    # block's corner, an edge pixel that only its uncovered neighbours outside the block explain.
+    covered = np.zeros((8, 8), bool)
+    covered[2:6, 2:6] = True
+    values = 0.5 + np.linspace(0, 1e-4, 64).reshape(8, 8)
+    cpu = _frame(values, covered)
+    missing = covered.copy()
+    missing[2, 2] = False
+    off = values + 4e-4
+    off[4, 4] += 2e-3
+    gpu = _frame(off, missing)
+    edge = np.zeros((8, 8), bool)
+    edge[2, 2] = True
+    small, small_diff = compare.compare(gpu, cpu, edge)
+    big_edge = np.zeros((40, 48), bool)
+    big_edge[at[0]:at[0] + 8, at[1]:at[1] + 8] = edge
+    big, big_diff = compare.compare(_embedded(gpu, (40, 48), at), _embedded(cpu, (40, 48), at), big_edge)
+    assert small.nfail == big.nfail == 1  # (4, 4) fails; the corner passes by its neighbours
+    strict, _ = compare.compare(_embedded(gpu, (40, 48), at), _embedded(cpu, (40, 48), at), np.zeros((40, 48), bool))
+    assert strict.nfail == 2  # without the edge allowance the corner fails too
+    for name in ("covered", "coverage_mismatch", "nonfinite", "max_abs", "mean_abs", "rms"):
+        assert getattr(big, name) == pytest.approx(getattr(small, name), rel=1e-12)
+    assert (big.max_x, big.max_y, big.max_channel) == (small.max_x + at[1], small.max_y + at[0], small.max_channel)
+    assert big.psnr == pytest.approx(small.psnr + 10 * np.log10(40 * 48 / 64), rel=1e-12)
+    assert np.array_equal(big_diff[at[0]:at[0] + 8, at[1]:at[1] + 8], small_diff)
+    assert np.count_nonzero(big_diff) == np.count_nonzero(small_diff)
+
+
+def test_compare_counts_a_non_finite_pixel_nothing_covers():
+    covered = np.zeros((16, 16), bool)
+    covered[2:5, 2:5] = True
+    cpu = _frame(np.full((16, 16), 0.5), covered)
+    rgb = np.array(cpu.rgb)
+    rgb[13, 14, 2] = np.inf  # far from the covered block, uncovered in both
+    result, diff = compare.compare(Frame(rgb, cpu.alpha, cpu.depth), cpu, np.zeros((16, 16), bool))
+    assert result.nonfinite == 1 and not result.passed and diff[13, 14] == np.inf
+    assert compare.compare(cpu, cpu, np.zeros((16, 16), bool))[0].passed

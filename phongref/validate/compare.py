@@ -214,20 +214,116 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
     -------
     Comparison, and the (H, W) float32 absolute difference, the largest over
     R, G and B (0 where neither covers, inf where a channel is not finite).
+
+    Notes
+    -----
+    A pixel that neither image covers, that is finite in both and not an
+    edge pixel passes every rule and differs by 0, so the rules run on the
+    smallest rectangle holding all other pixels, grown by one pixel on each
+    side so that every 3x3 neighbourhood the edge rule reads is inside it
+    (or at the image's border, as in the whole frame).
     """
     H, W = cpu.alpha.shape
-    g, c = np.asarray(gpu.rgb, np.float64), np.asarray(cpu.rgb, np.float64)
     gc, cc = gpu.covered, cpu.covered
-    nonfinite = ~np.isfinite(g).all(axis=-1) | ~np.isfinite(c).all(axis=-1)
+    nonfinite = ~(_finite_pixels(gpu.rgb) & _finite_pixels(cpu.rgb))
+    diff = np.zeros((H, W), np.float32)
+    box = _box(gc | cc | nonfinite | edge)
+    nfail, metrics = 0, (0.0, 0.0, 0.0, float("inf"), None, None, None)
+    if box is not None:
+        (y0, y1), (x0, x1) = box
+        at = (slice(y0, y1), slice(x0, x1))
+        parts = _rules(np.asarray(gpu.rgb[at], np.float64), gc[at], np.asarray(cpu.rgb[at], np.float64), cc[at],
+                       nonfinite[at], edge[at], threshold + scale, relative, _fragments_within(fragments, box))
+        diff[at], nfail = parts
+        metrics = _metrics(gpu.rgb[at], cpu.rgb[at], gc[at] & cc[at] & ~nonfinite[at], threshold, H * W)
+        if metrics[4] is not None:
+            metrics = (*metrics[:4], metrics[4] + x0, metrics[5] + y0, metrics[6])
+    max_abs, mean_abs, rms, psnr, max_x, max_y, max_channel = metrics
+    comparison = Comparison(
+        width=W,
+        height=H,
+        covered=int(np.count_nonzero(cc)),
+        coverage_mismatch=int(np.count_nonzero(gc != cc)),
+        nonfinite=int(np.count_nonzero(nonfinite)),
+        max_abs=float(max_abs),
+        mean_abs=float(mean_abs),
+        rms=float(rms),
+        psnr=float(psnr),
+        nfail=int(nfail),
+        threshold=threshold,
+        min_coverage=min_coverage,
+        relative_threshold=float(relative),
+        scale_threshold=float(scale),
+        max_x=max_x,
+        max_y=max_y,
+        max_channel=max_channel,
+    )
+    return comparison, diff
+
+
+# Per-pixel reductions over the channels, written out channel by channel: numpy's reductions
+# over a last axis of length 3 take several times longer than the elementwise operations.
+
+
+def _every_channel(x: np.ndarray) -> np.ndarray:
+    """(h, w) bool: x[..., k] for every channel k of the (h, w, C) bool array."""
+    out = x[..., 0].copy()
+    for k in range(1, x.shape[-1]):
+        out &= x[..., k]
+    return out
+
+
+def _largest_channel(x: np.ndarray) -> np.ndarray:
+    """(h, w): the largest of the channels of the (h, w, C) array (NaN where one is NaN)."""
+    out = x[..., 0].copy()
+    for k in range(1, x.shape[-1]):
+        np.maximum(out, x[..., k], out=out)
+    return out
+
+
+def _finite_pixels(rgb: np.ndarray) -> np.ndarray:
+    """(H, W) bool: every channel of the (H, W, C) array finite."""
+    out = np.isfinite(rgb[..., 0])
+    for k in range(1, rgb.shape[-1]):
+        out &= np.isfinite(rgb[..., k])
+    return out
+
+
+def _box(mask: np.ndarray) -> tuple[tuple[int, int], tuple[int, int]] | None:
+    """((y0, y1), (x0, x1)): the rows and columns holding every True pixel, grown by one on
+    each side within the image; None when there is none."""
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if not rows.size:
+        return None
+    H, W = mask.shape
+    return (max(int(rows[0]) - 1, 0), min(int(rows[-1]) + 2, H)), (max(int(cols[0]) - 1, 0), min(int(cols[-1]) + 2, W))
+
+
+def _fragments_within(fragments, box):
+    """The edge fragments inside the box, their rows and columns counted from its corner."""
+    if fragments is None:
+        return None
+    from types import SimpleNamespace
+
+    (y0, y1), (x0, x1) = box
+    rows, cols = np.asarray(fragments.rows), np.asarray(fragments.cols)
+    inside = (rows >= y0) & (rows < y1) & (cols >= x0) & (cols < x1)
+    return SimpleNamespace(rows=rows[inside] - y0, cols=cols[inside] - x0, rgb=np.asarray(fragments.rgb)[inside])
+
+
+def _rules(g: np.ndarray, gc: np.ndarray, c: np.ndarray, cc: np.ndarray, nonfinite: np.ndarray, edge: np.ndarray,
+           floor: float, relative: float, fragments) -> tuple[np.ndarray, int]:
+    """The per-pixel rules: (the (h, w) float32 difference, the number of failing pixels).
+
+    g, c : (h, w, 3) float64; gc, cc, nonfinite, edge : (h, w) bool; floor : threshold + scale
+    """
     both = gc & cc
     # Where only one covers, the difference is that image's value against 0.
     channel_diff = np.abs(np.where(gc[..., None], g, 0.0) - np.where(cc[..., None], c, 0.0))
-    diff = np.where(nonfinite, np.inf, np.where(gc | cc, channel_diff.max(axis=-1, initial=0.0), 0.0))
-
-    floor = threshold + scale
+    diff = np.where(nonfinite, np.inf, np.where(gc | cc, _largest_channel(channel_diff), 0.0))
     with np.errstate(invalid="ignore", over="ignore"):
         allowed = floor + relative * np.abs(np.where(np.isfinite(c), c, 0.0)) if relative else floor
-        strict_ok = (gc == cc) & (~both | np.all(channel_diff <= allowed, axis=-1)) & ~nonfinite
+        strict_ok = (gc == cc) & (~both | _every_channel(channel_diff <= allowed)) & ~nonfinite
     failed = ~strict_ok
     ys, xs = np.nonzero(edge)  # the neighbourhood rule, on the edge pixels only
     with np.errstate(invalid="ignore", over="ignore"):
@@ -237,44 +333,30 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
             edge_ok |= _fragment_match(g, gc, c, cc, floor, relative, ys, xs, fragments)
         edge_ok &= ~nonfinite[ys, xs]
     failed[ys, xs] &= ~edge_ok
+    return diff.astype(np.float32), int(np.count_nonzero(failed))
 
-    finite_both = (both & ~nonfinite)[..., None]
-    n = int(finite_both.sum())
-    max_x = max_y = max_channel = None
-    if n:
-        zero = np.float32(0)  # OpenImageIO compares float32: cast before selecting, not after
-        result = _oiio_compare(np.where(finite_both, np.asarray(gpu.rgb, np.float32), zero),
-                               np.where(finite_both, np.asarray(cpu.rgb, np.float32), zero), threshold)
-        # OpenImageIO averages over every pixel and channel; report per channel of a covered pixel.
-        per_covered = (H * W) / n
-        max_abs, mean_abs, rms, psnr = (result.maxerror, result.meanerror * per_covered,
-                                        result.rms_error * np.sqrt(per_covered), result.PSNR)
-        max_x, max_y, max_channel = int(result.maxx), int(result.maxy), CHANNELS[result.maxc]
-        if result.maxerror == 0:  # OpenImageIO then says (0, 0, R), covered or not: name a covered pixel
-            max_y, max_x = (int(v) for v in np.argwhere(finite_both[..., 0])[0])
-    else:
-        max_abs = mean_abs = rms = 0.0
-        psnr = float("inf")
-    comparison = Comparison(
-        width=W,
-        height=H,
-        covered=int(cc.sum()),
-        coverage_mismatch=int((gc != cc).sum()),
-        nonfinite=int(nonfinite.sum()),
-        max_abs=float(max_abs),
-        mean_abs=float(mean_abs),
-        rms=float(rms),
-        psnr=float(psnr),
-        nfail=int(failed.sum()),
-        threshold=threshold,
-        min_coverage=min_coverage,
-        relative_threshold=float(relative),
-        scale_threshold=float(scale),
-        max_x=max_x,
-        max_y=max_y,
-        max_channel=max_channel,
-    )
-    return comparison, diff.astype(np.float32)
+
+def _metrics(g: np.ndarray, c: np.ndarray, finite_both: np.ndarray, threshold: float, frame_pixels: int):
+    """(max_abs, mean_abs, rms, psnr, max_x, max_y, max_channel) of OpenImageIO's comparison of the
+    pixels both cover (the others zero), mean and RMS per channel of a covered pixel, PSNR over the
+    whole frame of ``frame_pixels`` pixels; coordinates within the arrays given."""
+    n = int(np.count_nonzero(finite_both))
+    if not n:
+        return 0.0, 0.0, 0.0, float("inf"), None, None, None
+    zero = np.float32(0)  # OpenImageIO compares float32: cast before selecting, not after
+    mask = finite_both[..., None]
+    result = _oiio_compare(np.where(mask, np.asarray(g, np.float32), zero),
+                           np.where(mask, np.asarray(c, np.float32), zero), threshold)
+    # OpenImageIO averages over every pixel and channel given; report per channel of a covered pixel.
+    per_covered = finite_both.size / n
+    # OpenImageIO's PSNR is 20 log10(peak / RMS) with the RMS over the pixels given: over the whole
+    # frame (the same peak, the other pixels zero) the RMS is sqrt(given / frame_pixels) times this one.
+    psnr = result.PSNR - 10.0 * np.log10(finite_both.size / frame_pixels)
+    max_x, max_y, max_channel = int(result.maxx), int(result.maxy), CHANNELS[result.maxc]
+    if result.maxerror == 0:  # OpenImageIO then says (0, 0, R), covered or not: name a covered pixel
+        max_y, max_x = (int(v) for v in np.argwhere(finite_both)[0])
+    return (result.maxerror, result.meanerror * per_covered, result.rms_error * np.sqrt(per_covered), psnr,
+            max_x, max_y, max_channel)
 
 
 # The heat map's log scale: |diff| from 10^-7 (black) to 10^0 (white-hot).
