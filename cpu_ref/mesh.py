@@ -16,6 +16,7 @@ Terms used throughout:
 
 from __future__ import annotations
 
+import collections
 import difflib
 import itertools
 import pathlib
@@ -125,6 +126,11 @@ class Mesh:
             raise ValueError("indices out of range of positions")
 
     @property
+    def nbytes(self) -> int:
+        """Bytes held by the arrays."""
+        return sum(a.nbytes for a in (self.positions, self.indices, self.offsets, self.corner_normals))
+
+    @property
     def n_vertices(self) -> int:
         """V, the number of rows of `positions`."""
         return self.positions.shape[0]
@@ -174,6 +180,8 @@ def load_mesh(spec: "str | Mesh", base_dir: pathlib.Path | None = None,
         mesh = _build_mesh(spec, base_dir, normals)
         if key is not None:
             _LOADED[key] = mesh
+    if not spec.lower().endswith(".obj"):
+        _keep_generated(key, mesh)
     return mesh
 
 
@@ -182,6 +190,21 @@ def load_mesh(spec: "str | Mesh", base_dir: pathlib.Path | None = None,
 # same normals gives the same Mesh again (meshes are immutable), so scenes and
 # cases that name one mesh share its memory and its vertex arrays.
 _LOADED: weakref.WeakValueDictionary[tuple, Mesh] = weakref.WeakValueDictionary()
+
+# Generated built-ins are also kept after their last user lets go, most recently used
+# last: ``check`` loads each case's meshes afresh (in its own process and in the
+# case's worker), and icosphere:8 takes about a second to generate.  Up to this many
+# bytes of arrays are kept (icosphere:8 is 145 MiB) and always the latest mesh; the
+# arrays are read-only, so no caller can change what the next one gets.
+KEPT_GENERATED_BYTES = 256 * 2**20
+_KEPT: collections.OrderedDict[tuple, Mesh] = collections.OrderedDict()
+
+
+def _keep_generated(key: tuple, mesh: Mesh) -> None:
+    _KEPT[key] = mesh
+    _KEPT.move_to_end(key)
+    while len(_KEPT) > 1 and sum(m.nbytes for m in _KEPT.values()) > KEPT_GENERATED_BYTES:
+        _KEPT.popitem(last=False)
 
 
 def _loaded_key(spec: str, base_dir: pathlib.Path | None, normals: Normals) -> tuple | None:

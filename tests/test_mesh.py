@@ -537,3 +537,34 @@ def test_loading_the_same_mesh_again_gives_the_same_mesh(tmp_path):
     assert load_mesh(str(path)) is first
     path.write_text(TRI + "v 1 1 0\nf 1 2 3\nf 2 4 3\n")  # changed: read again
     assert load_mesh("m.obj", tmp_path).n_polygons == 2
+
+
+def test_a_generated_mesh_is_made_once_per_process_and_cannot_be_changed():
+    import gc
+    import weakref
+
+    from phongref.cpu_ref import mesh as meshes
+
+    first = weakref.ref(load_mesh("icosphere:3"))  # no reference kept here: only the cache holds it
+    gc.collect()
+    again = load_mesh("icosphere:3")
+    assert first() is again and load_mesh("icosphere:3", normals="face") is not again
+    for name in ("positions", "indices", "offsets", "corner_normals"):
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(again, name)[0] = 0
+    assert meshes._KEPT, "generated meshes are kept"
+
+
+def test_kept_generated_meshes_stay_within_their_byte_budget(monkeypatch):
+    import gc
+    import weakref
+
+    from phongref.cpu_ref import mesh as meshes
+
+    monkeypatch.setattr(meshes, "_KEPT", type(meshes._KEPT)())
+    monkeypatch.setattr(meshes, "KEPT_GENERATED_BYTES", load_mesh("icosphere:2").nbytes + 1)
+    older = weakref.ref(load_mesh("icosphere:2", normals=10.0))
+    newer = weakref.ref(load_mesh("icosphere:2", normals=20.0))
+    gc.collect()
+    assert older() is None and newer() is not None  # the latest is kept, the one over budget let go
+    assert list(meshes._KEPT) == [("icosphere:2", 20.0)]

@@ -125,6 +125,11 @@ def scene_paths(args: list[Path]) -> list[Path]:
 def _warm_ms(fn, *args, **kwargs):
     """Run once to warm up (JIT, shader compile, allocations), then time a second run."""
     fn(*args, **kwargs)
+    return _timed_ms(fn, *args, **kwargs)
+
+
+def _timed_ms(fn, *args, **kwargs):
+    """(fn's result, its time in milliseconds)."""
     start = time.perf_counter()
     result = fn(*args, **kwargs)
     return result, (time.perf_counter() - start) * 1e3
@@ -171,11 +176,14 @@ class CpuRender:
 
 
 def render_cpu(prepared: pipeline.PreparedScene, options: pipeline.CpuOptions) -> CpuRender:
-    """Render the CPU reference with its edge pixels and edge fragments, then time a warm frame."""
+    """Render the CPU reference with its edge pixels and edge fragments, then time a warm frame.
+
+    The first render is the warm-up of the timed one: it runs every kernel the timed frame
+    runs (compiling them in a fresh process) and sizes the target's buffers."""
     target = pipeline.RasterTarget()
     margin = compare.edge_margin(options.snap_bits)
     frame, geometry = pipeline.render_with_geometry(prepared, options, target=target, edge_margin=margin)
-    _, ms = _warm_ms(pipeline.render_with_geometry, prepared, options, target=target)
+    _, ms = _timed_ms(pipeline.render_with_geometry, prepared, options, target=target)
     H, W = frame.alpha.shape
     return CpuRender(frame, geometry.edge_pixels(H, W, margin), ms, options, geometry.edge_fragments)
 
