@@ -15,7 +15,7 @@ import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numba
+from .jit_cache import numba  # numba, once its first kernel runs
 import numpy as np
 
 from . import raster, representable, threads

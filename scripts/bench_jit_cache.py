@@ -1,19 +1,30 @@
-"""First-frame cost of numba's JIT, with a fresh cache and with a kept one.
+"""First-process cost of numba's JIT: a fresh cache, a fresh cache with the shipped kernels, a kept cache.
 
-    .venv/bin/python scripts/bench_jit_cache.py [--repeat N]
+    .venv/bin/python -P scripts/bench_jit_cache.py [--repeat N] [--kernels]
 
 Each measurement is a fresh process with ``NUMBA_CACHE_DIR`` pointing at a
-folder of this script's: cold runs start with the folder empty (everything is
-compiled), warm runs find the folder the cold run filled.  Two commands:
-``phongref render`` of the seed's Phong scene at 512x512 on the CPU, and the
-test suite's first test (``tests/test_check.py``, a ``phongref check`` of the
+folder of this script's.  "cold" runs start with the folder empty and no
+shipped kernels (``cpu_ref/jit-cache`` moved aside for the run): everything
+is compiled.  "shipped" runs start with the folder empty and the kernels
+``scripts/build_jit_cache.py`` made (it is run first when they are missing):
+they are copied in and loaded.  "warm" runs find the folder the cold run
+filled.  Three commands: ``phongref check`` of the seed's Phong scene
+(256x256), ``phongref render`` of it at 512x512 on the CPU, and the test
+suite's first test (``tests/test_check.py``, a ``phongref check`` of the
 expected-image scenes).  Prints the wall time of the whole process, median
 of ``--repeat`` runs.
+
+``--kernels`` first lists what a cold ``phongref check`` of that scene
+compiles: each kernel specialization numba compiles at its first call (the
+kernels it calls are compiled with it, inside its time), from numba's
+compile events, in a fresh process that renders the case's CPU frame as
+check's worker does.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import shutil
 import statistics
@@ -24,14 +35,48 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+SHIPPED = ROOT / "cpu_ref" / "jit-cache"
 SCENE = ROOT / "tests" / "fixtures" / "vectors" / "seed_phong.toml"
 FIRST_TEST = "tests/test_check.py::test_check_passes_the_vectors_and_prints_the_contract_json"
 
+KERNELS = """
+import sys, time
+import numba.core.event as event
+
+class Compiles(event.Listener):
+    def __init__(self):
+        self.open, self.done = [], []
+    def on_start(self, e):
+        self.open.append(time.perf_counter())
+    def on_end(self, e):
+        start = self.open.pop()
+        if not self.open:  # a kernel called first from Python; its callees are compiled inside it
+            f = e.data["dispatcher"].py_func
+            self.done.append((time.perf_counter() - start, f"{f.__module__.rsplit('.', 1)[-1]}.{f.__name__}",
+                              e.data["args"]))
+
+compiles = Compiles()
+event.register("numba:compile", compiles)
+from phongref import api
+from phongref.cpu_ref import pipeline
+from phongref.validate import check
+
+start = time.perf_counter()
+check.render_cpu(pipeline.prepare(api.load_scene(sys.argv[1])), pipeline.CpuOptions(subpixel_bits=8))
+total = time.perf_counter() - start
+for seconds, name, args in compiles.done:
+    dtypes = sorted({str(a.dtype) for a in args if hasattr(a, "dtype")})
+    print(f"  {seconds:6.2f} s  {name:32s} {'/'.join(dtypes)}")
+print(f"  {sum(s for s, _, _ in compiles.done):6.2f} s  {len(compiles.done)} specializations compiled "
+      f"(first CPU frame {total:.2f} s)")
+"""
+
 
 def commands(out: Path) -> dict[str, list[str]]:
-    bin_dir = Path(sys.executable).parent
+    phongref = str(Path(sys.executable).parent / "phongref")
     return {
-        "phongref render (CPU, 512x512)": [str(bin_dir / "phongref"), "render", str(SCENE), "--backend", "cpu",
+        "phongref check (seed, 256x256)": [phongref, "check", str(SCENE)],
+        "phongref render (CPU, 512x512)": [phongref, "render", str(SCENE), "--backend", "cpu", "--size", "512x512",
                                            "-o", str(out / "frame.exr")],
         "pytest, the suite's first test": [sys.executable, "-P", "-m", "pytest", "-q", "-p", "no:cacheprovider", FIRST_TEST],
     }
@@ -44,23 +89,45 @@ def timed(command: list[str], cache: Path) -> float:
     return time.perf_counter() - start
 
 
+@contextlib.contextmanager
+def without_shipped():
+    """The shipped kernels moved aside while the block runs."""
+    aside = SHIPPED.with_name(SHIPPED.name + ".aside")
+    SHIPPED.rename(aside)
+    try:
+        yield
+    finally:
+        aside.rename(SHIPPED)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--kernels", action="store_true", help="first list what a cold check compiles")
     args = parser.parse_args()
+    if not SHIPPED.is_dir():
+        subprocess.run([sys.executable, "-P", str(ROOT / "scripts" / "build_jit_cache.py")], check=True)
     with tempfile.TemporaryDirectory(prefix="phongref-jit-") as tmp:
         tmp = Path(tmp)
+        if args.kernels:
+            print("what a cold `phongref check` of the seed scene compiles (seconds, kernel, dtypes):")
+            with without_shipped():
+                env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp / "kernels"))
+                subprocess.run([sys.executable, "-P", "-c", KERNELS, str(SCENE)], env=env, check=True)
         print(f"fresh process each, NUMBA_CACHE_DIR under {tmp}; wall seconds, median of {args.repeat} [min-max]")
-        print(f"{'command':34s} {'cold (empty cache)':>22s} {'warm (cache kept)':>22s}")
+        print(f"{'command':32s} {'cold (empty cache)':>20s} {'shipped kernels':>20s} {'warm (cache kept)':>20s}")
         for label, command in commands(tmp).items():
-            cold, warm = [], []
+            cold, shipped, warm = [], [], []
             for i in range(args.repeat):
                 cache = tmp / f"cache-{i}"
-                cold.append(timed(command, cache))
-                warm.append(timed(command, cache))
+                with without_shipped():
+                    cold.append(timed(command, cache))
+                    warm.append(timed(command, cache))
                 shutil.rmtree(cache)
-            cells = [f"{statistics.median(t):6.1f} [{min(t):5.1f}-{max(t):5.1f}]" for t in (cold, warm)]
-            print(f"{label:34s} {cells[0]:>22s} {cells[1]:>22s}", flush=True)
+                shipped.append(timed(command, cache))
+                shutil.rmtree(cache)
+            cells = [f"{statistics.median(t):5.1f} [{min(t):4.1f}-{max(t):4.1f}]" for t in (cold, shipped, warm)]
+            print(f"{label:32s} {cells[0]:>20s} {cells[1]:>20s} {cells[2]:>20s}", flush=True)
 
 
 if __name__ == "__main__":

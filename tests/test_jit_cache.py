@@ -182,3 +182,115 @@ def test_run_uncached_leaves_other_packages_caching(monkeypatch):
     Dispatcher.enable_caching(Kernel("phongref.cpu_ref.raster"))
     Dispatcher.enable_caching(Kernel("someone_else"))
     assert calls == ["someone_else"]
+
+
+KERNEL_MODULE = """
+import numba
+
+
+@numba.njit(cache=True)
+def triple(x):
+    return 3 * x
+"""
+
+SHIPPED_CHILD = """
+import sys
+from pathlib import Path
+from phongref.cpu_ref import jit_cache
+jit_cache.load()
+folder, shipped = Path(sys.argv[1]), Path(sys.argv[2])
+sys.path.insert(0, str(folder))
+print("seeded", jit_cache.seed_cache(shipped, jit_cache.kernel_cache_path(folder / "kernels.py")))
+import kernels
+assert kernels.triple(14) == 42
+print("hits", sum(kernels.triple.stats.cache_hits.values()), "misses", sum(kernels.triple.stats.cache_misses.values()))
+"""
+
+
+def _shipped_run(folder: Path, shipped: Path, cache: Path) -> list[str]:
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+    proc = subprocess.run([sys.executable, "-P", "-c", SHIPPED_CHILD, str(folder), str(shipped)], env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout.split()
+
+
+def _ship(tmp_path: Path) -> Path:
+    """A kernel compiled in a build folder, and numba's files for it gathered as a package ships them."""
+    build = tmp_path / "build"
+    build.mkdir()
+    (build / "kernels.py").write_text(KERNEL_MODULE)
+    cache = tmp_path / "build-cache"
+    assert _shipped_run(build, tmp_path / "none", cache) == ["seeded", "0", "hits", "0", "misses", "1"]  # compiled
+    shipped = tmp_path / "shipped"
+    shipped.mkdir()
+    for path in cache.rglob("kernels.*.nb[ic]"):
+        shutil.copyfile(path, shipped / path.name)
+    return shipped
+
+
+def test_shipped_kernels_load_in_another_folder_without_compiling(tmp_path):
+    shipped = _ship(tmp_path)
+    installed = tmp_path / "site" / "elsewhere"
+    installed.mkdir(parents=True)
+    shutil.copyfile(tmp_path / "build" / "kernels.py", installed / "kernels.py")  # the same source, another path
+    assert _shipped_run(installed, shipped, tmp_path / "fresh") == ["seeded", "1", "hits", "1", "misses", "0"]
+
+
+def test_shipped_kernels_of_other_sources_are_compiled_afresh(tmp_path):
+    shipped = _ship(tmp_path)
+    installed = tmp_path / "site"
+    installed.mkdir()
+    (installed / "kernels.py").write_text(KERNEL_MODULE.replace("3 * x", "x * 3"))  # changed since the build
+    assert _shipped_run(installed, shipped, tmp_path / "fresh") == ["seeded", "1", "hits", "0", "misses", "1"]
+
+
+def test_seeding_leaves_an_index_numba_already_has(tmp_path):
+    shipped, target = tmp_path / "shipped", tmp_path / "target"
+    shipped.mkdir(), target.mkdir()
+    for name in ("raster.f-10.py311.nbi", "raster.f-10.py311.1.nbc", "raster.g-20.py311.nbi", "raster.g-20.py311.1.nbc"):
+        (shipped / name).write_text("shipped")
+    (target / "raster.f-10.py311.nbi").write_text("numba's own")
+    assert jit_cache.seed_cache(shipped, target) == 1
+    assert (target / "raster.f-10.py311.nbi").read_text() == "numba's own"
+    assert not (target / "raster.f-10.py311.1.nbc").exists()
+    assert (target / "raster.g-20.py311.nbi").read_text() == (target / "raster.g-20.py311.1.nbc").read_text() == "shipped"
+    assert jit_cache.seed_cache(shipped, target) == 0 and jit_cache.seed_cache(tmp_path / "none", target) == 0
+
+
+def test_the_kernels_are_cached_where_seeding_puts_them():
+    from phongref.cpu_ref import raster
+
+    jit_cache.load()
+    assert Path(raster.rasterize.stats.cache_path) == jit_cache.kernel_cache_path()
+
+
+GPU_ONLY_CHILD = """
+import sys
+from phongref import api, cli
+scene = api.load_scene(sys.argv[1])
+if sys.argv[2] == "api":
+    image = api.render(scene, sys.argv[3], size=(32, 32))
+    assert image.coverage.any()
+else:
+    assert cli.main(["render", sys.argv[1], "--backend", sys.argv[3], "--size", "32x32", "-o", sys.argv[4]]) == 0
+print(sorted({m.split(".")[0] for m in sys.modules} & {"numba", "llvmlite"}))
+"""
+
+
+@pytest.mark.parametrize("backend, loaded", [("gpu", "[]"), ("cpu", "['llvmlite', 'numba']")])
+@pytest.mark.parametrize("via", ["api", "cli"])
+def test_rendering_on_the_gpu_loads_no_numba(tmp_path, via, backend, loaded):
+    proc = subprocess.run([sys.executable, "-P", "-c", GPU_ONLY_CHILD, str(SCENE), via, backend,
+                           str(tmp_path / "frame.exr")], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == loaded
+
+
+def test_a_kernel_defined_before_numba_loads_calls_the_kernels_of_its_module():
+    from phongref.cpu_ref import raster
+
+    assert raster.rasterize.py_func.__name__ == "rasterize"  # the Python function, before and after loading
+    numba = jit_cache.load()
+    assert isinstance(raster.rasterize, numba.core.dispatcher.Dispatcher)  # the module's name is the dispatcher
+    assert raster.numba is numba and jit_cache.numba is numba
