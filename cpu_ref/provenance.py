@@ -31,9 +31,11 @@ model file gives another.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import importlib.metadata
 import json
+import weakref
 from pathlib import Path
 from typing import Any
 
@@ -47,14 +49,24 @@ CHECKED_AGAINST = PREFIX + "checked_against"
 CHECKED_BY_CPU, NOT_CHECKED = "cpu reference", "none (gpu frame stored without a CPU check)"
 
 
-def _canonical(value: Any, key: str | None = None) -> Any:
-    if key == "mesh" and isinstance(value, dict):  # a loaded Mesh: its arrays, not its name or path
+def mesh_digest(mesh) -> str:
+    """``mesh sha256:<hex>`` of a loaded Mesh's arrays (not its name or path), computed once per
+    Mesh: meshes are immutable, and check digests a case's scene twice (icosphere:8 is 145 MiB)."""
+    known = _MESH_DIGESTS.get(mesh)
+    if known is None:
         digest = hashlib.sha256()
         for name in ("positions", "indices", "offsets", "corner_normals"):
-            array = np.ascontiguousarray(value[name])
+            array = np.ascontiguousarray(getattr(mesh, name))
             digest.update(f"{name} {array.dtype.str} {array.shape}".encode())
             digest.update(array.tobytes())
-        return "mesh sha256:" + digest.hexdigest()
+        known = _MESH_DIGESTS[mesh] = "mesh sha256:" + digest.hexdigest()
+    return known
+
+
+_MESH_DIGESTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _canonical(value: Any, key: str | None = None) -> Any:
     if isinstance(value, dict):
         return {k: _canonical(v, k) for k, v in value.items() if k != "source"}
     if isinstance(value, (list, tuple)):
@@ -75,8 +87,11 @@ def _canonical(value: Any, key: str | None = None) -> Any:
 
 def scene_canonical(scene: Scene) -> str:
     """The scene as canonical JSON (see the module docstring)."""
-    return json.dumps(_canonical(dataclasses.asdict(scene)), sort_keys=True, separators=(",", ":"),
-                      allow_nan=False)
+    # Loaded meshes become their digests first: asdict would copy their arrays.
+    models = tuple(dataclasses.replace(m, mesh=mesh_digest(m.mesh)) if not isinstance(m.mesh, str) else m
+                   for m in scene.models)
+    return json.dumps(_canonical(dataclasses.asdict(dataclasses.replace(scene, models=models))), sort_keys=True,
+                      separators=(",", ":"), allow_nan=False)
 
 
 def scene_digest(scene: Scene) -> str:
@@ -84,11 +99,17 @@ def scene_digest(scene: Scene) -> str:
     return hashlib.sha256(scene_canonical(scene).encode("utf-8")).hexdigest()
 
 
+@functools.cache
+def installed_version() -> str:
+    """The installed distribution's version (phongref.__version__ is its source); read once per
+    process: reading a distribution's metadata takes milliseconds, twice per checked case."""
+    return importlib.metadata.version("phongref")
+
+
 def attributes(scene: Scene, renderer: str, *, shader_sha256: str | None = None,
                cpu_options: str | None = None, image: str | None = None) -> dict[str, str]:
     """The metadata of a file made from ``scene`` (see the module docstring for the names)."""
-    # The installed distribution's version (phongref.__version__ is its source).
-    __version__ = importlib.metadata.version("phongref")
+    __version__ = installed_version()
     attrs = {"Software": f"phongref {__version__}", PREFIX + "version": __version__,
              PREFIX + "renderer": renderer, PREFIX + "scene_sha256": scene_digest(scene)}
     for name, value in (("shader_sha256", shader_sha256), ("cpu_options", cpu_options), ("image", image)):
