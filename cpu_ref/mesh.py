@@ -125,6 +125,14 @@ class Mesh:
         if m and (self.indices.min() < 0 or self.indices.max() >= len(self.positions)):
             raise ValueError("indices out of range of positions")
 
+    def __reduce__(self):
+        # A generated built-in travels by what it was made from (a check case's scene goes to a
+        # worker process): the worker makes it, or finds it kept, instead of unpickling its arrays.
+        made = _GENERATED.get(self)
+        if made is not None:
+            return load_mesh, (made[0], None, made[1])
+        return Mesh, (self.name, self.positions, self.indices, self.offsets, self.corner_normals)
+
     @property
     def nbytes(self) -> int:
         """Bytes held by the arrays."""
@@ -181,6 +189,7 @@ def load_mesh(spec: "str | Mesh", base_dir: pathlib.Path | None = None,
         if key is not None:
             _LOADED[key] = mesh
     if not spec.lower().endswith(".obj"):
+        _GENERATED[mesh] = (spec, normals)
         _keep_generated(key, mesh)
     return mesh
 
@@ -190,6 +199,9 @@ def load_mesh(spec: "str | Mesh", base_dir: pathlib.Path | None = None,
 # same normals gives the same Mesh again (meshes are immutable), so scenes and
 # cases that name one mesh share its memory and its vertex arrays.
 _LOADED: weakref.WeakValueDictionary[tuple, Mesh] = weakref.WeakValueDictionary()
+
+# Generated built-ins and what they were made from (a spec and normals), for pickling.
+_GENERATED: weakref.WeakKeyDictionary[Mesh, tuple] = weakref.WeakKeyDictionary()
 
 # Generated built-ins are also kept after their last user lets go, most recently used
 # last: ``check`` loads each case's meshes afresh (in its own process and in the

@@ -568,3 +568,18 @@ def test_kept_generated_meshes_stay_within_their_byte_budget(monkeypatch):
     gc.collect()
     assert older() is None and newer() is not None  # the latest is kept, the one over budget let go
     assert list(meshes._KEPT) == [("icosphere:2", 20.0)]
+
+
+def test_a_generated_mesh_is_pickled_by_what_it_was_made_from():
+    import pickle
+
+    from phongref.api import mesh_from_arrays
+
+    sphere = load_mesh("icosphere:4", normals=30.0)
+    data = pickle.dumps(sphere)
+    assert len(data) < 1000 and pickle.loads(data) is sphere  # the worker makes it, or finds it kept
+    arrays = mesh_from_arrays(sphere.positions, sphere.indices, offsets=sphere.offsets)
+    copy = pickle.loads(pickle.dumps(arrays))  # a mesh of the caller's own travels with its arrays
+    assert copy is not arrays and len(pickle.dumps(arrays)) > sphere.positions.nbytes
+    for name in ("positions", "indices", "offsets", "corner_normals"):
+        assert np.array_equal(getattr(copy, name), getattr(arrays, name))
