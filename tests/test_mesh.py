@@ -537,3 +537,49 @@ def test_loading_the_same_mesh_again_gives_the_same_mesh(tmp_path):
     assert load_mesh(str(path)) is first
     path.write_text(TRI + "v 1 1 0\nf 1 2 3\nf 2 4 3\n")  # changed: read again
     assert load_mesh("m.obj", tmp_path).n_polygons == 2
+
+
+def test_a_generated_mesh_is_made_once_per_process_and_cannot_be_changed():
+    import gc
+    import weakref
+
+    from phongref.cpu_ref import mesh as meshes
+
+    first = weakref.ref(load_mesh("icosphere:3"))  # no reference kept here: only the cache holds it
+    gc.collect()
+    again = load_mesh("icosphere:3")
+    assert first() is again and load_mesh("icosphere:3", normals="face") is not again
+    for name in ("positions", "indices", "offsets", "corner_normals"):
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(again, name)[0] = 0
+    assert meshes._KEPT, "generated meshes are kept"
+
+
+def test_kept_generated_meshes_stay_within_their_byte_budget(monkeypatch):
+    import gc
+    import weakref
+
+    from phongref.cpu_ref import mesh as meshes
+
+    monkeypatch.setattr(meshes, "_KEPT", type(meshes._KEPT)())
+    monkeypatch.setattr(meshes, "KEPT_GENERATED_BYTES", load_mesh("icosphere:2").nbytes + 1)
+    older = weakref.ref(load_mesh("icosphere:2", normals=10.0))
+    newer = weakref.ref(load_mesh("icosphere:2", normals=20.0))
+    gc.collect()
+    assert older() is None and newer() is not None  # the latest is kept, the one over budget let go
+    assert list(meshes._KEPT) == [("icosphere:2", 20.0)]
+
+
+def test_a_generated_mesh_is_pickled_by_what_it_was_made_from():
+    import pickle
+
+    from phongref.api import mesh_from_arrays
+
+    sphere = load_mesh("icosphere:4", normals=30.0)
+    data = pickle.dumps(sphere)
+    assert len(data) < 1000 and pickle.loads(data) is sphere  # the worker makes it, or finds it kept
+    arrays = mesh_from_arrays(sphere.positions, sphere.indices, offsets=sphere.offsets)
+    copy = pickle.loads(pickle.dumps(arrays))  # a mesh of the caller's own travels with its arrays
+    assert copy is not arrays and len(pickle.dumps(arrays)) > sphere.positions.nbytes
+    for name in ("positions", "indices", "offsets", "corner_normals"):
+        assert np.array_equal(getattr(copy, name), getattr(arrays, name))
