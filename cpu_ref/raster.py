@@ -41,9 +41,14 @@ Three ways to evaluate Q at a pixel (the speed/accuracy switches):
   x += 1/slope and Q += dQ/dy per scanline, Q += dQ/dx per pixel.  Rounding
   accumulates along edges and spans; coverage stays exact.
 
-Rows are split into horizontal bands filled in parallel (numba threads);
-each band walks every polygon, and in the direct modes a pixel's value does
-not depend on the split.
+The per-polygon set-up (snapping, rows, culling, 1/area, each corner's
+interpolants) is done once, in parallel over corners and polygons, into
+arrays allocated once per call; then rows are split into horizontal bands
+filled in parallel (numba threads), each band walking every polygon's
+record (two loads to skip one outside the band).  In the direct modes a
+pixel's value does not depend on the split.  Measured at 1024x1024 on an
+icosphere of 1.3M triangles: 265 ms for the rasterizer when every band
+repeated the set-up (and allocated its scratch arrays per polygon), 75 ms now.
 
 What it does not do: clipping (polygons must be clipped so that w > 0 and
 within the guard band, see ``clip.py``), back-face culling beyond the signed
@@ -136,6 +141,14 @@ def rasterize(win, var, qual, indices, offsets, mode, cull, depth, prim_id, out,
               subpixel_bits=SUBPIXEL_BITS):
     """Rasterize polygons into the depth, primitive-index and varying buffers.
 
+    Two passes.  The set-up, once per corner and once per polygon, in
+    parallel over them: each corner snapped and its interpolants Q formed,
+    each polygon's rows, signed area (culling) and, for a triangle, the
+    reciprocal of its float area, written into arrays allocated once per
+    call.  Then the fill, in parallel over bands of rows, from those records:
+    a band skips a polygon outside its rows at the cost of two loads, and no
+    pixel's value depends on which pass or band computed what.
+
     Parameters
     ----------
     win : (C, 4) float     window x, y (pixels, y up), z in [0, 1], and 1/w_clip per corner
@@ -157,53 +170,65 @@ def rasterize(win, var, qual, indices, offsets, mode, cull, depth, prim_id, out,
     """
     H = depth.shape[0]
     one = np.int64(1) << subpixel_bits
+    C, P = win.shape[0], offsets.shape[0] - 1
+    # Per corner: the interpolants Q = (z, 1/w, q_k), and the position snapped to the
+    # sub-pixel grid (round half to even, as lrint does).
+    Qc = _corner_interpolants(win, var, qual, ft)
+    snapped = np.empty((C, 2), np.int64)
+    for c in numba.prange(C):
+        snapped[c, 0] = round(win[c, 0] * ft(one))
+        snapped[c, 1] = round(win[c, 1] * ft(one))
+    # Per polygon: its rows [j0, j1) (empty when it has no area or is culled), 1/area for a triangle.
+    rows = np.empty((P, 2), np.int64)
+    inv_area = np.zeros(P if mode == PLANE else 0, ft)
+    for p in numba.prange(P):
+        corners = indices[offsets[p]:offsets[p + 1]]
+        rows[p, 0], rows[p, 1] = _drawn_rows(corners, snapped, cull, H, one)
+        if mode == PLANE and rows[p, 0] < rows[p, 1]:
+            inv_area[p] = _plane_setup(corners, win, ft)[6]
+    # The fill, band by band.
     for b in numba.prange(bands):
         lo, hi = b * H // bands, (b + 1) * H // bands
-        for p in range(offsets.shape[0] - 1):
-            _fill_polygon(p, win, var, qual, indices, offsets, mode, cull, lo, hi, depth, prim_id, out, ft, one)
+        for p in range(P):
+            j0, j1 = max(rows[p, 0], lo), min(rows[p, 1], hi)
+            if j0 >= j1:
+                continue
+            corners = indices[offsets[p]:offsets[p + 1]]
+            if mode == PLANE:
+                _fill_plane(p, corners, snapped, Qc, inv_area[p], j0, j1, win, var, qual, depth, prim_id, out, ft,
+                            one)
+            else:
+                _fill_scanline(p, corners, snapped, Qc, j0, j1, win, var, qual, mode, depth, prim_id, out, ft, one)
 
 
 @numba.njit(cache=True)
-def _fill_polygon(p, win, var, qual, indices, offsets, mode, cull, lo, hi, depth, prim_id, out, ft, one):
-    """Snap, cull and fill polygon p on rows [lo, hi)."""
-    start, n = offsets[p], offsets[p + 1] - offsets[p]
-    corners = indices[start:start + n]
-    # Snap to the sub-pixel grid (round half to even, as lrint does).
-    X = np.empty(n, np.int64)
-    Y = np.empty(n, np.int64)
-    for v in range(n):
-        X[v] = round(win[corners[v], 0] * ft(one))
-        Y[v] = round(win[corners[v], 1] * ft(one))
-    j0, j1 = _row_range(Y, lo, hi, one)
-    if j0 >= j1:
-        return
-    # Twice the signed area, exact: > 0 is counter-clockwise (front facing).
+def _drawn_rows(corners, snapped, cull, H, one):
+    """Rows [j0, j1) of the image a polygon covers: centres in [min Y, max Y); empty
+    (j0 = j1) for a polygon with no area, or a back face when culling.
+
+    The signed area is twice the exact area of the snapped polygon: > 0 is
+    counter-clockwise (front facing).
+    """
+    n = corners.shape[0]
+    y_min, y_max = snapped[corners[0], 1], snapped[corners[0], 1]
     area2 = np.int64(0)
     for v in range(n):
-        w = (v + 1) % n
-        area2 += X[v] * Y[w] - X[w] * Y[v]
-    if area2 == 0 or (cull and area2 < 0):
-        return
-    if mode == PLANE:
-        _fill_plane(p, corners, X, Y, j0, j1, win, var, qual, depth, prim_id, out, ft, one)
-    else:
-        _fill_scanline(p, corners, X, Y, j0, j1, win, var, qual, mode, depth, prim_id, out, ft, one)
-
-
-@numba.njit(cache=True)
-def _row_range(Y, lo, hi, one):
-    """Rows [j0, j1) whose centres lie in [min Y, max Y), clamped to rows [lo, hi)."""
-    j0 = max(_first_row(Y.min(), one), lo)
-    j1 = min(_first_row(Y.max(), one), hi)
+        a, b = corners[v], corners[(v + 1) % n]
+        y_min, y_max = min(y_min, snapped[a, 1]), max(y_max, snapped[a, 1])
+        area2 += snapped[a, 0] * snapped[b, 1] - snapped[b, 0] * snapped[a, 1]
+    j0 = max(_first_row(y_min, one), 0)
+    j1 = min(_first_row(y_max, one), H)
+    if area2 == 0 or (cull and area2 < 0) or j0 >= j1:
+        return j0, j0
     return j0, j1
 
 
 @numba.njit(cache=True)
-def _plane_setup(corners, win, var, qual, ft):
-    """A triangle's plane equations: its first corner, edge vectors, 1/area and the corners' Q.
+def _plane_setup(corners, win, ft):
+    """A triangle's plane equations: its first corner, edge vectors and 1/area.
 
     Unsnapped positions, as llvmpipe's plane setup.  Returns
-    (x0, y0, e1x, e1y, e2x, e2y, inv_area, Q) with Q : (3, K + 2) the corners' interpolants.
+    (x0, y0, e1x, e1y, e2x, e2y, inv_area).
     """
     c0, c1, c2 = corners[0], corners[1], corners[2]
     x0, y0 = win[c0, 0], win[c0, 1]
@@ -211,102 +236,107 @@ def _plane_setup(corners, win, var, qual, ft):
     e2x, e2y = win[c2, 0] - x0, win[c2, 1] - y0
     area = e1x * e2y - e2x * e1y
     inv_area = ft(1) / area if area != 0 else ft(0)
-    Q = np.empty((3, qual.shape[0] + 2), ft)
-    for v in range(3):
-        _interpolants(corners[v], win, qual, var, Q[v])
-    return x0, y0, e1x, e1y, e2x, e2y, inv_area, Q
+    return x0, y0, e1x, e1y, e2x, e2y, inv_area
+
+
+@numba.njit(cache=True, parallel=True)
+def _corner_interpolants(win, var, qual, ft):
+    """(C, K + 2) the interpolants Q of every corner (see :func:`_interpolants`)."""
+    Qc = np.empty((win.shape[0], qual.shape[0] + 2), ft)
+    for c in numba.prange(win.shape[0]):
+        _interpolants(c, win, qual, var, Qc[c])
+    return Qc
 
 
 @numba.njit(cache=True, inline="always")
-def _plane_depth(b1, b2, Q):
+def _plane_depth(b1, b2, Qc, c0, c1, c2):
     """Depth in the plane form z0 + b1 dz1 + b2 dz2, as llvmpipe sets up its depth plane.
 
     A triangle whose corners share one depth gives exactly that depth
     (b0 z0 + b1 z1 + b2 z2 is off by an ULP where b0 + b1 + b2 rounds away
     from 1), so coplanar faces tie and the earlier model keeps the pixel.
     """
-    return Q[0, 0] + b1 * (Q[1, 0] - Q[0, 0]) + b2 * (Q[2, 0] - Q[0, 0])
+    return Qc[c0, 0] + b1 * (Qc[c1, 0] - Qc[c0, 0]) + b2 * (Qc[c2, 0] - Qc[c0, 0])
 
 
 @numba.njit(cache=True, inline="always")
-def _plane_varyings(b1, b2, Q, qual, var, provoking, dest, j, i, ft):
-    """dest[j, i, k] = varying k at barycentrics (1 - b1 - b2, b1, b2): one division for 1/w per fragment.
+def _plane_varyings(b1, b2, Qc, c0, c1, c2, qual, var, dest, j, i, ft):
+    """dest[j, i, k] = varying k at barycentrics (1 - b1 - b2, b1, b2) of corners c0, c1, c2 (c2
+    provoking): one division for 1/w per fragment.
 
     (Written in place: a temporary array per fragment costs 4x the time.)
     """
     b0 = ft(1) - b1 - b2
-    w = ft(1) / (b0 * Q[0, 1] + b1 * Q[1, 1] + b2 * Q[2, 1])
+    w = ft(1) / (b0 * Qc[c0, 1] + b1 * Qc[c1, 1] + b2 * Qc[c2, 1])
     for k in range(qual.shape[0]):
-        dest[j, i, k] = _varying(b0 * Q[0, 2 + k] + b1 * Q[1, 2 + k] + b2 * Q[2, 2 + k], w, k, qual, var, provoking)
+        q = b0 * Qc[c0, 2 + k] + b1 * Qc[c1, 2 + k] + b2 * Qc[c2, 2 + k]
+        dest[j, i, k] = _varying(q, w, k, qual, var, c2)
 
 
 @numba.njit(cache=True)
-def _fill_plane(p, corners, X, Y, j0, j1, win, var, qual, depth, prim_id, out, ft, one):
-    """Fill one triangle; varyings from plane equations (barycentrics) per pixel."""
+def _fill_plane(p, corners, snapped, Qc, inv_area, j0, j1, win, var, qual, depth, prim_id, out, ft, one):
+    """Fill one triangle on rows [j0, j1); varyings from plane equations (barycentrics) per pixel."""
     W = depth.shape[1]
-    x0, y0, e1x, e1y, e2x, e2y, inv_area, Q = _plane_setup(corners, win, var, qual, ft)
-    c2 = corners[2]  # the provoking vertex
+    x0, y0, e1x, e1y, e2x, e2y, _ = _plane_setup(corners, win, ft)
+    c0, c1, c2 = corners[0], corners[1], corners[2]  # c2: the provoking vertex
     for j in range(j0, j1):
-        i0, i1 = _span(X, Y, j, W, one)
+        i0, i1 = _span(corners, snapped, j, W, one)
         py = ft(j) + ft(0.5) - y0
         for i in range(i0, i1):
             px = ft(i) + ft(0.5) - x0
             b1 = (px * e2y - e2x * py) * inv_area
             b2 = (e1x * py - px * e1y) * inv_area
             # Depth test first (LESS); the varyings only for a fragment that passes.
-            z = _plane_depth(b1, b2, Q)
+            z = _plane_depth(b1, b2, Qc, c0, c1, c2)
             if not z < depth[j, i]:
                 continue
             depth[j, i] = z
             prim_id[j, i] = p
-            _plane_varyings(b1, b2, Q, qual, var, c2, out, j, i, ft)
+            _plane_varyings(b1, b2, Qc, c0, c1, c2, qual, var, out, j, i, ft)
 
 
 @numba.njit(cache=True)
-def _span(X, Y, j, W, one):
+def _span(corners, snapped, j, W, one):
     """Pixels [i0, i1) of a convex polygon on row j: between its two active edges."""
     Yc = np.int64(j) * one + (one >> 1)
-    n = X.shape[0]
+    n = corners.shape[0]
     lo, hi = np.int64(1) << 62, -(np.int64(1) << 62)
     for v in range(n):
-        w = (v + 1) % n
-        if Y[v] == Y[w]:
+        a, b = corners[v], corners[(v + 1) % n]
+        if snapped[a, 1] == snapped[b, 1]:
             continue
-        a, b = (v, w) if Y[v] < Y[w] else (w, v)
-        if Y[a] <= Yc < Y[b]:
-            i = _crossing_pixel(X[a], Y[a], X[b], Y[b], Yc, one)
+        if snapped[a, 1] > snapped[b, 1]:
+            a, b = b, a
+        if snapped[a, 1] <= Yc < snapped[b, 1]:
+            i = _crossing_pixel(snapped[a, 0], snapped[a, 1], snapped[b, 0], snapped[b, 1], Yc, one)
             lo, hi = min(lo, i), max(hi, i)
     return max(lo, 0), min(hi, W)
 
 
 @numba.njit(cache=True)
-def _fill_scanline(p, corners, X, Y, j0, j1, win, var, qual, mode, depth, prim_id, out, ft, one):
-    """Fill one polygon with the seed's edge table / active edge table."""
+def _fill_scanline(p, corners, snapped, Qc, j0, j1, win, var, qual, mode, depth, prim_id, out, ft, one):
+    """Fill one polygon on rows [j0, j1) with the seed's edge table / active edge table."""
     W = depth.shape[1]
     K = qual.shape[0]
     n = corners.shape[0]
     provoking = corners[n - 1]
-    # Edge table: non-horizontal edges, lower endpoint first, sorted by first row.
+    # Edge table: non-horizontal edges, lower endpoint first (corner indices), sorted by first row.
     lower = np.empty(n, np.int64)
     upper = np.empty(n, np.int64)
     first = np.empty(n, np.int64)
     end = np.empty(n, np.int64)
     n_edges = 0
     for v in range(n):
-        w = (v + 1) % n
-        if Y[v] == Y[w]:
+        a, b = corners[v], corners[(v + 1) % n]
+        if snapped[a, 1] == snapped[b, 1]:
             continue  # horizontal: covered by the half-open row rule
-        a, b = (v, w) if Y[v] < Y[w] else (w, v)
+        if snapped[a, 1] > snapped[b, 1]:
+            a, b = b, a
         lower[n_edges], upper[n_edges] = a, b
-        first[n_edges], end[n_edges] = _first_row(Y[a], one), _first_row(Y[b], one)
+        first[n_edges], end[n_edges] = _first_row(snapped[a, 1], one), _first_row(snapped[b, 1], one)
         n_edges += 1
     order = np.argsort(first[:n_edges], kind="mergesort")
     # Per-edge state at the current row: float crossing x and interpolants Q.
-    Qa = np.empty((n_edges, K + 2), ft)
-    Qb = np.empty((n_edges, K + 2), ft)
-    for e in range(n_edges):
-        _interpolants(corners[lower[e]], win, qual, var, Qa[e])
-        _interpolants(corners[upper[e]], win, qual, var, Qb[e])
     edge_x = np.empty(n_edges, ft)
     edge_Q = np.empty((n_edges, K + 2), ft)
     active = np.empty(n_edges, np.int64)
@@ -326,7 +356,7 @@ def _fill_scanline(p, corners, X, Y, j0, j1, win, var, qual, mode, depth, prim_i
                 active[kept] = e
                 kept += 1
                 if mode == INCREMENTAL:
-                    _step_edge(e, corners, lower, upper, win, Qa, Qb, edge_x, edge_Q, ft)
+                    _step_edge(e, lower, upper, win, Qc, edge_x, edge_Q, ft)
         n_active = kept
         # Add the edges that start here (or below the image, on its first row).
         while next_edge < n_edges and max(first[order[next_edge]], j0) <= j:
@@ -335,15 +365,16 @@ def _fill_scanline(p, corners, X, Y, j0, j1, win, var, qual, mode, depth, prim_i
             if end[e] > j:
                 active[n_active] = e
                 n_active += 1
-                _edge_at(e, ys, corners, lower, upper, win, Qa, Qb, edge_x, edge_Q)
+                _edge_at(e, ys, lower, upper, win, Qc, edge_x, edge_Q)
         if mode == SCANLINE:
             for a in range(n_active):
                 e = active[a]
-                _edge_at(e, ys, corners, lower, upper, win, Qa, Qb, edge_x, edge_Q)
+                _edge_at(e, ys, lower, upper, win, Qc, edge_x, edge_Q)
         # Exact crossings, then sort the active edges by them (insertion sort).
         for a in range(n_active):
             e = active[a]
-            cross[e] = _crossing_pixel(X[lower[e]], Y[lower[e]], X[upper[e]], Y[upper[e]], Yc, one)
+            ca, cb = lower[e], upper[e]
+            cross[e] = _crossing_pixel(snapped[ca, 0], snapped[ca, 1], snapped[cb, 0], snapped[cb, 1], Yc, one)
         for a in range(1, n_active):
             e = active[a]
             b = a - 1
@@ -384,23 +415,24 @@ def _fill_scanline(p, corners, X, Y, j0, j1, win, var, qual, mode, depth, prim_i
 
 
 @numba.njit(cache=True)
-def _edge_at(e, ys, corners, lower, upper, win, Qa, Qb, edge_x, edge_Q):
-    """Crossing x and Q of edge e at scanline ys, lerped from its endpoints (eq. 2.2)."""
-    ca, cb = corners[lower[e]], corners[upper[e]]
+def _edge_at(e, ys, lower, upper, win, Qc, edge_x, edge_Q):
+    """Crossing x and Q of edge e (corners lower[e] to upper[e]) at scanline ys, lerped
+    from its endpoints (eq. 2.2)."""
+    ca, cb = lower[e], upper[e]
     t = (ys - win[ca, 1]) / (win[cb, 1] - win[ca, 1])
     edge_x[e] = win[ca, 0] + t * (win[cb, 0] - win[ca, 0])
-    for k in range(Qa.shape[1]):
-        edge_Q[e, k] = Qa[e, k] + t * (Qb[e, k] - Qa[e, k])
+    for k in range(Qc.shape[1]):
+        edge_Q[e, k] = Qc[ca, k] + t * (Qc[cb, k] - Qc[ca, k])
 
 
 @numba.njit(cache=True)
-def _step_edge(e, corners, lower, upper, win, Qa, Qb, edge_x, edge_Q, ft):
+def _step_edge(e, lower, upper, win, Qc, edge_x, edge_Q, ft):
     """Advance edge e by one scanline: x += 1/slope, Q += dQ/dy."""
-    ca, cb = corners[lower[e]], corners[upper[e]]
+    ca, cb = lower[e], upper[e]
     inv_dy = ft(1) / (win[cb, 1] - win[ca, 1])
     edge_x[e] += (win[cb, 0] - win[ca, 0]) * inv_dy
-    for k in range(Qa.shape[1]):
-        edge_Q[e, k] += (Qb[e, k] - Qa[e, k]) * inv_dy
+    for k in range(Qc.shape[1]):
+        edge_Q[e, k] += (Qc[cb, k] - Qc[ca, k]) * inv_dy
 
 
 @numba.njit(cache=True)
@@ -533,12 +565,14 @@ def edge_fragments(win, var, qual, triangles, owner, first, cull, margin, depth,
     """
     H, W = depth.shape
     grad = _depth_gradients(win, triangles)
+    Qc = _corner_interpolants(win, var, qual, ft)
     count = 0
     for t in range(triangles.shape[0]):
         corners = triangles[t]
         if not _front_facing(win, corners, cull):
             continue
-        x0, y0, e1x, e1y, e2x, e2y, inv_area, Q = _plane_setup(corners, win, var, qual, ft)
+        x0, y0, e1x, e1y, e2x, e2y, inv_area = _plane_setup(corners, win, ft)
+        c0, c1, c2 = corners[0], corners[1], corners[2]
         for v in range(3):
             a, b = corners[v], corners[(v + 1) % 3]
             j0, j1 = _band_rows(win[a, 1], win[b, 1], margin, H)
@@ -552,11 +586,11 @@ def edge_fragments(win, var, qual, triangles, owner, first, cull, margin, depth,
                     b2 = (e1x * py - px * e1y) * inv_area
                     won = prim_id[j, i]
                     allowed = slack + (2 * margin * (grad[t] + grad[first[won]]) if won >= 0 else 0.0)
-                    if not _plane_depth(b1, b2, Q) < depth[j, i] + allowed:
+                    if not _plane_depth(b1, b2, Qc, c0, c1, c2) < depth[j, i] + allowed:
                         continue
                     if count < pixel.shape[0]:
                         pixel[count], tri[count] = j * W + i, t
-                        _plane_varyings(b1, b2, Q, qual, var, corners[2], out, count, 0, ft)
+                        _plane_varyings(b1, b2, Qc, c0, c1, c2, qual, var, out, count, 0, ft)
                     count += 1
     return count
 
