@@ -423,8 +423,9 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
         won = [visible[owner == k] for k in range(len(parts))]
     flat_out = out.reshape(-1, len(qual))
     channels = prog.channels
-    image = np.zeros((H * W, channels), dtype)
-    for pixels, part in zip(won, parts):
+    # The colours of the visible pixels in raster order: one model's are its fragment stage's result.
+    colour = np.empty((len(visible), channels), dtype) if len(parts) > 1 else None
+    for k, (pixels, part) in enumerate(zip(won, parts)):
         if len(pixels) == 0:
             continue
         fragments, start = {}, 0
@@ -432,16 +433,25 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
             fragments[v.name] = target.fragments(v.name, len(pixels), v.size, dtype)
             raster.gather(flat_out, pixels, start, fragments[v.name])
             start += v.size
-        raster.scatter(_fragment_stage(prog, fragments, part[3], len(pixels), dtype), pixels, image)
-    image = image.reshape(H, W, channels)
-    covered = prim_id >= 0
+        model_colour = _fragment_stage(prog, fragments, part[3], len(pixels), dtype)
+        if colour is None:
+            colour = model_colour
+        else:
+            colour[owner == k] = model_colour
+    if colour is None:  # one model, no pixel visible
+        colour = np.empty((0, channels), dtype)
 
-    # 7. Frame with row 0 at the top (GL's window rows run bottom-up); a grey
-    # scene's one channel is replicated into R, G and B.
-    rgb = image[::-1] if channels == 3 else grey_to_rgb(image[::-1, :, 0])
-    # The frame's depth is in the standard convention (1 on the background) whichever mode drew it.
-    z = standard_depth(-depth if reversed_z else depth, depth_mode)
-    frame = Frame(rgb=rgb, alpha=covered[::-1].astype(np.float32), depth=z[::-1].astype(np.float32))
+    # 7. Frame with row 0 at the top (GL's window rows run bottom-up), in one pass over
+    # the pixels; a grey scene's one channel is replicated into R, G and B.  The frame's
+    # depth is in the standard convention (1 on the background) whichever mode drew it.
+    row_start = np.searchsorted(visible, np.arange(H + 1, dtype=np.int64) * W)
+    image = np.empty((H, W, channels), dtype)
+    alpha = np.empty((H, W), np.float32)
+    z = np.empty((H, W), np.float32)
+    raster.resolve(prim_id, standard_depth(-depth, depth_mode) if reversed_z else depth,
+                   np.ascontiguousarray(colour), visible, row_start, image, alpha, z)
+    rgb = image if channels == 3 else grey_to_rgb(image[:, :, 0])
+    frame = Frame(rgb=rgb, alpha=alpha, depth=z)
     return frame, WindowGeometry(win, prims, scene.shading.cull, edges)
 
 
