@@ -26,9 +26,9 @@ class Frame:
     """One rendered image, row 0 at the top.
 
     rgb : (H, W, 3) float      R, G, B, not clamped; 0 on the background.  May be a
-                               view: a grey CPU frame's one channel broadcast
-                               (read-only), a GPU frame's slice of its readback;
-                               copy it to modify it
+                               view: a grey frame's one channel broadcast
+                               (read-only), a GPU colour frame's slice of its
+                               readback; copy it to modify it
     alpha : (H, W) float32     1 where a polygon covers the pixel, else 0
     depth : (H, W) float32     window depth in [0, 1]; 1 on the background
     """

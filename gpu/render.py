@@ -10,6 +10,12 @@ for user shaders too, is documented in :mod:`gpu.programs`.
 Render state, per frame:
 
 - colour: one RGBA32F texture, cleared to 0, no blending, read back unclamped;
+  for a grey scene drawn by a built-in program (whose R, G and B are then the
+  same numbers), an R32F texture instead, its one channel read back as R, G
+  and B, and coverage (A) read from the depth: a covered pixel passed the
+  depth test against the clear value, so its depth differs from it.  Clearing
+  and reading back a quarter of the colour bytes makes a grey 1024x1024 Phong
+  frame about 0.7x as long (``scripts/bench_gpu.py --section targets``);
 - depth: a 32-bit float depth texture (moderngl's 24-bit one, its storage
   specified again as GL_DEPTH_COMPONENT32F), cleared to 1, test LESS, with
   glClipControl(GL_LOWER_LEFT, GL_NEGATIVE_ONE_TO_ONE) (GL's default); with
@@ -58,29 +64,41 @@ from phongref.cpu_ref.pipeline import PreparedModel, PreparedScene
 from phongref.cpu_ref.programs import typed_uniform
 
 from .context import get_context, gl_function
-from .programs import GpuProgram, program_for
+from .programs import PROGRAM_FILES, GpuProgram, program_for
 
 # Meshes whose vertex arrays stay on the GPU per context; the oldest is
 # released past this (a scene's models, or the cases of a benchmark or check run).
 MAX_CACHED_MESHES = 64
 # Framebuffers (one per image size) kept per context; the least recently used
 # is released past this.  Each is 20 bytes a pixel (RGBA32F + float depth,
-# 84 MB at 2048x2048): a run over many sizes must not keep one per size.
+# 84 MB at 2048x2048), 24 once a grey frame adds its R32F colour: a run over
+# many sizes must not keep one per size.
 MAX_CACHED_TARGETS = 3
 
 
 @dataclass
 class _Target:
-    """A framebuffer of one size: RGBA32F colour and depth textures."""
+    """A framebuffer of one size: RGBA32F colour and depth textures, and for grey
+    frames, made on the first, an R32F colour texture with the same depth."""
 
     colour: moderngl.Texture
     depth: moderngl.Texture
     fbo: moderngl.Framebuffer
+    grey_colour: moderngl.Texture | None = None
+    grey_fbo: moderngl.Framebuffer | None = None
+
+    def framebuffer(self, ctx: moderngl.Context, grey: bool) -> moderngl.Framebuffer:
+        if not grey:
+            return self.fbo
+        if self.grey_fbo is None:
+            self.grey_colour = ctx.texture(self.fbo.size, 1, dtype="f4")
+            self.grey_fbo = ctx.framebuffer([self.grey_colour], self.depth)
+        return self.grey_fbo
 
     def release(self) -> None:
-        self.fbo.release()
-        self.colour.release()
-        self.depth.release()
+        for obj in (self.grey_fbo, self.grey_colour, self.fbo, self.colour, self.depth):
+            if obj is not None:
+                obj.release()
 
 
 @dataclass
@@ -138,15 +156,25 @@ def render(prepared: PreparedScene, ctx: moderngl.Context | None = None,
         prog = program_for(ctx, prepared.scene, vert, frag)
         target = _target(ctx, prepared.scene.image.width, prepared.scene.image.height)
         reversed_z = prepared.scene.camera.depth == "reversed"
+        fbo = target.framebuffer(ctx, _grey(prepared, vert, frag))
         _set_state(ctx, prepared.scene.shading.cull, reversed_z)
-        target.fbo.use()
-        target.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=0.0 if reversed_z else 1.0)
+        fbo.use()
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=0.0 if reversed_z else 1.0)
         _set_user_uniforms(prog, prepared.scene)
         for model in prepared.models:
             vao = _geometry(ctx, prog, model.mesh).vao
             _set_uniforms(prog, model)
             vao.render(moderngl.TRIANGLES)
-        return _read_frame(target, reversed_z)
+        return _read_frame(fbo, reversed_z)
+
+
+def _grey(prepared: PreparedScene, vert: str | Path | None, frag: str | Path | None) -> bool:
+    """Whether the frame needs one colour channel: a grey scene drawn by a built-in program.
+
+    A user's shader may make colour of grey uniforms, so its three channels are
+    all read back (and compared), whatever the scene.
+    """
+    return prepared.channels == 1 and vert is None and frag is None and prepared.scene.shading.model in PROGRAM_FILES
 
 
 def warm_frame_ms(prepared: PreparedScene, ctx: moderngl.Context | None = None, repeats: int = 5,
@@ -321,19 +349,27 @@ def _set_state(ctx: moderngl.Context, cull: bool, reversed_z: bool = False) -> N
     _clip_control(ctx, GL_ZERO_TO_ONE if reversed_z else GL_NEGATIVE_ONE_TO_ONE)
 
 
-def _read_frame(target: _Target, reversed_z: bool = False) -> Frame:
+def _read_frame(fbo: moderngl.Framebuffer, reversed_z: bool = False) -> Frame:
     """Colour and depth read back as float32, rows flipped so row 0 is the top;
     a reversed depth buffer's z as 1 - z, in float32 (one rounding).
 
     The Frame's arrays are views (flipped rows; R, G, B and A of the RGBA
-    array) of the two arrays read into: copying them would take longer than
-    the readback itself.
+    array, or an R32F target's one channel broadcast to R, G and B) of the
+    arrays read into: copying them would take longer than the readback itself.
+    An R32F target has no A: coverage is where the depth test passed, the
+    depth no longer the clear value.
     """
-    width, height = target.fbo.size
-    rgba = np.empty((height, width, 4), np.float32)
+    width, height = fbo.size
+    components = fbo.color_attachments[0].components
+    colour = np.empty((height, width, components), np.float32)
     depth = np.empty((height, width), np.float32)
-    target.fbo.read_into(rgba, components=4, dtype="f4")
-    target.fbo.read_into(depth, components=1, attachment=-1, dtype="f4")
+    fbo.read_into(colour, components=components, dtype="f4")
+    fbo.read_into(depth, components=1, attachment=-1, dtype="f4")
+    if components == 1:
+        covered = depth > 0 if reversed_z else depth < 1
+        rgb, alpha = np.broadcast_to(colour[::-1], (height, width, 3)), covered[::-1].astype(np.float32)
+    else:
+        rgb, alpha = colour[::-1, :, :3], colour[::-1, :, 3]
     if reversed_z:
         np.subtract(np.float32(1), depth, out=depth)
-    return Frame(rgb=rgba[::-1, :, :3], alpha=rgba[::-1, :, 3], depth=depth[::-1])
+    return Frame(rgb=rgb, alpha=alpha, depth=depth[::-1])

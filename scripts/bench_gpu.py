@@ -1,6 +1,6 @@
 """GPU frame against CPU reference frame, side by side in one process.
 
-    .venv/bin/python scripts/bench_gpu.py [--repeat N] [--gl egl|osmesa]
+    .venv/bin/python scripts/bench_gpu.py [--repeat N] [--gl egl|osmesa] [--section all|frames|targets]
 
 Prints, for the dodecahedron with Phong and Gouraud shading at 256, 1024 and
 2048 pixels square: the warm GPU frame (render + float readback of colour and
@@ -8,7 +8,9 @@ depth) and the warm CPU reference frame, and their ratio; then context
 creation and shader compile times; then the project's GPU path against a bare
 moderngl render of the same frame (same shaders, buffers and framebuffer).
 Medians of N runs after one warm-up each, the three frames of a case run in
-turn so that the machine's load falls on them alike.
+turn so that the machine's load falls on them alike.  The targets section
+measures, for grey Phong frames, the RGBA32F colour target against an R32F
+one with coverage taken from the depth: whole frame, clear and readback.
 """
 
 from __future__ import annotations
@@ -43,8 +45,15 @@ def interleaved_medians_ms(fns, repeat: int) -> list[float]:
     return [statistics.median(t) * 1e3 for t in times]
 
 
-def bare_moderngl_frame(ctx: moderngl.Context, prepared):
-    """The same frame with nothing but moderngl calls: returns a function that draws and reads it."""
+def bare_moderngl_frame(ctx: moderngl.Context, prepared, components: int = 4, parts: str = "frame"):
+    """The same frame with nothing but moderngl calls: returns a function that draws and reads it.
+
+    components : 4, an RGBA32F colour target as the project's; 1, an R32F target
+        (enough for a grey scene), coverage then read from the depth (a covered
+        pixel passed LESS against the clear value 1, so its depth is below 1)
+    parts : "frame" (clear, draw, read back) | "empty" (clear and read back, no draw:
+        llvmpipe defers a clear to the next draw or read) | "read" (the readback alone)
+    """
     scene = prepared.scene
     vert_name, frag_name = programs.PROGRAM_FILES[scene.shading.model]
     defines = programs.scene_defines(scene)
@@ -68,25 +77,61 @@ def bare_moderngl_frame(ctx: moderngl.Context, prepared):
             prog[name].write(np.asarray(getattr(light, name), "f4").tobytes())
     if "u_n" in prog:
         prog["u_n"].value = light.u_n
-    size = (scene.image.width, scene.image.height)
-    fbo = ctx.framebuffer([ctx.texture(size, 4, dtype="f4")], ctx.depth_texture(size))
+    width, height = scene.image.width, scene.image.height
+    fbo = ctx.framebuffer([ctx.texture((width, height), components, dtype="f4")],
+                          gpu_render._float_depth_texture(ctx, width, height))
     ctx.enable_only(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+    colour = np.empty((height, width, components), np.float32)
+    depth = np.empty((height, width), np.float32)
 
-    def frame():
+    def clear():
         fbo.use()
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        vao.render(moderngl.TRIANGLES)
-        colour = np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32)
-        depth = np.frombuffer(fbo.read(components=1, attachment=-1, dtype="f4"), np.float32)
-        return colour, depth
 
-    return frame
+    def read():
+        fbo.read_into(colour, components=components, dtype="f4")
+        fbo.read_into(depth, components=1, attachment=-1, dtype="f4")
+        if components == 1:  # what a Frame needs: alpha from the depth, the grey channel as R, G, B
+            return np.broadcast_to(colour, (height, width, 3)), (depth < 1).astype(np.float32), depth
+        return colour[..., :3], colour[..., 3], depth
+
+    def frame():
+        clear()
+        vao.render(moderngl.TRIANGLES)
+        return read()
+
+    def empty():
+        clear()
+        return read()
+
+    return {"frame": frame, "empty": empty, "read": read}[parts]
+
+
+def target_formats(ctx: moderngl.Context, repeat: int) -> None:
+    """RGBA32F against R32F (coverage from depth) for grey Phong frames, bare moderngl, in turn:
+    the whole frame, an empty one (clear and readback) and the readback alone."""
+    print(f"\ncolour target for a grey scene, bare moderngl, phong, median of {repeat} (ms)")
+    print(f"{'size':>9s} {'part':>6s} {'RGBA32F':>8s} {'R32F':>8s} {'R32F/RGBA':>10s}")
+    for size in (1024, 2048):
+        prepared = prepare(Scene(image=Image(size, size), shading=Shading(model="phong")))
+        for part in ("frame", "empty", "read"):
+            with ctx:
+                rgba, r = (bare_moderngl_frame(ctx, prepared, components, part) for components in (4, 1))
+            fns = [lambda fn=fn: _in_context(ctx, fn) for fn in (rgba, r)]
+            rgba_ms, r_ms = interleaved_medians_ms(fns, repeat)
+            print(f"{size:>4d}x{size:<4d} {part:>6s} {rgba_ms:8.2f} {r_ms:8.2f} {r_ms / rgba_ms:10.2f}", flush=True)
+
+
+def _in_context(ctx: moderngl.Context, fn):
+    with ctx:
+        fn()
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=15)
     parser.add_argument("--gl", default="egl", choices=("egl", "osmesa"))
+    parser.add_argument("--section", default="all", choices=("all", "frames", "targets"))
     args = parser.parse_args()
     reuse_freed_memory()
 
@@ -102,7 +147,15 @@ def main() -> None:
             programs.program_for(ctx, scene)
         print(f"shader compile + link ({model}): {(time.perf_counter() - start) * 1e3:.1f} ms")
 
-    print(f"\nwarm frames, median of {args.repeat} (ms)")
+    if args.section in ("all", "frames"):
+        frames(ctx, args.repeat)
+    if args.section in ("all", "targets"):
+        target_formats(ctx, args.repeat)
+
+
+def frames(ctx: moderngl.Context, repeat: int) -> None:
+    """GPU, CPU and bare moderngl frames of the dodecahedron, side by side."""
+    print(f"\nwarm frames, median of {repeat} (ms)")
     print(f"{'scene':24s} {'size':>9s} {'GPU':>8s} {'CPU':>8s} {'CPU/GPU':>8s} {'bare GL':>8s} {'overhead':>9s}")
     for model in ("phong", "gouraud"):
         for size in (256, 1024, 2048):
@@ -118,7 +171,7 @@ def main() -> None:
 
             gpu_ms, cpu_ms, bare_ms = interleaved_medians_ms(
                 [lambda: gpu_render.render(prepared, ctx), lambda: render(prepared, CpuOptions(), inputs, target),
-                 bare_frame], args.repeat)
+                 bare_frame], repeat)
             print(f"dodecahedron {model:11s} {size:>4d}x{size:<4d} {gpu_ms:8.2f} {cpu_ms:8.2f} {cpu_ms / gpu_ms:8.2f} "
                   f"{bare_ms:8.2f} {100 * (gpu_ms / bare_ms - 1):8.1f}%", flush=True)
 

@@ -357,3 +357,66 @@ def test_depth_is_a_32_bit_float_texture(gl_context):
     bind(GL_TEXTURE_2D, 0)
     assert internal_format.value == GL_DEPTH_COMPONENT32F
     assert gl_context.error == "GL_NO_ERROR"
+
+
+def _own_stages(tmp_path: Path, model: str) -> tuple[Path, Path]:
+    """A built-in model's shader files copied as a user's (their includes found in the package)."""
+    from phongref.gpu.programs import PROGRAM_FILES
+
+    shaders = importlib.resources.files("phongref.shaders")
+    paths = []
+    for name in PROGRAM_FILES[model]:
+        paths.append(tmp_path / name)
+        paths[-1].write_text(shaders.joinpath(name).read_text())
+    return paths[0], paths[1]
+
+
+GREY_CASES = [
+    ("phong", "perspective", {}),
+    ("gouraud", "screen", {"shading": {"cull": False}, "model": {"rotate": [30.0, 40.0, 0.0]}}),
+    ("flat", "perspective", {"camera": {"depth": "reversed"}}),
+    ("phong", "screen", {"camera": {"cop": 1.5}, "model": {"rotate": [5.0, 5.0, 0.0]}}),  # clipped by the image
+]
+
+
+def test_grey_cases_have_background():
+    """Coverage from depth is tested on background pixels too (all but the clipped case have some)."""
+    for model, interpolation, doc in GREY_CASES[:3]:
+        assert not cpu_render(prepare(_scene(doc, model, interpolation))).covered.all()
+
+
+@pytest.mark.parametrize("model, interpolation, doc", GREY_CASES)
+def test_grey_frame_read_from_one_channel_is_the_four_channel_frame(gl_context, tmp_path, model, interpolation, doc):
+    """A grey scene of a built-in model is read from an R32F target with coverage from depth:
+    bit for bit the frame the RGBA32F target gives when the same shaders come as user files."""
+    from phongref.gpu import render as gpu_module
+
+    prepared = prepare(_scene(doc, model, interpolation))
+    assert prepared.channels == 1
+    grey = gpu_render(prepared, gl_context)
+    assert gpu_module._RESOURCES[gl_context].targets[SIZE, SIZE].grey_fbo is not None
+    vert, frag = _own_stages(tmp_path, model)
+    full = gpu_render(prepared, gl_context, vert=vert, frag=frag)
+    assert full.covered.sum() > 500
+    for name in ("rgb", "alpha", "depth"):
+        a, b = getattr(grey, name), getattr(full, name)
+        assert a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b), name
+    assert gl_context.error == "GL_NO_ERROR"
+
+
+def test_colour_scenes_and_user_shaders_read_three_channels(gl_context, tmp_path):
+    """Only a built-in program's grey frame drops G and B: a user shader may make colour of grey light."""
+    from phongref.gpu import render as gpu_module
+
+    colour = prepare(_scene({"material": {"kd": [0.5, 0.3, 0.1]}, "image": {"width": 41, "height": 43}},
+                            "phong", "perspective"))
+    frame = gpu_render(colour, gl_context)
+    assert gpu_module._RESOURCES[gl_context].targets[41, 43].grey_fbo is None
+    assert not np.array_equal(frame.rgb[..., 0], frame.rgb[..., 2])
+    tinted = _phong_with(tmp_path, PHONG_FRAG.replace("N)", "normalize(v_normal))").replace(
+        "vec4(I, 1.0)", "vec4(I.r, 0.5 * I.g, I.b, 1.0)"))
+    grey = prepare(_scene({"image": {"width": 37, "height": 39}}, "phong", "perspective"))
+    frame = gpu_render(grey, gl_context, frag=tinted)
+    assert gpu_module._RESOURCES[gl_context].targets[37, 39].grey_fbo is None
+    covered = frame.covered
+    np.testing.assert_array_equal(frame.rgb[..., 1][covered], np.float32(0.5) * frame.rgb[..., 0][covered])
