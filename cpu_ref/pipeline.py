@@ -445,10 +445,10 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
     # the pixels; a grey scene's one channel is replicated into R, G and B.  The frame's
     # depth is in the standard convention (1 on the background) whichever mode drew it.
     row_start = np.searchsorted(visible, np.arange(H + 1, dtype=np.int64) * W)
-    image = np.empty((H, W, channels), dtype)
-    alpha = np.empty((H, W), np.float32)
+    image = np.zeros((H, W, channels), dtype)
+    alpha = np.zeros((H, W), np.float32)
     z = np.empty((H, W), np.float32)
-    raster.resolve(prim_id, standard_depth(-depth, depth_mode) if reversed_z else depth,
+    raster.resolve(standard_depth(-depth, depth_mode) if reversed_z else depth,
                    np.ascontiguousarray(colour), visible, row_start, image, alpha, z)
     rgb = image if channels == 3 else grey_to_rgb(image[:, :, 0])
     frame = Frame(rgb=rgb, alpha=alpha, depth=z)

@@ -618,30 +618,29 @@ def gather(flat, rows, start, dest):
 
 
 @numba.njit(cache=True, parallel=True)
-def resolve(prim_id, depth, colour, visible, row_start, rgb, alpha, z):
+def resolve(depth, colour, visible, row_start, rgb, alpha, z):
     """The frame's arrays from the raster target and the visible fragments' colours, row 0 at the top.
 
-    One pass over the rows, in parallel, instead of a zeroed image, a scatter
-    of the colours into it and two flipped float32 copies; each row in loops
-    simple enough to vectorize (a per-pixel branch costs 5x).
+    One pass, in parallel over rows, instead of a scatter of the colours into
+    an image and two flipped float32 copies (alpha, depth).  ``rgb`` and
+    ``alpha`` come zeroed (np.zeros: a large one is mapped zero pages that
+    the background never touches) and only covered pixels are written.
 
-    prim_id : (H, W) int32, depth : (H, W) float   the target, window rows (row 0 at the bottom)
+    depth : (H, W) float        the target's, window rows (row 0 at the bottom)
     colour : (N, C) float       the visible pixels' colours
     visible : (N,) int64        their flat window-pixel indices j * W + i, increasing
     row_start : (H + 1,) int64  visible[row_start[j]:row_start[j + 1]] lie on window row j
-    rgb : (H, W, C) float       written: the colour, 0 on the background
-    alpha : (H, W) float32      written: 1 where covered, else 0
+    rgb : (H, W, C) float       zeros; the colours written in
+    alpha : (H, W) float32      zeros; 1 written where covered
     z : (H, W) float32          written: depth rounded to float32
     """
-    H, W = prim_id.shape
+    H, W = depth.shape
     for j in numba.prange(H):
         r = H - 1 - j
         for i in range(W):
             z[r, i] = depth[j, i]
-        for i in range(W):
-            alpha[r, i] = prim_id[j, i] >= 0
-        rgb[r] = 0
         for n in range(row_start[j], row_start[j + 1]):
             i = visible[n] - j * W
+            alpha[r, i] = 1
             for c in range(colour.shape[1]):
                 rgb[r, i, c] = colour[n, c]

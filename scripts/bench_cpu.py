@@ -1,6 +1,6 @@
 """Frame time of the CPU reference: the dodecahedron at several sizes, and larger meshes.
 
-    .venv/bin/python scripts/bench_cpu.py [--repeat N] [--section all|frames|switches|colour] [--clock wall|cpu]
+    .venv/bin/python scripts/bench_cpu.py [--repeat N] [--section all|frames|switches|colour|raster] [--clock wall|cpu]
 
 Warm frames: the numba kernels are compiled (and cached on disk) before
 timing, the mesh is loaded once; a frame is the whole pipeline from vertex
@@ -10,6 +10,10 @@ The colour section renders a grey and a colour version of the same scene
 (the same geometry, coloured material and lights) side by side, their frames
 taken in turn, and prints the colour/grey ratio of the best and median times:
 a grey scene computes one channel and replicates it, a colour scene three.
+
+The raster section times the rasterizer inside whole frames (large meshes
+at 1024x1024, Phong): the frame and its ``raster.rasterize`` call, best and
+median, and the rasterizer's share.
 
 ``--clock cpu`` times frames by the process's CPU time (every thread's)
 instead of the wall clock: the work a frame takes, which other processes on a
@@ -27,6 +31,7 @@ import time
 CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
 clock = time.perf_counter
 
+from phongref.cpu_ref import raster
 from phongref.cpu_ref.allocator import reuse_freed_memory
 from phongref.cpu_ref.geometry import vertex_inputs
 from phongref.cpu_ref.pipeline import CpuOptions, RasterTarget, prepare, render
@@ -89,6 +94,23 @@ def colour_cases():
                                                           shading=Shading(model=model))
 
 
+def raster_times(scene: Scene, repeat: int) -> tuple[list[float], list[float]]:
+    """Warm frame times and the times of the rasterizer call within them."""
+    inner, rasterize = [], raster.rasterize
+
+    def timed(*args):
+        start = clock()
+        rasterize(*args)
+        inner.append(clock() - start)
+
+    raster.rasterize = timed
+    try:
+        frames = frame_times(scene, CpuOptions(), repeat)
+    finally:
+        raster.rasterize = rasterize
+    return frames, inner[-repeat:]
+
+
 SWITCHES = ({}, {"precision": "float32"}, {"evaluation": "incremental"}, {"primitive": "polygons"},
             {"primitive": "polygons", "evaluation": "incremental"})
 
@@ -97,7 +119,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--precision", default="float64", choices=("float64", "float32"))
-    parser.add_argument("--section", default="all", choices=("all", "frames", "switches", "colour"))
+    parser.add_argument("--section", default="all", choices=("all", "frames", "switches", "colour", "raster"))
     parser.add_argument("--clock", default="wall", choices=tuple(CLOCKS))
     args = parser.parse_args()
     global clock
@@ -126,6 +148,16 @@ def main() -> None:
             g, c = (min(grey), statistics.median(grey)), (min(colour), statistics.median(colour))
             print(f"{label:36s} {g[0] * 1e3:7.1f} {g[1] * 1e3:7.1f} {c[0] * 1e3:7.1f} {c[1] * 1e3:7.1f}"
                   f" {c[0] / g[0]:7.2f}x {c[1] / g[1]:7.2f}x", flush=True)
+
+    if args.section in ("all", "raster"):
+        print("\nthe rasterizer within the frame, phong 1024x1024; ms best / median")
+        print(f"{'scene':36s} {'frame':>15s} {'rasterize':>15s} {'share':>6s}")
+        for mesh, label in (("icosphere:6", "82k"), ("icosphere:7", "328k"), ("icosphere:8", "1.3M")):
+            scene = Scene(image=Image(1024, 1024), models=(Model(mesh=mesh),), shading=Shading(model="phong"))
+            frames, inner = raster_times(scene, args.repeat)
+            f, r = (min(frames), statistics.median(frames)), (min(inner), statistics.median(inner))
+            print(f"{mesh + ' (' + label + ' tris)':36s} {f[0] * 1e3:7.1f} {f[1] * 1e3:7.1f} {r[0] * 1e3:7.1f} "
+                  f"{r[1] * 1e3:7.1f} {r[1] / f[1]:6.0%}", flush=True)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """GPU frame against CPU reference frame, side by side in one process.
 
     .venv/bin/python scripts/bench_gpu.py [--repeat N] [--gl egl|osmesa] [--section all|frames|targets]
+                                          [--clock wall|cpu]
 
 Prints, for the dodecahedron with Phong and Gouraud shading at 256, 1024 and
 2048 pixels square: the warm GPU frame (render + float readback of colour and
@@ -11,6 +12,10 @@ Medians of N runs after one warm-up each, the three frames of a case run in
 turn so that the machine's load falls on them alike.  The targets section
 measures, for grey Phong frames, the RGBA32F colour target against an R32F
 one with coverage taken from the depth: whole frame, clear and readback.
+
+``--clock cpu`` times by the process's CPU time, every thread's (llvmpipe's
+threads are the process's too): the work a frame takes, which other jobs on
+a shared machine disturb far less than its wall time.
 """
 
 from __future__ import annotations
@@ -31,6 +36,10 @@ from phongref.gpu import context, programs
 from phongref.gpu import render as gpu_render
 
 
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
+clock = time.perf_counter
+
+
 def interleaved_medians_ms(fns, repeat: int) -> list[float]:
     """Median time of each function, run in turn (a, b, a, b, ...) after one warm-up each,
     so that drift in the machine's load falls on all of them alike."""
@@ -39,9 +48,9 @@ def interleaved_medians_ms(fns, repeat: int) -> list[float]:
     times = [[] for _ in fns]
     for _ in range(repeat):
         for fn, t in zip(fns, times):
-            start = time.perf_counter()
+            start = clock()
             fn()
-            t.append(time.perf_counter() - start)
+            t.append(clock() - start)
     return [statistics.median(t) * 1e3 for t in times]
 
 
@@ -132,7 +141,10 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=15)
     parser.add_argument("--gl", default="egl", choices=("egl", "osmesa"))
     parser.add_argument("--section", default="all", choices=("all", "frames", "targets"))
+    parser.add_argument("--clock", default="wall", choices=tuple(CLOCKS))
     args = parser.parse_args()
+    global clock
+    clock = CLOCKS[args.clock]
     reuse_freed_memory()
 
     start = time.perf_counter()
@@ -155,7 +167,7 @@ def main() -> None:
 
 def frames(ctx: moderngl.Context, repeat: int) -> None:
     """GPU, CPU and bare moderngl frames of the dodecahedron, side by side."""
-    print(f"\nwarm frames, median of {repeat} (ms)")
+    print(f"\nwarm frames, median of {repeat} (ms, {'wall' if clock is time.perf_counter else 'CPU'} clock)")
     print(f"{'scene':24s} {'size':>9s} {'GPU':>8s} {'CPU':>8s} {'CPU/GPU':>8s} {'bare GL':>8s} {'overhead':>9s}")
     for model in ("phong", "gouraud"):
         for size in (256, 1024, 2048):

@@ -168,17 +168,17 @@ def test_primitives_wholly_outside_are_dropped_and_inside_kept_unchanged():
     assert out.count == 1 and list(out.indices) == [0, 1, 2]
 
 
-def test_resolve_flips_rows_places_colours_and_zeroes_the_background():
+def test_resolve_flips_rows_and_places_colours_and_coverage():
     """The frame's arrays from a 2x3 target worked by hand: window row 0 is the frame's last row."""
     prim_id = np.array([[0, -1, 1], [-1, -1, 2]], np.int32)
     depth = np.array([[0.25, 1.0, 0.5], [1.0, 1.0, 0.75]])
     visible = np.flatnonzero(prim_id.reshape(-1) >= 0)  # 0, 2, 5
     colour = np.array([[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]])
     row_start = np.searchsorted(visible, np.arange(3) * 3)
-    rgb = np.full((2, 3, 2), np.nan)
-    alpha = np.full((2, 3), np.nan, np.float32)
+    rgb = np.zeros((2, 3, 2))
+    alpha = np.zeros((2, 3), np.float32)
     z = np.full((2, 3), np.nan, np.float32)
-    raster.resolve(prim_id, depth, colour, visible, row_start, rgb, alpha, z)
+    raster.resolve(depth, colour, visible, row_start, rgb, alpha, z)
     np.testing.assert_array_equal(rgb, [[[0, 0], [0, 0], [5, 6]], [[1, 2], [0, 0], [3, 4]]])
     np.testing.assert_array_equal(alpha, [[0, 0, 1], [1, 0, 1]])
     np.testing.assert_array_equal(z, np.float32([[1.0, 1.0, 0.75], [0.25, 1.0, 0.5]]))
