@@ -7,7 +7,8 @@ Prints, for the dodecahedron with Phong and Gouraud shading at 256, 1024 and
 2048 pixels square: the warm GPU frame (render + float readback of colour and
 depth) and the warm CPU reference frame, and their ratio; then context
 creation and shader compile times; then the project's GPU path against a bare
-moderngl render of the same frame (same shaders, buffers and framebuffer).
+moderngl render of the same frame (same shaders, buffers and framebuffer
+format: R32F for these grey scenes).
 Medians of N runs after one warm-up each, the three frames of a case run in
 turn so that the machine's load falls on them alike.  The targets section
 measures, for grey Phong frames, the RGBA32F colour target against an R32F
@@ -175,7 +176,7 @@ def frames(ctx: moderngl.Context, repeat: int) -> None:
             inputs = vertex_inputs(prepared.mesh, cpu_program(model).attributes, "triangles")
             target = RasterTarget()
             with ctx:
-                bare = bare_moderngl_frame(ctx, prepared)
+                bare = bare_moderngl_frame(ctx, prepared, 1 if prepared.channels == 1 else 4)  # the project's target
 
             def bare_frame():
                 with ctx:
