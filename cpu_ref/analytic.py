@@ -23,7 +23,7 @@ faces the eye), an eye inside the surface.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -57,13 +57,16 @@ def surface_of(mesh_name: str) -> Ellipsoid | None:
     return None
 
 
-def render_exact(prepared: PreparedScene, surface: Ellipsoid) -> Frame:
+def render_exact(prepared: PreparedScene, surface: Ellipsoid, terms: str = "all") -> Frame:
     """The exact image of ``surface`` placed as the scene's one model.
 
     Parameters
     ----------
     prepared : PreparedScene     one model; its transforms, lighting and size are used
     surface : Ellipsoid          in the model's object space
+    terms : "all" | "specular"
+        "specular": the specular term alone, sum_i Ip_i Ks (R_i.V)^n (the
+        scene's lighting with Ka and Kd set to 0): where the highlight is.
 
     Returns
     -------
@@ -73,7 +76,11 @@ def render_exact(prepared: PreparedScene, surface: Ellipsoid) -> Frame:
     """
     if len(prepared.models) != 1:
         raise InputError(f"an exact reference is for one model; the scene has {len(prepared.models)}")
+    if terms not in ("all", "specular"):
+        raise ValueError(f"terms must be 'all' or 'specular', got {terms!r}")
     t, light = prepared.transforms, prepared.lighting
+    if terms == "specular":
+        light = replace(light, u_Ka=np.zeros(3), u_Kd=np.zeros(3))
     W, H = t.width, t.height
     # Rays through the pixel centres: d = r x/P00 + u y/P11 + f in the programs' frame.
     x = (2.0 * (np.arange(W) + 0.5) / W - 1.0) / t.projection[0, 0]

@@ -1,4 +1,4 @@
-"""The ``phongref`` command line: render, check, watch, demos, doctor.
+"""The ``phongref`` command line: render, check, watch, demos, doctor, tradeoff, plan.
 
 Unusable input or environment prints one line on stderr and exits 2 (a
 traceback only with ``--debug``); ``check`` exits 1 when a case fails.
@@ -223,7 +223,44 @@ def build_parser() -> argparse.ArgumentParser:
     doctor.add_argument("--known-failures", action="store_true",
                         help="list the known failures, their causes and fixes, even when every backend works")
     doctor.set_defaults(gl=None)
+    _tradeoff_parser(sub)
+    _plan_parser(sub)
     return parser
+
+
+def _tradeoff_parser(sub) -> None:
+    t = sub.add_parser("tradeoff", help="measure error against the exact sphere and frame time, per configuration")
+    t.add_argument("--quick", action="store_true", help="256x256, icosphere levels 0, 2, 4, 6, 3 timed rounds "
+                   "(every other axis in full); options below restrict it further")
+    t.add_argument("--surfaces", metavar="LIST", help="sphere, ellipsoid (default: sphere)")
+    t.add_argument("--lighting", metavar="LIST", help="seed (n 100), matte (n 10), glossy (n 1000); light at (0, 0, 2)")
+    t.add_argument("--sizes", metavar="LIST", help="square image sizes (default: 256,512,1024)")
+    t.add_argument("--interpolation", metavar="LIST", help="perspective, screen")
+    t.add_argument("--models", metavar="LIST", help="flat, gouraud, phong")
+    t.add_argument("--levels", metavar="LIST", help="icosphere levels, 0 to 7")
+    t.add_argument("--backends", metavar="LIST", help="gpu, cpu-float32, cpu-float64")
+    t.add_argument("--repeats", metavar="N", help="timed rounds per configuration; the median is reported (default 5)")
+    t.add_argument("--json", type=Path, metavar="FILE", help="write every record as JSON (atomically)")
+    t.add_argument("--plot", type=Path, metavar="FILE.png", help="plot error against frame time (atomically)")
+    t.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    _gl_options(t)
+
+
+def _plan_parser(sub) -> None:
+    p = sub.add_parser("plan", help="the fastest configuration whose error against the exact sphere stays under a bound")
+    p.add_argument("scene", type=Path)
+    p.add_argument("--max-error", required=True, metavar="E", help="the bound on the error")
+    p.add_argument("--metric", choices=("rms", "max", "flip"), default="rms", help="which error (default rms)")
+    p.add_argument("--models", metavar="LIST", help="candidate shading models (default: flat, gouraud, phong)")
+    p.add_argument("--levels", metavar="LIST", help="candidate icosphere levels (default: 0 to 7)")
+    p.add_argument("--backends", metavar="LIST", help="candidate backends (default: gpu, cpu-float32, cpu-float64)")
+    p.add_argument("--repeats", metavar="N", help="timed rounds per candidate (default 5)")
+    p.add_argument("--no-cache", action="store_true", help="measure everything again and cache nothing")
+    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    p.add_argument("--mesh-dir", type=Path, action="append", default=[], metavar="DIR",
+                   help="a folder OBJ meshes may also come from")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    _gl_options(p)
 
 
 def cmd_render(args: argparse.Namespace) -> int:
@@ -288,7 +325,20 @@ def cmd_doctor(args: argparse.Namespace) -> int:
     return EXIT_OK if ok else EXIT_UNUSABLE
 
 
-COMMANDS = {"render": cmd_render, "check": cmd_check, "watch": cmd_watch, "demos": cmd_demos, "doctor": cmd_doctor}
+def cmd_tradeoff(args: argparse.Namespace) -> int:
+    from phongref.study import commands
+
+    return commands.tradeoff(args)
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    from phongref.study import commands
+
+    return commands.plan(args)
+
+
+COMMANDS = {"render": cmd_render, "check": cmd_check, "watch": cmd_watch, "demos": cmd_demos, "doctor": cmd_doctor,
+            "tradeoff": cmd_tradeoff, "plan": cmd_plan}
 
 
 def os_error_message(exc: OSError) -> str:

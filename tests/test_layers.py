@@ -2,7 +2,8 @@
 
 Bottom to top: the scene model and CPU reference (cpu_ref), the GL renderer
 (gpu), validation (compare, check, references, report), the seed's demos,
-and on top the API, the command line and the pytest plugin.  Every import is
+and on top the API, the command line, the pytest plugin and the study
+(phongref.study, imported only by the command line).  Every import is
 read from the sources, including those deferred into functions.
 """
 
@@ -28,7 +29,8 @@ def _layer(module: str) -> int:
 def _modules() -> dict[str, Path]:
     """phongref's modules by dotted name, whichever folder each is installed from."""
     found = {}
-    for package in ("phongref", "phongref.cpu_ref", "phongref.gpu", "phongref.validate", "phongref.seed"):
+    for package in ("phongref", "phongref.cpu_ref", "phongref.gpu", "phongref.validate", "phongref.seed",
+                    "phongref.study"):
         folder = Path(__import__(package, fromlist=["_"]).__file__).parent
         for path in folder.glob("*.py"):
             name = package if path.stem == "__init__" else f"{package}.{path.stem}"
@@ -69,3 +71,11 @@ def test_validation_does_not_import_the_command_line():
     for name, path in MODULES.items():
         if name.startswith("phongref.validate"):
             assert "phongref.cli" not in _imports(name, path)
+
+
+def test_only_the_command_line_imports_the_study():
+    # The study (phongref.study) sits on top with the API, whose renderers it times:
+    # nothing below it, nor the API itself, may depend on it.
+    for name, path in MODULES.items():
+        if not (name.startswith("phongref.study") or name == "phongref.cli"):
+            assert not any(m.startswith("phongref.study") for m in _imports(name, path)), name
