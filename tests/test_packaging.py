@@ -44,6 +44,8 @@ def test_the_wheel_holds_one_top_level_package_and_its_shaders(wheel):
                    "flat.frag"):
         assert f"phongref/shaders/{shader}" in names
     assert "phongref/py.typed" in names
+    for init in (CHECKOUT / "phongref").glob("*/__init__.py"):  # every subpackage of phongref/ is listed in pyproject
+        assert f"phongref/{init.parent.name}/__init__.py" in names
     entry_points = zipfile.ZipFile(wheel).read(f"phongref-{phongref.__version__}.dist-info/entry_points.txt")
     assert b"phongref = phongref.pytest_plugin" in entry_points and b"phongref = phongref.cli:main" in entry_points
 
