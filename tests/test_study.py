@@ -310,3 +310,11 @@ def test_an_obj_mesh_is_not_covered(tmp_path):
     (tmp_path / "s.toml").write_text('[model]\nmesh = "m.obj"\n')
     with pytest.raises(InputError, match=r"m\.obj approximates no surface"):
         plan.exact_surface(phongref.load_scene(tmp_path / "s.toml"))
+
+
+def test_a_scene_with_a_shading_model_of_its_own_is_not_covered():
+    scene = phongref.load_scene({"model": {"mesh": "icosphere:2"}})
+    assert plan.exact_surface(scene) == Sphere()
+    theirs = scene.with_overrides(shading={"model": "/home/u/toon.py:Toon"})  # as a loaded scene names it
+    with pytest.raises(InputError, match="shading model /home/u/toon.py:Toon is not a built-in one"):
+        plan.exact_surface(theirs)
