@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mesh import Mesh, fan_triangles, newell_normals, polygon_centers
+from .mesh import Mesh, fan_triangles
 
 
 @dataclass(frozen=True)
@@ -55,14 +55,6 @@ def _corner_polygon(mesh: Mesh) -> np.ndarray:
     return np.repeat(np.arange(mesh.n_polygons, dtype=np.int64), np.diff(mesh.offsets))
 
 
-def _shared_vertex_normals(mesh: Mesh) -> np.ndarray | None:
-    """(V, 3) normals if every corner of a vertex has the same normal (the seed's
-    averaged vertex normals), else None (an OBJ with its own ``vn`` per corner)."""
-    normals = np.zeros_like(mesh.positions)
-    normals[mesh.indices] = mesh.corner_normals  # one corner's normal per vertex wins
-    return normals if np.array_equal(normals[mesh.indices], mesh.corner_normals) else None
-
-
 def vertex_inputs(mesh: Mesh, attributes: tuple[str, ...], primitive: str = "triangles") -> VertexInputs:
     """Build the attributes a program reads and the primitives to draw.
 
@@ -78,7 +70,7 @@ def vertex_inputs(mesh: Mesh, attributes: tuple[str, ...], primitive: str = "tri
     primitive : "triangles" (fan split, as on the GPU) or "polygons" (the seed's n-gon fill)
     """
     flat = "in_face_center" in attributes
-    shared = None if flat else _shared_vertex_normals(mesh)
+    shared = None if flat else mesh.shared_vertex_normals
     if shared is not None:
         attrs = {"in_position": mesh.positions, "in_normal": shared}
         vertex_of_corner = mesh.indices.astype(np.int64)
@@ -86,8 +78,8 @@ def vertex_inputs(mesh: Mesh, attributes: tuple[str, ...], primitive: str = "tri
         attrs = {"in_position": mesh.positions[mesh.indices], "in_normal": mesh.corner_normals}
         if flat:
             owner = _corner_polygon(mesh)
-            attrs["in_normal"] = newell_normals(mesh.positions, mesh.indices, mesh.offsets)[owner]
-            attrs["in_face_center"] = polygon_centers(mesh.positions, mesh.indices, mesh.offsets)[owner]
+            attrs["in_normal"] = mesh.face_normals[owner]
+            attrs["in_face_center"] = mesh.face_centers[owner]
         vertex_of_corner = np.arange(len(mesh.indices), dtype=np.int64)
     if primitive == "polygons":
         prims = Primitives(vertex_of_corner, mesh.offsets.astype(np.int64))

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import collections
 import difflib
+import functools
 import itertools
 import pathlib
 import re
@@ -151,6 +152,33 @@ class Mesh:
     def polygon(self, p: int) -> np.ndarray:
         """Vertex indices of polygon `p`, (k,) int64, in winding order."""
         return self.indices[self.offsets[p]:self.offsets[p + 1]]
+
+    # What every frame of a mesh derives from it, made once: the arrays are read-only, so
+    # the results cannot go stale (functools.cached_property writes the instance's __dict__,
+    # which a frozen dataclass allows; pickling goes by __reduce__ and leaves them out).
+
+    @functools.cached_property
+    def face_normals(self) -> np.ndarray:
+        """(P, 3) float64, read-only: each polygon's plane normal (:func:`newell_normals`)."""
+        return _read_only(newell_normals(self.positions, self.indices, self.offsets))
+
+    @functools.cached_property
+    def face_centers(self) -> np.ndarray:
+        """(P, 3) float64, read-only: each polygon's centre (:func:`polygon_centers`)."""
+        return _read_only(polygon_centers(self.positions, self.indices, self.offsets))
+
+    @functools.cached_property
+    def shared_vertex_normals(self) -> np.ndarray | None:
+        """(V, 3) float64, read-only, if every corner of a vertex has the same normal (the
+        seed's averaged vertex normals), else None (an OBJ with its own ``vn`` per corner)."""
+        normals = np.zeros_like(self.positions)
+        normals[self.indices] = self.corner_normals  # one corner's normal per vertex wins
+        return _read_only(normals) if np.array_equal(normals[self.indices], self.corner_normals) else None
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    array.flags.writeable = False
+    return array
 
 
 # --- choosing a mesh --------------------------------------------------------

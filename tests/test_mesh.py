@@ -583,3 +583,29 @@ def test_a_generated_mesh_is_pickled_by_what_it_was_made_from():
     assert copy is not arrays and len(pickle.dumps(arrays)) > sphere.positions.nbytes
     for name in ("positions", "indices", "offsets", "corner_normals"):
         assert np.array_equal(getattr(copy, name), getattr(arrays, name))
+
+
+@pytest.mark.parametrize("normals", ["averaged", "face"])
+def test_a_meshs_per_polygon_geometry_is_made_once_read_only_and_equal_to_the_functions(normals):
+    mesh = load_mesh("icosphere:2", normals=normals)
+    pairs = [(mesh.face_normals, newell_normals(mesh.positions, mesh.indices, mesh.offsets)),
+             (mesh.face_centers, polygon_centers(mesh.positions, mesh.indices, mesh.offsets))]
+    for kept, made in pairs:
+        assert np.array_equal(kept, made) and not kept.flags.writeable
+    assert mesh.face_normals is mesh.face_normals and mesh.face_centers is mesh.face_centers
+    shared = mesh.shared_vertex_normals
+    if normals == "face":  # a vertex's corners have their faces' normals: nothing to share
+        assert shared is None
+    else:
+        assert np.array_equal(shared[mesh.indices], mesh.corner_normals) and not shared.flags.writeable
+        assert mesh.shared_vertex_normals is shared
+
+
+def test_a_pickled_mesh_leaves_its_kept_geometry_behind():
+    import pickle
+
+    mesh = Mesh("tri", [[0, 0, 0], [1, 0, 0], [0, 1, 0]], [0, 1, 2], [0, 3], [[0, 0, 1]] * 3)
+    mesh.face_normals
+    copy = pickle.loads(pickle.dumps(mesh))
+    assert "face_normals" not in vars(copy)
+    assert np.array_equal(copy.face_normals, mesh.face_normals)
