@@ -15,6 +15,7 @@ requires, and "flat" ones are equal at every corner of a polygon already.
 
 from __future__ import annotations
 
+from .jit_cache import numba  # numba, once its first kernel runs
 import numpy as np
 
 from .geometry import Primitives
@@ -64,6 +65,72 @@ def clip(position: np.ndarray, varyings: np.ndarray, qual: np.ndarray, prims: Pr
         those wholly outside one plane are dropped; the rest are replaced by
         their clipped polygons, whose new corners are appended.
     """
+    if _certainly_inside(position, planes):  # the usual case: nothing to clip, no product formed
+        return position, varyings, prims
+    return _clip_uncertain(position, varyings, qual, prims, planes)
+
+
+# A corner is certainly inside a plane when its distance, as computed here, exceeds
+# CERTAIN_ULPS units of roundoff of the sum of |terms|: a 4-term dot product in any
+# order, with or without fused multiply-adds (as BLAS forms position @ planes.T), is
+# within 4 such units of the exact one, so every evaluation then finds it >= 0 (16
+# leaves room for the rounding of the sum of |terms| itself).  UNDERFLOW_SLACK
+# covers terms that underflow, which the relative bound does not.
+CERTAIN_ULPS = 16
+UNDERFLOW_SLACK = 2.0 ** -100
+
+
+def _certainly_inside(position: np.ndarray, planes: np.ndarray) -> bool:
+    """Whether every corner is inside every plane by more than any rounding of the
+    distance could take back, so that :func:`_clip_uncertain` would keep them all.
+
+    Each of :func:`clip_planes`'s planes has two nonzero coefficients, and only
+    those terms are formed (a zero coefficient's term is exactly 0, unless the
+    coordinate is inf or NaN, and then a plane that reads it is not certain);
+    other planes are never certain here, and the distances decide.
+    """
+    if len(position) == 0:
+        return True
+    nonzero = planes != 0
+    if not ((nonzero.sum(axis=1) <= 2).all() and nonzero.any(axis=0).all()):
+        return False
+    columns = np.argsort(~nonzero, axis=1, kind="stable")[:, :2].astype(np.int64)  # the nonzero ones first
+    coefficients = np.take_along_axis(planes, columns, axis=1).astype(position.dtype)
+    ft = position.dtype.type
+    margin = ft(CERTAIN_ULPS * np.finfo(position.dtype).eps / 2)
+    return _count_uncertain(np.ascontiguousarray(position), coefficients, columns, margin, ft(UNDERFLOW_SLACK)) == 0
+
+
+CHUNK = 4096  # corners per task: each task's corners stay in cache across the planes
+
+
+@numba.njit(cache=True, parallel=True)
+def _count_uncertain(position, coefficients, columns, margin, slack):
+    """(corner, plane) pairs whose distance is not certainly >= 0 (NaN and inf included).
+
+    coefficients, columns : (planes, 2)  each plane's two terms.  A plane at a
+    time over a chunk of corners, without branches.
+    """
+    n = position.shape[0]
+    chunks = (n + CHUNK - 1) // CHUNK
+    counts = np.zeros(chunks, np.int64)
+    for chunk in numba.prange(chunks):
+        lo = chunk * CHUNK
+        hi = min(lo + CHUNK, n)
+        count = 0
+        for p in range(coefficients.shape[0]):
+            a, b = coefficients[p, 0], coefficients[p, 1]
+            i, j = columns[p, 0], columns[p, 1]
+            for k in range(lo, hi):
+                ta, tb = a * position[k, i], b * position[k, j]
+                count += not ta + tb > margin * (abs(ta) + abs(tb)) + slack
+        counts[chunk] = count
+    return counts.sum()
+
+
+def _clip_uncertain(position: np.ndarray, varyings: np.ndarray, qual: np.ndarray, prims: Primitives,
+                    planes: np.ndarray):
+    """:func:`clip` once some corner may be outside: the plane distances decide."""
     distance = position @ planes.T  # (C, 6)
     outside = distance < 0
     if not outside.any():  # the usual case: nothing to clip

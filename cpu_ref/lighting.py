@@ -106,7 +106,7 @@ class LightingUniforms:
         )
 
 
-def intensity(P: np.ndarray, N: np.ndarray, u: LightingUniforms) -> np.ndarray:
+def intensity(P: np.ndarray, N: np.ndarray, u: LightingUniforms, renormalize: bool = False) -> np.ndarray:
     """Evaluate the reflection model at points P with unit normals N.
 
     Parameters
@@ -116,6 +116,10 @@ def intensity(P: np.ndarray, N: np.ndarray, u: LightingUniforms) -> np.ndarray:
                                       light or with Kd and Ks both 0)
     u : LightingUniforms              terms whose coefficient is 0 are not evaluated
                                       (``u.diffuse_on``, ``u.specular_on``)
+    renormalize : bool                N are interpolated normals: each is made unit
+                                      first, as :func:`interpolated_normal` does (the
+                                      same operations, so the same values), inside the
+                                      lighting loop instead of in a pass of its own
 
     Returns
     -------
@@ -133,7 +137,7 @@ def intensity(P: np.ndarray, N: np.ndarray, u: LightingUniforms) -> np.ndarray:
     _intensity_batch(
         flat_P, flat_N, u.u_eye.astype(P.dtype), u.u_light_position.astype(P.dtype), cast(u.u_light_ip).reshape(-1, C),
         values(u.u_Ia), values(u.u_Ka), values(u.u_Kd), values(u.u_Ks), ft(u.u_n), u.blinn, u.stable,
-        u.diffuse_on, u.specular_on, ft, I,
+        u.diffuse_on, u.specular_on, renormalize, ft, I,
     )
     return I.reshape(*P.shape[:-1], C)
 
@@ -310,9 +314,15 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
 
 @numba.njit(cache=True, parallel=True)
 def _intensity_batch(P, N, u_eye, u_light_position, u_light_ip, u_Ia, u_Ka, u_Kd, u_Ks, u_n, blinn, stable,
-                     diffuse_on, specular_on, ft, I):
+                     diffuse_on, specular_on, renormalize, ft, I):
+    # renormalize is a runtime switch (one compiled kernel either way); fused here,
+    # Phong's normal is made unit in registers instead of in a pass over memory of
+    # its own (a 1024x1024 frame's ~600k normals read and written once more).
     for k in numba.prange(P.shape[0]):
-        _intensity_at(P[k, 0], P[k, 1], P[k, 2], N[k, 0], N[k, 1], N[k, 2], u_eye, u_light_position,
+        Nx, Ny, Nz = N[k, 0], N[k, 1], N[k, 2]
+        if renormalize:
+            Nx, Ny, Nz, _ = _unit(Nx, Ny, Nz, ft(1), ft)
+        _intensity_at(P[k, 0], P[k, 1], P[k, 2], Nx, Ny, Nz, u_eye, u_light_position,
                       u_light_ip, u_Ia, u_Ka, u_Kd, u_Ks, u_n, blinn, stable, diffuse_on, specular_on, ft, I, k)
 
 

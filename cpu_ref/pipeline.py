@@ -28,7 +28,7 @@ from .output import Frame
 from .errors import InputError
 from .programs import Program, Uniforms, link, program, uniform_values
 from .scene import Scene, loaded_models
-from .transforms import Transforms, model_transforms, standard_depth, viewport
+from .transforms import Transforms, model_transforms, standard_depth, window_coordinates
 
 
 
@@ -297,7 +297,7 @@ def _model_primitives(prepared: PreparedModel, prog: Program, qual: np.ndarray, 
     # 1. Vertex inputs: per-corner attributes and the primitives over them.
     if inputs is None:
         inputs = vertex_inputs(prepared.mesh, prog.attributes, options.primitive)
-    attrs = {k: v.astype(dtype) for k, v in inputs.attributes.items()}
+    attrs = {k: _read_only(v.astype(dtype, copy=False)) for k, v in inputs.attributes.items()}
 
     # 2. Vertex stage: gl_Position and the varyings, packed (C, K) in declaration order.
     u = uniforms(prepared, dtype, prog.channels, values)
@@ -309,6 +309,14 @@ def _model_primitives(prepared: PreparedModel, prog: Program, qual: np.ndarray, 
     if options.primitive == "triangles" and np.any(np.diff(prims.offsets) != 3):
         prims = Primitives.triangles(prims.indices[fan_triangles(prims.indices, prims.offsets)])
     return gl_Position, var, prims, u
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only view: the vertex inputs are the caller's, kept across frames, and
+    (as a vertex shader's attributes) not the program's to change."""
+    view = a.view()
+    view.flags.writeable = False
+    return view
 
 
 def _stage_error(prog: Program, stage: str, what: str) -> InputError:
@@ -384,10 +392,7 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
         gl_Position, var, prims = _concatenate(parts)
 
     # 4. Perspective divide and viewport; the rasterizer gets (x, y, z, 1/w).
-    inv_w = ft(1) / gl_Position[:, 3]
-    win = np.empty((len(gl_Position), 4), dtype)
-    win[:, :3] = viewport(gl_Position[:, :3] * inv_w[:, None], W, H, depth_mode)
-    win[:, 3] = inv_w
+    win = window_coordinates(gl_Position, W, H, depth_mode)
 
     # 5. Rasterize every model into one target: back-face cull, scanline fill,
     #    LESS depth test against far = 1; at equal depth the earlier model keeps the pixel.

@@ -113,21 +113,29 @@ class Uniforms:
 
 
 def _transform(m: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """(4, 4) matrix applied to (C, 3) points, w = 1; returns (C, 4)."""
-    return p @ m[:3, :3].T + m[:3, 3]
+    """(4, 4) matrix applied to (C, 3) points, w = 1; returns (C, 3), the x, y, z of the result."""
+    out = p @ m[:3, :3].T
+    out += m[:3, 3]  # in place: the same sums, one temporary fewer
+    return out
 
 
 def world(attrs: dict[str, np.ndarray], u: Uniforms, position: str = "in_position"):
     """World position (C, 3) and unit world normal (C, 3), as every vertex shader starts."""
-    P = _transform(u.u_model, attrs[position])[:, :3]
+    P = _transform(u.u_model, attrs[position])
     N = normalize(attrs["in_normal"] @ u.u_normal_matrix.T)
     return P, N
 
 
-def clip_position(attrs: dict[str, np.ndarray], u: Uniforms) -> np.ndarray:
-    """gl_Position = u_view_projection * (u_model * in_position); returns (C, 4)."""
-    p = _transform(u.u_model, attrs["in_position"])
-    return p @ u.u_view_projection[:, :3].T + u.u_view_projection[:, 3]
+def clip_position(attrs: dict[str, np.ndarray], u: Uniforms, world_position: np.ndarray | None = None) -> np.ndarray:
+    """gl_Position = u_view_projection * (u_model * in_position); returns (C, 4).
+
+    world_position : (C, 3), optional   u_model * in_position when the caller has it
+                                        already (:func:`world`'s P): not computed again
+    """
+    p = _transform(u.u_model, attrs["in_position"]) if world_position is None else world_position
+    out = p @ u.u_view_projection[:, :3].T
+    out += u.u_view_projection[:, 3]
+    return out
 
 
 class Program:
@@ -170,7 +178,7 @@ class Gouraud(Program):
 
     def vertex(self, attrs, u):
         P, N = world(attrs, u)
-        return clip_position(attrs, u), {"v_intensity": intensity(P, N, u.lighting)}
+        return clip_position(attrs, u, P), {"v_intensity": intensity(P, N, u.lighting)}
 
     def fragment(self, varyings, u):
         return varyings["v_intensity"]
@@ -194,15 +202,15 @@ class Phong(Program):
 
     def vertex(self, attrs, u):
         P, N = world(attrs, u)
-        return clip_position(attrs, u), {"v_position": P, "v_normal": N}
+        return clip_position(attrs, u, P), {"v_position": P, "v_normal": N}
 
     def fragment(self, varyings, u):
         P = varyings["v_position"]
         if self.ambient_only:
-            N = np.zeros(P.shape, P.dtype)  # as phong.frag: no light term, the normal is not read
-        else:
-            N = interpolated_normal(varyings["v_normal"])  # interpolation shortens normals; (0, 0, 0) if they cancel
-        return intensity(P, N, u.lighting)
+            return intensity(P, np.zeros(P.shape, P.dtype), u.lighting)  # as phong.frag: the normal is not read
+        # Interpolation shortens normals: made unit again inside the kernel, as
+        # interpolated_normal does; (0, 0, 0) if they cancel.
+        return intensity(P, varyings["v_normal"], u.lighting, renormalize=True)
 
 
 class Flat(Program):

@@ -27,6 +27,7 @@ from collections.abc import Sequence
 import dataclasses
 from dataclasses import dataclass
 
+from .jit_cache import numba  # numba, once its first kernel runs
 import numpy as np
 
 from .scene import Camera, Model, Scene, Where, _require_resolvable_pixels
@@ -235,6 +236,31 @@ def viewport(ndc: np.ndarray, width: int, height: int, depth: str = "standard") 
     if depth == "reversed":
         win[..., 2] = ndc[..., 2]
     return win
+
+
+def window_coordinates(gl_Position: np.ndarray, width: int, height: int, depth: str = "standard") -> np.ndarray:
+    """The perspective divide and :func:`viewport` in one pass: (C, 4) clip -> (C, 4) window x, y, z, 1/w.
+
+    The same operations as ``viewport(gl_Position[:, :3] * (1 / w), ...)`` and
+    the same values (1/w once, then x * (1/w), + 1, * scale, in gl_Position's
+    dtype), in parallel over corners without the temporaries.
+    """
+    position = np.ascontiguousarray(gl_Position)
+    ft = position.dtype.type
+    win = np.empty((len(position), 4), position.dtype)
+    _window(position, ft(width / 2.0), ft(height / 2.0), depth == "reversed", ft, win)
+    return win
+
+
+@numba.njit(cache=True, parallel=True)
+def _window(position, sx, sy, reversed_depth, ft, win):
+    for c in numba.prange(position.shape[0]):
+        inv_w = ft(1) / position[c, 3]
+        win[c, 0] = (position[c, 0] * inv_w + ft(1)) * sx
+        win[c, 1] = (position[c, 1] * inv_w + ft(1)) * sy
+        z = position[c, 2] * inv_w
+        win[c, 2] = z if reversed_depth else (z + ft(1)) * ft(0.5)
+        win[c, 3] = inv_w
 
 
 def standard_depth(window_depth: np.ndarray, depth: str) -> np.ndarray:

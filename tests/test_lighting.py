@@ -94,3 +94,18 @@ def test_a_scalar_is_the_same_value_in_every_channel_and_grey_is_computed_once()
     assert np.array_equal(intensity(ORIGIN, UP, full), np.repeat(intensity(ORIGIN, UP, grey), 3, axis=1))
     with pytest.raises(ValueError, match="grey"):
         dataclasses.replace(uniforms([((3.0, 0.0, 3.0), (1.0, 0.5, 0.25))]), channels=1)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_renormalizing_inside_the_kernel_gives_interpolated_normals_values(dtype):
+    from phongref.cpu_ref.lighting import LightingUniforms, intensity, interpolated_normal
+
+    rng = np.random.default_rng(3)
+    P = rng.normal(size=(5000, 3)).astype(dtype) * dtype(0.3)
+    N = rng.normal(size=(5000, 3)).astype(dtype) * dtype(0.7)
+    N[:3] = [[0, 0, 0], [1e-9, 0, 0], [1, 1e-30, 0]]  # cancelled normals, and a tiny component
+    u = LightingUniforms(np.array([0.0, 0.0, 5.0]), np.array([[0.0, 1.0, 4.0], [2.0, -1.0, 1.0]]),
+                         np.ones((2, 3)), *(np.full(3, c) for c in (1.0, 0.2, 0.5, 0.5)), 100.0, channels=1)
+    fused = intensity(P, N, u, renormalize=True)
+    assert fused.tobytes() == intensity(P, interpolated_normal(N), u).tobytes()
+    assert fused.tobytes() != intensity(P, N, u).tobytes()  # the normals are not unit: it does something

@@ -182,3 +182,61 @@ def test_resolve_flips_rows_and_places_colours_and_coverage():
     np.testing.assert_array_equal(rgb, [[[0, 0], [0, 0], [5, 6]], [[1, 2], [0, 0], [3, 4]]])
     np.testing.assert_array_equal(alpha, [[0, 0, 1], [1, 0, 1]])
     np.testing.assert_array_equal(z, np.float32([[1.0, 1.0, 0.75], [0.25, 1.0, 0.5]]))
+
+
+def _clip_both_ways(position, planes):
+    """clip() and the distances' own path on the same input, with what the fast test decided."""
+    var = np.arange(len(position), dtype=position.dtype)[:, None]
+    prims = Primitives.triangles(np.arange(len(position) - len(position) % 3).reshape(-1, 3))
+    qual = np.array([raster.SMOOTH])
+    from phongref.cpu_ref import clip as clip_module
+
+    certain = clip_module._certainly_inside(position, planes)
+    return certain, clip(position, var, qual, prims, planes), clip_module._clip_uncertain(position, var, qual,
+                                                                                          prims, planes)
+
+
+def _same_clip(a, b):
+    (pa, va, prims_a), (pb, vb, prims_b) = a, b
+    assert pa.tobytes() == pb.tobytes() and va.tobytes() == vb.tobytes()
+    assert np.array_equal(prims_a.indices, prims_b.indices) and np.array_equal(prims_a.offsets, prims_b.offsets)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("depth", ["standard", "reversed"])
+def test_the_all_inside_shortcut_gives_what_the_plane_distances_give(dtype, depth):
+    rng = np.random.default_rng(7)
+    planes = clip_planes(64, 48, dtype, depth)
+    w = rng.uniform(1.0, 3.0, 3000)
+    inside = np.stack([rng.uniform(-1, 1, 3000) * w, rng.uniform(-1, 1, 3000) * w,
+                       (rng.uniform(0.05, 0.95, 3000) if depth == "reversed" else rng.uniform(-0.9, 0.9, 3000)) * w,
+                       w], axis=1).astype(dtype)
+    certain, fast, full = _clip_both_ways(inside, planes)
+    assert certain  # nothing near a plane: the shortcut is taken
+    _same_clip(fast, full)
+    # A corner exactly on the near plane, one a rounding away from it, one behind the eye,
+    # one past the guard band, and a NaN: the shortcut declines and the distances decide.
+    near_z = 1.0 if depth == "reversed" else -1.0
+    for corner in ([0.0, 0.0, near_z, 1.0], [0.0, 0.0, near_z * (1 + 4 * np.finfo(dtype).eps), 1.0],
+                   [0.0, 0.0, 0.5, -1.0], [4e6, 0.0, 0.5, 1.0], [np.nan, 0.0, 0.5, 1.0]):
+        edge = inside.copy()
+        edge[1] = corner
+        certain, fast, full = _clip_both_ways(edge, planes)
+        assert not certain
+        _same_clip(fast, full)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("depth", ["standard", "reversed"])
+def test_window_coordinates_are_the_divide_then_the_viewport(dtype, depth):
+    from phongref.cpu_ref.transforms import viewport, window_coordinates
+
+    rng = np.random.default_rng(11)
+    position = rng.normal(size=(4000, 4)).astype(dtype)
+    position[:, 3] = np.abs(position[:, 3]) + dtype(0.1)
+    inv_w = dtype(1) / position[:, 3]
+    expected = np.empty_like(position)
+    expected[:, :3] = viewport(position[:, :3] * inv_w[:, None], 640, 480, depth)
+    expected[:, 3] = inv_w
+    got = window_coordinates(position, 640, 480, depth)
+    assert got.dtype == dtype and got.tobytes() == expected.tobytes()

@@ -98,7 +98,7 @@ def _kernel(diffuse_on, specular_on, u_Kd=0.0, u_light_ip=1.0, N=(0.0, 0.0, 1.0)
     I = np.empty((1, 1))
     lighting._intensity_batch(P, np.array([N]), np.array([0.0, 0.0, 5.0]), np.array([[0.0, 1.0, 4.0]]),
                               np.array([[u_light_ip]]), (1.0,), (0.2,), (u_Kd,), (0.5,), 100.0, False, True,
-                              diffuse_on, specular_on, np.float64, I)
+                              diffuse_on, specular_on, False, np.float64, I)
     return I[0, 0]
 
 
