@@ -1,6 +1,7 @@
 """Frame time of the CPU reference: the dodecahedron at several sizes, and larger meshes.
 
-    .venv/bin/python scripts/bench_cpu.py [--repeat N] [--section all|frames|switches|colour|raster] [--clock wall|cpu]
+    .venv/bin/python scripts/bench_cpu.py [--repeat N] [--section all|frames|switches|colour|raster|steps]
+                                          [--clock wall|cpu]
 
 Warm frames: the numba kernels are compiled (and cached on disk) before
 timing, the mesh is loaded once; a frame is the whole pipeline from vertex
@@ -14,6 +15,15 @@ a grey scene computes one channel and replicates it, a colour scene three.
 The raster section times the rasterizer inside whole frames (large meshes
 at 1024x1024, Phong): the frame and its ``raster.rasterize`` call, best and
 median, and the rasterizer's share.
+
+The steps section times single steps of a warm frame's work on that frame's
+own data (Phong, 1024x1024: the dodecahedron's visible fragments, the
+icosphere:8's clip positions), each the way the pipeline does it now and
+the way it did before, in turn: lighting with the normal renormalized
+inside the kernel against a renormalizing pass and then the kernel;
+clipping's all-inside test against the plane distances' matrix product;
+the divide and viewport in one kernel against numpy.  Both ways give the
+same bits (the tests check it); the script checks it again.
 
 ``--clock cpu`` times frames by the process's CPU time (every thread's)
 instead of the wall clock: the work a frame takes, which other processes on a
@@ -111,6 +121,59 @@ def raster_times(scene: Scene, repeat: int) -> tuple[list[float], list[float]]:
     return frames, inner[-repeat:]
 
 
+def _in_turn(now, before, repeat: int) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Best and median times of two ways of doing a step, one run of each in turn."""
+    now(), before()
+    times: tuple[list[float], list[float]] = ([], [])
+    for _ in range(repeat):
+        for fn, t in zip((now, before), times):
+            start = clock()
+            fn()
+            t.append(clock() - start)
+    return tuple((min(t), statistics.median(t)) for t in times)
+
+
+def step_cases(repeat: int):
+    """(label, best/median now, best/median before) for the steps the pipeline does in one kernel now."""
+    import numpy as np
+
+    from phongref.cpu_ref.clip import _certainly_inside, clip_planes
+    from phongref.cpu_ref.lighting import intensity, interpolated_normal
+    from phongref.cpu_ref.transforms import viewport, window_coordinates
+
+    scene = Scene(image=Image(1024, 1024), shading=Shading(model="phong"))
+    prepared, target = prepare(scene), RasterTarget()
+    render(prepared, target=target)
+    P, N = (np.ascontiguousarray(target._fragments[name]) for name in ("v_position", "v_normal"))  # the frame's
+    u = prepared.lighting
+    now, before = (lambda: intensity(P, N, u, renormalize=True)), (lambda: intensity(P, interpolated_normal(N), u))
+    assert now().tobytes() == before().tobytes()
+    yield f"lighting, {len(P)} fragments", *_in_turn(now, before, repeat)
+
+    big = Scene(image=Image(1024, 1024), models=(Model(mesh="icosphere:8"),), shading=Shading(model="phong"))
+    prepared = prepare(big)
+    prog = program(big.shading.model)
+    inputs = vertex_inputs(prepared.mesh, prog.attributes)
+    from phongref.cpu_ref.pipeline import uniforms
+
+    position = prog.vertex(inputs.attributes, uniforms(prepared.models[0], np.float64))[0]
+    planes = clip_planes(1024, 1024, np.float64)
+    now, before = (lambda: _certainly_inside(position, planes)), (lambda: not (position @ planes.T < 0).any())
+    assert now() and before()
+    yield f"clip test, {len(position)} corners", *_in_turn(now, before, repeat)
+
+    def old_window():
+        inv_w = 1.0 / position[:, 3]
+        win = np.empty((len(position), 4))
+        win[:, :3] = viewport(position[:, :3] * inv_w[:, None], 1024, 1024)
+        win[:, 3] = inv_w
+        return win
+
+    now = lambda: window_coordinates(position, 1024, 1024)  # noqa: E731
+    assert now().tobytes() == old_window().tobytes()
+    yield f"divide + viewport, {len(position)} corners", *_in_turn(now, old_window, repeat)
+
+
 SWITCHES = ({}, {"precision": "float32"}, {"evaluation": "incremental"}, {"primitive": "polygons"},
             {"primitive": "polygons", "evaluation": "incremental"})
 
@@ -119,7 +182,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--precision", default="float64", choices=("float64", "float32"))
-    parser.add_argument("--section", default="all", choices=("all", "frames", "switches", "colour", "raster"))
+    parser.add_argument("--section", default="all", choices=("all", "frames", "switches", "colour", "raster", "steps"))
     parser.add_argument("--clock", default="wall", choices=tuple(CLOCKS))
     args = parser.parse_args()
     global clock
@@ -158,6 +221,17 @@ def main() -> None:
             f, r = (min(frames), statistics.median(frames)), (min(inner), statistics.median(inner))
             print(f"{mesh + ' (' + label + ' tris)':36s} {f[0] * 1e3:7.1f} {f[1] * 1e3:7.1f} {r[0] * 1e3:7.1f} "
                   f"{r[1] * 1e3:7.1f} {r[1] / f[1]:6.0%}", flush=True)
+
+    if args.section in ("all", "steps"):
+        print("\nsteps of a warm frame, one thread, now and before, in turn; ms best / median")
+        print(f"{'step':36s} {'now':>15s} {'before':>15s} {'now/before':>11s}")
+        from phongref.cpu_ref.threads import render_threads
+
+        # As in a frame, BLAS on one thread; numba on one too: the kernels alone, not a second thread's luck.
+        with render_threads(threads=1):
+            for label, n, b in step_cases(args.repeat):
+                print(f"{label:36s} {n[0] * 1e3:7.2f} {n[1] * 1e3:7.2f} {b[0] * 1e3:7.2f} {b[1] * 1e3:7.2f}"
+                      f" {n[1] / b[1]:10.2f}x", flush=True)
 
 
 if __name__ == "__main__":
