@@ -92,10 +92,11 @@ def numba_cache_dir() -> Path | None:
     return next((c for c in candidates if writable(c)), None)
 
 
-def _private_temp_dir() -> Path:
-    """$TMPDIR/phongref-numba-<uid>, owned by this user and writable by nobody else (else a fresh one)."""
+def own_temp_folder(name: str) -> Path | None:
+    """$TMPDIR/<name>-<uid>, made if missing, when it is this user's own folder, writable by
+    nobody else and writable by us; else None (someone else's folder, or a link)."""
     uid = os.getuid() if hasattr(os, "getuid") else 0
-    folder = Path(tempfile.gettempdir()) / f"phongref-numba-{uid}"
+    folder = Path(tempfile.gettempdir()) / f"{name}-{uid}"
     try:
         folder.mkdir(mode=0o700, exist_ok=True)
         info = folder.lstat()
@@ -103,8 +104,14 @@ def _private_temp_dir() -> Path:
             return folder
     except OSError:
         pass
+    return None
+
+
+def _private_temp_dir() -> Path:
+    """$TMPDIR/phongref-numba-<uid>, owned by this user and writable by nobody else (else a fresh one)."""
     # Someone else's folder, or a link: cached code is loaded and run, so never share it.
-    return Path(tempfile.mkdtemp(prefix=f"phongref-numba-{uid}-"))
+    uid = os.getuid() if hasattr(os, "getuid") else 0
+    return own_temp_folder("phongref-numba") or Path(tempfile.mkdtemp(prefix=f"phongref-numba-{uid}-"))
 
 
 def ensure_cache_dir() -> Path | None:

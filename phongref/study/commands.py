@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from collections.abc import Callable, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
 from phongref.cpu_ref.errors import InputError
+from phongref.cpu_ref.options import option_number
 from phongref.study import sweep
 
 EXIT_OK, EXIT_NOT_MET = 0, 1
@@ -162,13 +162,8 @@ def _axes_json(a: sweep.Axes) -> dict:
 
 
 def max_error(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise InputError(f"--max-error: expected a positive number, got {text!r}")
-    return value
+    """``--max-error``: a positive finite number."""
+    return option_number(text, "--max-error", positive=True, example="1e-3")
 
 
 def plan(args: argparse.Namespace) -> int:

@@ -26,8 +26,6 @@ import hashlib
 import json
 import os
 import platform
-import stat
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -85,22 +83,13 @@ def cache_key(scene: Scene, candidate: sweep.Candidate, gl: str | None = None) -
 
 def cache_folder() -> Path | None:
     """Where measurements are cached (see the module's docstring); None when nothing can be written."""
-    from phongref.cpu_ref.jit_cache import writable
+    from phongref.cpu_ref.jit_cache import own_temp_folder, writable
 
     home = os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache")
     if home and not home.startswith("~") and writable(Path(home) / "phongref" / "plan"):
         return Path(home) / "phongref" / "plan"
-    uid = os.getuid() if hasattr(os, "getuid") else 0
-    try:
-        folder = Path(tempfile.gettempdir()) / f"phongref-plan-{uid}"
-        folder.mkdir(mode=0o700, exist_ok=True)
-        info = folder.lstat()
-        # someone else's folder or a link could feed us measurements: use only our own
-        if stat.S_ISDIR(info.st_mode) and info.st_uid == uid and not info.st_mode & 0o022 and writable(folder):
-            return folder
-    except OSError:
-        pass
-    return None
+    # someone else's folder or a link could feed us measurements: only our own (else nothing)
+    return own_temp_folder("phongref-plan")
 
 
 @dataclass(frozen=True)

@@ -46,6 +46,7 @@ import numpy as np
 
 from phongref.cpu_ref import pipeline, provenance, tempfiles, threads
 from phongref.cpu_ref.errors import InputError
+from phongref.cpu_ref.options import option_number
 from phongref.cpu_ref.output import Frame, check_writable_folder
 from phongref.cpu_ref.programs import model_label, program_class, uniform_values
 from phongref.cpu_ref.scene import Scene
@@ -579,24 +580,12 @@ def threshold_rule(threshold: float, relative: float | None) -> str:
 
 def parse_relative(text: str) -> float:
     """``--relative``: a finite number >= 0 (0: absolute only)."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value >= 0):
-        raise InputError(f"--relative: expected a finite number >= 0 such as 1e-4, got {text!r}")
-    return value
+    return option_number(text, "--relative", positive=False, example="1e-4")
 
 
 def parse_threshold(text: str) -> float:
     """``--threshold``: a positive finite number."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise InputError(f"--threshold: expected a positive finite number such as 1e-3, got {text!r}")
-    return value
+    return option_number(text, "--threshold", positive=True, example="1e-3")
 
 
 def coverage_rule(min_coverage: int | None, allow_empty: bool) -> int:
