@@ -205,7 +205,8 @@ class Axes:
         return len(self.settings()) * len(self.models) * len(self.levels) * len(self.backends) * (1 + self.repeats)
 
 
-# The quick preset: every axis, fewer values (the full sweep at 256, 512 and 1024 takes some 20 min on two cores).
+# The quick preset: every axis, fewer values (the full sweep at 256, 512 and 1024 takes 7 to 20 min on two
+# shared cores, by their load).
 QUICK = Axes(sizes=(256,), levels=(0, 2, 4, 6), repeats=3)
 
 
