@@ -7,7 +7,7 @@ its target, the process that made it and a random token::
 
 Results are looked up by their exact names, so a temporary is never read as
 one.  A run that ends normally or by SIGINT or SIGTERM removes its own
-temporaries (``finally`` blocks; :func:`sigterm_raises` turns SIGTERM into an
+temporaries (``finally`` blocks; :func:`stop_signals_raise` turns SIGTERM into an
 exception so that they run).  SIGKILL leaves them behind: :func:`remove_stale`,
 called by the next run that writes into the same folder, removes those whose
 process is gone (or that are older than :data:`STALE_AGE_S`, for a process
@@ -22,6 +22,7 @@ import re
 import secrets
 import shutil
 import signal
+import sys
 import threading
 import time
 from pathlib import Path
@@ -107,18 +108,72 @@ def _alive(pid: int) -> bool:
     return True
 
 
+# SIGTERM raises Terminated, SIGINT KeyboardInterrupt (as Python's own handler does).  Raised
+# where Python cannot pass it on (a ctypes callback, such as llvmlite's object cache while numba
+# compiles; a __del__), the exception is reported to sys.unraisablehook and dropped: ours prints
+# nothing and has the signal sent again this long after, when the main thread is elsewhere.
+# Raised halfway through making an object (llvmlite's, inside numba's compiler), it leaves one
+# whose __del__ fails later: once a stop has begun, the process is ending, and such reports
+# are dropped too, to the end of the process.
+REDELIVER_AFTER_S = 0.01
+_RAISES = {signal.SIGTERM: Terminated, signal.SIGINT: KeyboardInterrupt}
+_in_unraisable_hook = False
+_stopping = False
+
+
+def raise_for_signal(signum, frame):
+    """The handler of SIGTERM and SIGINT: raise Terminated or KeyboardInterrupt in the main
+    thread (within our unraisable hook, where a raise would be dropped, send the signal again)."""
+    global _stopping
+    if _in_unraisable_hook:
+        _redeliver(signum)
+        return
+    _stopping = True
+    raise _RAISES[signum]()
+
+
+def _redeliver(signum: int) -> None:
+    timer = threading.Timer(REDELIVER_AFTER_S, os.kill, (os.getpid(), signum))
+    timer.daemon = True
+    timer.start()
+
+
+def _hook_for(previous):
+    def hook(unraisable):
+        global _in_unraisable_hook
+        signum = next((s for s, kind in _RAISES.items() if isinstance(unraisable.exc_value, kind)), None)
+        if signum is not None and signal.getsignal(signum) is raise_for_signal:
+            _in_unraisable_hook = True
+            try:
+                _redeliver(signum)
+            finally:
+                _in_unraisable_hook = False
+        elif not _stopping:
+            previous(unraisable)
+    return hook
+
+
 @contextlib.contextmanager
-def sigterm_raises():
-    """While inside, SIGTERM raises Terminated in the main thread (elsewhere: no change)."""
+def stop_signals_raise():
+    """While inside, SIGTERM raises Terminated and SIGINT KeyboardInterrupt in the main thread
+    (elsewhere: no change), so that ``finally`` blocks run.
+
+    SIGINT is taken over only where Python's own handler has it (not where it is ignored).  A
+    signal that arrives where its exception cannot propagate is not lost: it is sent again a
+    moment later (see :func:`raise_for_signal`).  Once a signal has raised, the process is
+    ending, and the errors of destructors it interrupted are not reported."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-
-    def handler(signum, frame):
-        raise Terminated()
-
-    previous = signal.signal(signal.SIGTERM, handler)
+    previous_hook = sys.unraisablehook
+    sys.unraisablehook = _hook_for(previous_hook)
+    previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, raise_for_signal)}
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        previous[signal.SIGINT] = signal.signal(signal.SIGINT, raise_for_signal)
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        if not _stopping:  # else the destructors the stop interrupted run at the process's end
+            sys.unraisablehook = previous_hook

@@ -384,7 +384,7 @@ def main(argv: list[str] | None = None) -> int:
             threads.from_environment()
             threads.set_threads(args.threads)
         # SIGTERM raises, like Ctrl-C, so that temporary files are removed on the way out
-        with _search_folders(args), tempfiles.sigterm_raises():
+        with _search_folders(args), tempfiles.stop_signals_raise():
             return COMMANDS[args.command](args)
     except (InputError, OSError, MemoryError) as exc:
         if debug:

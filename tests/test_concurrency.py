@@ -178,3 +178,125 @@ def test_a_run_killed_at_a_random_point_leaves_nothing_half_written_that_is_trus
     assert [p for folder in (tmp_path, refs) for p in folder.iterdir() if tempfiles.is_temporary(p.name)] == []
     assert _valid_references(refs) == sorted(NAME.format(i=i) for i in range(6))
     assert (report / "index.html").read_text().count('<section class="case') == 6
+
+
+# A stop signal where Python cannot raise --------------------------------------------
+
+# The handler runs inside a ctypes callback (as inside llvmlite's object cache while numba
+# compiles): the exception it raises there is dropped by ctypes, so it must come back later.
+IN_A_CALLBACK = """
+import ctypes, os, signal, sys, time
+from phongref.cpu_ref import tempfiles
+
+def callback():
+    os.kill(os.getpid(), signal.{sig})
+    for _ in range(100000):  # the handler runs here, inside the callback
+        pass
+
+callback = ctypes.CFUNCTYPE(None)(callback)
+try:
+    with tempfiles.stop_signals_raise():
+        try:
+            callback()
+            time.sleep(5)  # the signal is sent again, and raises here
+            print("not stopped")
+        finally:
+            print("cleaned up")
+except ({error}) as exc:
+    print("stopped by", type(exc).__name__)
+"""
+
+# The same inside a real numba compilation: the signal is sent from numba's object-cache hook,
+# which llvmlite calls back through ctypes when a compiled module is emitted.
+IN_A_COMPILATION = """
+import os, signal, sys, time
+from phongref.cpu_ref import tempfiles
+import numba
+from numba.core import codegen
+
+hook = codegen.CPUCodeLibrary._object_compiled_hook.__func__
+def notify(cls, ll_module, buf):
+    os.kill(os.getpid(), signal.{sig})
+    for _ in range(100000):
+        pass
+    return hook(cls, ll_module, buf)
+codegen.CPUCodeLibrary._object_compiled_hook = classmethod(notify)
+
+@numba.njit(cache=False)
+def twice(x):
+    return 2.0 * x
+
+try:
+    with tempfiles.stop_signals_raise():
+        try:
+            twice(1.0)
+            time.sleep(5)
+            print("not stopped")
+        finally:
+            print("cleaned up")
+except ({error}) as exc:
+    print("stopped by", type(exc).__name__)
+"""
+
+
+@pytest.mark.parametrize("script", [IN_A_CALLBACK, IN_A_COMPILATION], ids=["ctypes-callback", "numba-compile"])
+@pytest.mark.parametrize("sig, error", [("SIGTERM", "tempfiles.Terminated"), ("SIGINT", "KeyboardInterrupt")])
+def test_a_stop_signal_inside_a_callback_is_not_lost_and_prints_nothing(script, sig, error):
+    run = subprocess.run([sys.executable, "-P", "-c", script.format(sig=sig, error=error)],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.split("\n")[:2] == ["cleaned up", f"stopped by {error.split('.')[-1]}"], run.stdout
+    assert run.stderr == "", run.stderr
+
+
+def test_outside_the_block_an_exception_dropped_in_a_callback_is_reported_as_before():
+    script = IN_A_CALLBACK.replace("with tempfiles.stop_signals_raise():", "if True:")
+    run = subprocess.run([sys.executable, "-P", "-c", script.format(sig="SIGINT", error="KeyboardInterrupt")],
+                         capture_output=True, text=True, timeout=120)
+    # Python's own handler: the KeyboardInterrupt is dropped, said so, and the program goes on
+    assert "Exception ignored" in run.stderr and "not stopped" in run.stdout, (run.stdout, run.stderr)
+
+
+# An object the signal interrupted halfway through its __init__ fails in its __del__: the
+# stop is under way, so that is not reported; a destructor's error without a stop still is.
+HALF_MADE = """
+import os, signal, sys
+from phongref.cpu_ref import tempfiles
+
+class Made:
+    def __init__(self, stop):
+        if stop:
+            os.kill(os.getpid(), signal.SIGTERM)
+            for _ in range(100000):  # the handler raises here
+                pass
+        self.ready = True
+
+    def __del__(self):
+        if not self.ready:  # AttributeError when __init__ did not finish
+            pass
+        raise ValueError("a destructor's own error") if {own_error} else None
+
+try:
+    with tempfiles.stop_signals_raise():
+        try:
+            Made({stop})
+            print("not stopped")
+        finally:
+            print("cleaned up")
+except tempfiles.Terminated:
+    print("stopped by Terminated")
+"""
+
+
+def test_after_a_stop_the_destructors_it_interrupted_report_nothing():
+    run = subprocess.run([sys.executable, "-P", "-c", HALF_MADE.format(stop=True, own_error=False)],
+                         capture_output=True, text=True, timeout=60)
+    assert run.stdout.split("\n")[:2] == ["cleaned up", "stopped by Terminated"], (run.stdout, run.stderr)
+    assert run.stderr == "", run.stderr
+
+
+def test_without_a_stop_a_destructors_error_is_still_reported():
+    run = subprocess.run([sys.executable, "-P", "-c", HALF_MADE.format(stop=False, own_error=True)],
+                         capture_output=True, text=True, timeout=60)
+    assert run.stdout.split("\n")[:2] == ["not stopped", "cleaned up"], (run.stdout, run.stderr)
+    assert "Exception ignored" in run.stderr and "a destructor's own error" in run.stderr, run.stderr

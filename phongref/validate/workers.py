@@ -215,21 +215,16 @@ class _Worker:
 
 def _worker_main(conn, setup, work, settings) -> None:
     """A worker's loop: set up once, then run each job received until the pipe closes."""
-    from phongref.cpu_ref.tempfiles import Terminated
+    from phongref.cpu_ref.tempfiles import Terminated, stop_signals_raise
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the supervisor ends workers
-
-    def terminate(signum, frame):
-        raise Terminated()
-
-    signal.signal(signal.SIGTERM, terminate)  # so that a job's temporary files are removed
     _die_with_parent()
     try:
-        try:
+        # SIGTERM raises, so that a job's temporary files are removed; once out of this block it
+        # just ends the process (no Terminated in the exit handlers)
+        with stop_signals_raise():
             signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)  # blocked by _Worker.start; may raise Terminated
             _serve(conn, setup(settings), work)
-        finally:  # from here on a SIGTERM just ends the process (no Terminated in the exit handlers)
-            signal.signal(signal.SIGTERM, signal.SIG_DFL)
     except (Terminated, BrokenPipeError, EOFError):
         return
     except InputError as exc:
