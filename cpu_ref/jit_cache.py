@@ -42,6 +42,10 @@ a build folder load from an installation anywhere; an entry that does not
 fit (other sources, another numba, another CPU) is ignored by numba and the
 kernel is compiled and cached as without one.
 
+While the main thread compiles, SIGTERM and SIGINT wait for the compile to
+end (:func:`tempfiles.hold_signals`): numba's compiler is not safe against
+an exception raised inside it.
+
 The command line's ``--help`` loads neither numba nor this module, and
 creates no cache folder.
 """
@@ -269,6 +273,7 @@ def load():
         import numba as real
 
         seed_cache()  # before any kernel is a dispatcher: numba reads an index when it is made
+        _hold_stop_signals_while_compiling()
         for kernel in _PENDING:
             kernel.dispatcher = real.njit(**kernel.options)(kernel.py_func)
         for module in {sys.modules[k.py_func.__module__] for k in _PENDING if k.py_func.__module__ in sys.modules}:
@@ -281,6 +286,24 @@ def load():
         _PENDING.clear()
         _loaded = numba = real
         return real
+
+
+def _hold_stop_signals_while_compiling() -> None:
+    """Have SIGTERM and SIGINT wait while the main thread holds numba's compiler lock
+    (:func:`tempfiles.hold_signals`): numba's compiler and llvmlite are not safe against an
+    exception raised anywhere inside them.  A compile takes seconds at most."""
+    from numba.core import event
+
+    from . import tempfiles
+
+    class HoldStopSignals(event.Listener):
+        def on_start(self, _):  # before the lock is taken
+            tempfiles.hold_signals()
+
+        def on_end(self, _):  # after it is given back: may raise a held signal's exception
+            tempfiles.release_signals()
+
+    event.register("numba:compiler_lock", HoldStopSignals())
 
 
 numba: Any = LazyNumba()  # the kernels' modules import this name; the real module once loaded

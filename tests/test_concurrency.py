@@ -5,6 +5,7 @@ workers, and runs sent SIGKILL, SIGTERM or SIGINT after random delays.
 """
 
 import json
+import os
 import random
 import signal
 import subprocess
@@ -206,23 +207,43 @@ except ({error}) as exc:
     print("stopped by", type(exc).__name__)
 """
 
-# The same inside a real numba compilation: the signal is sent from numba's object-cache hook,
-# which llvmlite calls back through ctypes when a compiled module is emitted.
+# The same inside a real numba compilation, with numba loaded as the CPU reference loads it.
+# The signal is sent from numba's object-cache hook, which llvmlite calls back through ctypes
+# when a compiled module is emitted ("callback"), or as the compilation starts ("compiler").
+# Either way it waits for the compilation to end: numba's compiler is not safe against an
+# exception from anywhere, and one dropped in the callback left the module without its object
+# code ("RuntimeError: no compiled object yet" as the cache saved it).
 IN_A_COMPILATION = """
 import os, signal, sys, time
-from phongref.cpu_ref import tempfiles
-import numba
-from numba.core import codegen
+from phongref.cpu_ref import jit_cache, tempfiles
+numba = jit_cache.load()
+from numba.core import codegen, event
 
-hook = codegen.CPUCodeLibrary._object_compiled_hook.__func__
-def notify(cls, ll_module, buf):
+sent = []
+def stop():  # once per call to stop(), and once only from the callback, which runs per module
+    if "{where}" == "callback" and sent:
+        return
+    sent.append(1)
     os.kill(os.getpid(), signal.{sig})
-    for _ in range(100000):
+    for _ in range(100000):  # the handler runs here
         pass
-    return hook(cls, ll_module, buf)
-codegen.CPUCodeLibrary._object_compiled_hook = classmethod(notify)
 
-@numba.njit(cache=False)
+if "{where}" == "callback":
+    hook = codegen.CPUCodeLibrary._object_compiled_hook.__func__
+    def notify(cls, ll_module, buf):
+        stop()
+        return hook(cls, ll_module, buf)
+    codegen.CPUCodeLibrary._object_compiled_hook = classmethod(notify)
+else:
+    class Stop(event.Listener):
+        def on_start(self, _):
+            for _ in range({times}):
+                stop()
+        def on_end(self, _):
+            pass
+    event.register("numba:compile", Stop())
+
+@numba.njit(cache=True)
 def twice(x):
     return 2.0 * x
 
@@ -239,10 +260,32 @@ except ({error}) as exc:
 """
 
 
-@pytest.mark.parametrize("script", [IN_A_CALLBACK, IN_A_COMPILATION], ids=["ctypes-callback", "numba-compile"])
+@pytest.mark.parametrize("where", ["callback", "compiler"])
 @pytest.mark.parametrize("sig, error", [("SIGTERM", "tempfiles.Terminated"), ("SIGINT", "KeyboardInterrupt")])
-def test_a_stop_signal_inside_a_callback_is_not_lost_and_prints_nothing(script, sig, error):
-    run = subprocess.run([sys.executable, "-P", "-c", script.format(sig=sig, error=error)],
+def test_a_stop_signal_inside_numbas_compiler_waits_for_the_compilation_and_prints_nothing(tmp_path, where, sig, error):
+    script = tmp_path / "compile.py"  # a file: numba caches only what has one
+    script.write_text(IN_A_COMPILATION.format(sig=sig, error=error, where=where, times=1))
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    run = subprocess.run([sys.executable, "-P", str(script)], capture_output=True, text=True, timeout=120, env=env)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.split("\n")[:2] == ["cleaned up", f"stopped by {error.split('.')[-1]}"], run.stdout
+    assert run.stderr == "", run.stderr
+    # the compilation finished, its cache entry written whole, before the stop took effect
+    assert len(list((tmp_path / "numba").rglob("compile.twice-*.nbi"))) == 1
+
+
+def test_the_same_stop_signal_twice_inside_numbas_compiler_stops_at_once(tmp_path):
+    script = tmp_path / "compile.py"
+    script.write_text(IN_A_COMPILATION.format(sig="SIGINT", error="KeyboardInterrupt", where="compiler", times=2))
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    run = subprocess.run([sys.executable, "-P", str(script)], capture_output=True, text=True, timeout=120, env=env)
+    assert run.stdout.split("\n")[:2] == ["cleaned up", "stopped by KeyboardInterrupt"], (run.stdout, run.stderr)
+    assert list((tmp_path / "numba").rglob("compile.twice-*.nbi")) == []  # it did not wait for the compilation
+
+
+@pytest.mark.parametrize("sig, error", [("SIGTERM", "tempfiles.Terminated"), ("SIGINT", "KeyboardInterrupt")])
+def test_a_stop_signal_inside_a_callback_is_not_lost_and_prints_nothing(sig, error):
+    run = subprocess.run([sys.executable, "-P", "-c", IN_A_CALLBACK.format(sig=sig, error=error)],
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
     assert run.stdout.split("\n")[:2] == ["cleaned up", f"stopped by {error.split('.')[-1]}"], run.stdout

@@ -133,9 +133,30 @@ def run_batch(jobs: Sequence[Any], setup: Callable[[Any], Any], work: Callable[[
                     w.kill()
                     pool[i] = _Worker.start(setup, work, settings)
     finally:
-        for w in pool:
-            w.stop()
+        _stop_all(pool)
     return [results[i] for i in range(len(jobs))]
+
+
+def _stop_all(pool: list[_Worker]) -> None:
+    """Ask every worker to end (EOF on its pipe, then SIGTERM), all at once, and kill those that
+    have not within STOP_GRACE_S: workers compiling a kernel end when the compile does."""
+    try:
+        for w in pool:
+            w.conn.close()
+        _join_all(pool, 0.2)
+        for w in pool:
+            if w.process.is_alive():
+                w.process.terminate()
+        _join_all(pool, STOP_GRACE_S)
+    finally:
+        for w in pool:
+            w.kill()
+
+
+def _join_all(pool: list[_Worker], seconds: float) -> None:
+    end = time.monotonic() + seconds
+    for w in pool:
+        w.process.join(max(0.0, end - time.monotonic()))
 
 
 @dataclass
@@ -199,18 +220,6 @@ class _Worker:
             self.process.kill()
         self.process.join()
         self.conn.close()
-
-    def stop(self) -> None:
-        """Ask the worker to end (EOF on its pipe, then SIGTERM), kill it if it does not."""
-        try:
-            self.conn.close()
-            if self.process.is_alive():
-                self.process.join(0.2)
-            if self.process.is_alive():
-                self.process.terminate()
-                self.process.join(STOP_GRACE_S)
-        finally:
-            self.kill()
 
 
 def _worker_main(conn, setup, work, settings) -> None:
