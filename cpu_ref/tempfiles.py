@@ -143,7 +143,7 @@ def raise_for_signal(signum, frame):
     _raise(signum)
 
 
-def _raise(signum: int):
+def _raise(signum: int) -> None:
     global _stopping
     _stopping = True
     raise _RAISES[signum]()
@@ -199,7 +199,7 @@ def stop_signals_raise():
     SIGINT is taken over only where Python's own handler has it (not where it is ignored).  A
     signal that arrives where its exception cannot propagate is not lost: it is sent again a
     moment later; one that arrives while numba compiles waits for the compile to end, unless
-it comes twice (see :func:`raise_for_signal`).  Once a signal has raised, the process is
+    it comes twice (see :func:`raise_for_signal`).  Once a signal has raised, the process is
     ending, and the errors of destructors it interrupted are not reported."""
     if threading.current_thread() is not threading.main_thread():
         yield
