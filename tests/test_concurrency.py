@@ -260,16 +260,24 @@ except ({error}) as exc:
 """
 
 
+def _python(*argv, env=None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-P", *map(str, argv)], capture_output=True, text=True, timeout=120, env=env)
+
+
+def _stopped_quietly(run: subprocess.CompletedProcess, error: str) -> None:
+    """The script's finally ran, then the stop's exception reached its handler; nothing on stderr."""
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.split("\n")[:2] == ["cleaned up", f"stopped by {error.split('.')[-1]}"], run.stdout
+    assert run.stderr == "", run.stderr
+
+
 @pytest.mark.parametrize("where", ["callback", "compiler"])
 @pytest.mark.parametrize("sig, error", [("SIGTERM", "tempfiles.Terminated"), ("SIGINT", "KeyboardInterrupt")])
 def test_a_stop_signal_inside_numbas_compiler_waits_for_the_compilation_and_prints_nothing(tmp_path, where, sig, error):
     script = tmp_path / "compile.py"  # a file: numba caches only what has one
     script.write_text(IN_A_COMPILATION.format(sig=sig, error=error, where=where, times=1))
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
-    run = subprocess.run([sys.executable, "-P", str(script)], capture_output=True, text=True, timeout=120, env=env)
-    assert run.returncode == 0, run.stderr
-    assert run.stdout.split("\n")[:2] == ["cleaned up", f"stopped by {error.split('.')[-1]}"], run.stdout
-    assert run.stderr == "", run.stderr
+    _stopped_quietly(_python(script, env=env), error)
     # the compilation finished, its cache entry written whole, before the stop took effect
     assert len(list((tmp_path / "numba").rglob("compile.twice-*.nbi"))) == 1
 
@@ -278,24 +286,19 @@ def test_the_same_stop_signal_twice_inside_numbas_compiler_stops_at_once(tmp_pat
     script = tmp_path / "compile.py"
     script.write_text(IN_A_COMPILATION.format(sig="SIGINT", error="KeyboardInterrupt", where="compiler", times=2))
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
-    run = subprocess.run([sys.executable, "-P", str(script)], capture_output=True, text=True, timeout=120, env=env)
+    run = _python(script, env=env)
     assert run.stdout.split("\n")[:2] == ["cleaned up", "stopped by KeyboardInterrupt"], (run.stdout, run.stderr)
     assert list((tmp_path / "numba").rglob("compile.twice-*.nbi")) == []  # it did not wait for the compilation
 
 
 @pytest.mark.parametrize("sig, error", [("SIGTERM", "tempfiles.Terminated"), ("SIGINT", "KeyboardInterrupt")])
 def test_a_stop_signal_inside_a_callback_is_not_lost_and_prints_nothing(sig, error):
-    run = subprocess.run([sys.executable, "-P", "-c", IN_A_CALLBACK.format(sig=sig, error=error)],
-                         capture_output=True, text=True, timeout=120)
-    assert run.returncode == 0, run.stderr
-    assert run.stdout.split("\n")[:2] == ["cleaned up", f"stopped by {error.split('.')[-1]}"], run.stdout
-    assert run.stderr == "", run.stderr
+    _stopped_quietly(_python("-c", IN_A_CALLBACK.format(sig=sig, error=error)), error)
 
 
 def test_outside_the_block_an_exception_dropped_in_a_callback_is_reported_as_before():
     script = IN_A_CALLBACK.replace("with tempfiles.stop_signals_raise():", "if True:")
-    run = subprocess.run([sys.executable, "-P", "-c", script.format(sig="SIGINT", error="KeyboardInterrupt")],
-                         capture_output=True, text=True, timeout=120)
+    run = _python("-c", script.format(sig="SIGINT", error="KeyboardInterrupt"))
     # Python's own handler: the KeyboardInterrupt is dropped, said so, and the program goes on
     assert "Exception ignored" in run.stderr and "not stopped" in run.stdout, (run.stdout, run.stderr)
 
@@ -332,14 +335,12 @@ except tempfiles.Terminated:
 
 
 def test_after_a_stop_the_destructors_it_interrupted_report_nothing():
-    run = subprocess.run([sys.executable, "-P", "-c", HALF_MADE.format(stop=True, own_error=False)],
-                         capture_output=True, text=True, timeout=60)
+    run = _python("-c", HALF_MADE.format(stop=True, own_error=False))
     assert run.stdout.split("\n")[:2] == ["cleaned up", "stopped by Terminated"], (run.stdout, run.stderr)
     assert run.stderr == "", run.stderr
 
 
 def test_without_a_stop_a_destructors_error_is_still_reported():
-    run = subprocess.run([sys.executable, "-P", "-c", HALF_MADE.format(stop=False, own_error=True)],
-                         capture_output=True, text=True, timeout=60)
+    run = _python("-c", HALF_MADE.format(stop=False, own_error=True))
     assert run.stdout.split("\n")[:2] == ["not stopped", "cleaned up"], (run.stdout, run.stderr)
     assert "Exception ignored" in run.stderr and "a destructor's own error" in run.stderr, run.stderr
