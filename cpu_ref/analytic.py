@@ -27,7 +27,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .errors import InputError
+from ..runtime.errors import InputError
 from .output import Frame
 from .pipeline import PreparedScene
 

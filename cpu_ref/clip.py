@@ -15,7 +15,7 @@ requires, and "flat" ones are equal at every corner of a polygon already.
 
 from __future__ import annotations
 
-from .jit_cache import numba  # numba, once its first kernel runs
+from ..runtime.jit_cache import numba  # numba, once its first kernel runs
 import numpy as np
 
 from .geometry import Primitives

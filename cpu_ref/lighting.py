@@ -28,7 +28,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .jit_cache import numba  # numba, once its cache folder is settled
+from ..runtime.jit_cache import numba  # numba, once its cache folder is settled
 import numpy as np
 
 from .scene import Material, Scene, is_grey, rgb

@@ -25,11 +25,11 @@ import re
 import weakref
 from dataclasses import dataclass
 
-from .jit_cache import numba  # numba, once its cache folder is settled
+from ..runtime.jit_cache import numba  # numba, once its cache folder is settled
 import numpy as np
 
-from . import limits
-from .errors import InputError
+from ..runtime import limits
+from ..runtime.errors import InputError
 from .scene import FLOAT32_MAX, NORMALS_MODES
 
 PHI = (1.0 + np.sqrt(5.0)) / 2.0  # the golden ratio

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import tempfiles
-from .errors import InputError
-from .limits import require_regular_file
+from ..runtime import tempfiles
+from ..runtime.errors import InputError
+from ..runtime.limits import require_regular_file
 
 FORMATS = (".exr", ".png")
 
@@ -129,9 +129,9 @@ def replaced_atomically(path: Path):
 
     A reader sees the old file or the new one, never a partial one: the
     temporary is flushed to disk (fsync) before the rename, and the rename to
-    disk after it.  On an error, SIGINT or SIGTERM (cpu_ref.tempfiles) the
+    disk after it.  On an error, SIGINT or SIGTERM (runtime.tempfiles) the
     temporary is removed and ``path`` is left as it was; one that a SIGKILL
-    left behind is named by cpu_ref.tempfiles' scheme and removed by the next
+    left behind is named by runtime.tempfiles' scheme and removed by the next
     write into the folder.  The temporary name keeps the extension, which
     OpenImageIO reads the format from.
     """

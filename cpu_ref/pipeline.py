@@ -15,17 +15,18 @@ import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from .jit_cache import numba  # numba, once its first kernel runs
+from ..runtime.jit_cache import numba  # numba, once its first kernel runs
 import numpy as np
 
-from . import raster, representable, threads
+from . import raster, representable
+from ..runtime import threads
 from .clip import clip, clip_planes
 from .geometry import Primitives, VertexInputs, vertex_inputs
 from .lighting import LightingUniforms
 from .mesh import Mesh, fan_triangles
-from .options import EVALUATIONS, PRECISIONS, PRIMITIVES
+from ..runtime.options import EVALUATIONS, PRECISIONS, PRIMITIVES
 from .output import Frame
-from .errors import InputError
+from ..runtime.errors import InputError
 from .programs import Program, Uniforms, link, program, uniform_values
 from .scene import Scene, loaded_models
 from .transforms import Transforms, model_transforms, standard_depth, window_coordinates
@@ -285,7 +286,7 @@ def render_with_geometry(prepared: PreparedScene, options: CpuOptions = CpuOptio
     """Render, and also return the window-space primitives that were rasterized (every model's)
     and, given ``edge_margin`` (pixels), the :class:`EdgeFragments` within it.
 
-    The frame runs under the thread settings of :mod:`cpu_ref.threads`.
+    The frame runs under the thread settings of :mod:`runtime.threads`.
     """
     with threads.render_threads():
         return render_frame(prepared, options, inputs, target, edge_margin)

@@ -53,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import InputError
+from ..runtime.errors import InputError
 from .lighting import LightingUniforms, intensity, interpolated_normal, normalize
 from .scene import MODEL_SPEC, SHADING_MODELS, Scene
 

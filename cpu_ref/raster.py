@@ -60,7 +60,7 @@ same image as shading every fragment since nothing is blended.
 
 from __future__ import annotations
 
-from .jit_cache import numba  # numba, once its cache folder is settled
+from ..runtime.jit_cache import numba  # numba, once its cache folder is settled
 import numpy as np
 
 # llvmpipe's sub-pixel precision (FIXED_ORDER in lp_rast.h), the default.  One

@@ -39,7 +39,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .errors import InputError
+from ..runtime.errors import InputError
 from .transforms import camera_basis
 
 if TYPE_CHECKING:  # pipeline imports this module

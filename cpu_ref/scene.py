@@ -19,9 +19,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from . import limits
-from .errors import InputError
-from .limits import MESH_PATH_ENV
+from ..runtime import limits
+from ..runtime.errors import InputError
+from ..runtime.limits import MESH_PATH_ENV
 
 if TYPE_CHECKING:  # mesh loads numba: imported where a mesh is loaded, so that --help never does
     from .mesh import Mesh, Normals

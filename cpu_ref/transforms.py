@@ -27,7 +27,7 @@ from collections.abc import Sequence
 import dataclasses
 from dataclasses import dataclass
 
-from .jit_cache import numba  # numba, once its first kernel runs
+from ..runtime.jit_cache import numba  # numba, once its first kernel runs
 import numpy as np
 
 from .scene import Camera, Model, Scene, Where, _require_resolvable_pixels

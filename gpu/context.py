@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import glcontext
 import moderngl
 
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 
 BACKENDS = ("egl", "osmesa")
 BACKEND_CHOICES = ("auto", *BACKENDS)

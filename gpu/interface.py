@@ -29,7 +29,7 @@ import functools
 import re
 from dataclasses import dataclass
 
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 from phongref.cpu_ref.programs import INTERPOLATION_QUALIFIERS, UNIFORM_TYPES, Program
 from phongref.cpu_ref.scene import Scene
 

@@ -100,9 +100,9 @@ from pathlib import Path
 
 import moderngl
 
-from phongref.cpu_ref import limits
+from phongref.runtime import limits
 from phongref.cpu_ref import programs as twins
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 from phongref.cpu_ref.programs import scene_defines
 from phongref.cpu_ref.scene import BUILTIN_UNIFORMS, Scene
 

@@ -56,7 +56,7 @@ from pathlib import Path
 import moderngl
 import numpy as np
 
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 from phongref.cpu_ref.geometry import vertex_inputs
 from phongref.cpu_ref.mesh import Mesh
 from phongref.cpu_ref.output import Frame

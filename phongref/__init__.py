@@ -41,7 +41,7 @@ __all__ = [
 _LAZY = {
     "Comparison": "phongref.validate.compare",
     "Image": "phongref.api",
-    "InputError": "phongref.cpu_ref.errors",
+    "InputError": "phongref.runtime.errors",
     "Mesh": "phongref.cpu_ref.mesh",
     "Scene": "phongref.cpu_ref.scene",
     "compare": "phongref.api",
@@ -53,7 +53,7 @@ _LAZY = {
 
 if TYPE_CHECKING:
     from phongref.api import Image, compare, load_scene, mesh_from_arrays, mesh_from_trimesh, render
-    from phongref.cpu_ref.errors import InputError
+    from phongref.runtime.errors import InputError
     from phongref.cpu_ref.mesh import Mesh
     from phongref.cpu_ref.scene import Scene
     from phongref.validate.compare import Comparison

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 from phongref.cpu_ref.provenance import CPU_RENDERER
 from phongref.cpu_ref.scene import SECTIONS, Scene, parse_scene, parse_toml, read_scene_document
 
@@ -201,7 +201,7 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
         interface is documented in :mod:`phongref.gpu.programs`.
     size : (width, height), optional
         Overrides the scene's image size: integers from 1 to 8192
-        (:data:`phongref.cpu_ref.limits.MAX_IMAGE_SIZE`), as in scene files.
+        (:data:`phongref.runtime.limits.MAX_IMAGE_SIZE`), as in scene files.
     mesh : Mesh or trimesh.Trimesh, optional
         Replaces the mesh of a one-model scene (see :func:`mesh_from_arrays`).
     precision, primitive, evaluation : str
@@ -209,7 +209,7 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
         "polygons", "direct" | "incremental".
     threads : int, optional
         The CPU reference's thread count for this frame; default ``--threads``
-        or ``$PHONGREF_THREADS``, else :func:`phongref.cpu_ref.threads.default_threads`.
+        or ``$PHONGREF_THREADS``, else :func:`phongref.runtime.threads.default_threads`.
     gl : "auto" | "egl" | "osmesa", optional
         The headless GL backend; default ``$PHONGREF_GL``, else auto.
     subpixel_bits : int, optional
@@ -225,16 +225,17 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
     ------
     InputError
         Also for a frame whose estimated memory exceeds the memory available
-        (:func:`phongref.cpu_ref.limits.check_frame_memory`), before anything is allocated.
+        (:func:`phongref.runtime.limits.check_frame_memory`), before anything is allocated.
 
     Notes
     -----
     One GL context serves the process: it is created on the first GPU render
     and reused.  The first render also raises glibc's malloc thresholds for
-    the process (:mod:`phongref.cpu_ref.allocator`), so that frame-sized
+    the process (:mod:`phongref.runtime.allocator`), so that frame-sized
     arrays reuse memory instead of faulting in fresh pages every frame.
     """
-    from phongref.cpu_ref import limits, pipeline
+    from phongref.cpu_ref import pipeline
+    from phongref.runtime import limits
 
     if backend not in BACKENDS:
         raise ValueError(f"render: backend must be one of {BACKENDS}, got {backend!r}")
@@ -252,7 +253,7 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
         scene = scene.with_overrides(model={"mesh": _mesh(mesh)})
     prepared = pipeline.prepare(scene)
     if backend == "cpu":
-        from phongref.cpu_ref.threads import render_threads
+        from phongref.runtime.threads import render_threads
 
         if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
             raise ValueError(f"render: threads must be an integer >= 1, got {threads!r}")
@@ -295,7 +296,7 @@ def with_model(scene: Scene, model: str | Path | None = None, uniforms: Mapping[
 
 def _size(size: Any) -> tuple[int, int]:
     """(width, height) checked by the one image-size rule (limits.check_image_size)."""
-    from phongref.cpu_ref import limits
+    from phongref.runtime import limits
 
     if not isinstance(size, Sequence) or len(size) != 2:
         raise ValueError(f"render: size must be (width, height), two integers from 1 to {limits.MAX_IMAGE_SIZE}, "
@@ -308,7 +309,7 @@ def _size(size: Any) -> tuple[int, int]:
 
 @functools.cache
 def _tune_process() -> None:
-    from phongref.cpu_ref.allocator import reuse_freed_memory
+    from phongref.runtime.allocator import reuse_freed_memory
 
     reuse_freed_memory()
 

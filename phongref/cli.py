@@ -3,7 +3,7 @@
 Unusable input or environment prints one line on stderr and exits 2 (a
 traceback only with ``--debug``); ``check`` exits 1 when a case fails.
 Ctrl-C exits 130 and SIGTERM 143, both after removing the run's temporary
-files (:mod:`cpu_ref.tempfiles`).
+files (:mod:`runtime.tempfiles`).
 argparse's errors name the command once (``phongref check: argument ...``),
 other input errors start with ``phongref:``; ``--version`` prints the version.
 Besides :class:`InputError`, an ``OSError`` (a folder that cannot be written,
@@ -27,11 +27,11 @@ import tomllib
 from pathlib import Path
 
 from phongref import __version__
-from phongref.cpu_ref import limits, tempfiles, threads
-from phongref.cpu_ref.allocator import reuse_freed_memory
-from phongref.cpu_ref.errors import InputError
-from phongref.cpu_ref.limits import INCLUDE_PATH_ENV, MESH_PATH_ENV
-from phongref.cpu_ref.options import EVALUATIONS, PRECISIONS, PRIMITIVES
+from phongref.runtime import limits, signals, tempfiles, threads
+from phongref.runtime.allocator import reuse_freed_memory
+from phongref.runtime.errors import InputError
+from phongref.runtime.limits import INCLUDE_PATH_ENV, MESH_PATH_ENV
+from phongref.runtime.options import EVALUATIONS, PRECISIONS, PRIMITIVES
 from phongref.cpu_ref.scene import (INTERPOLATIONS, SHADING_MODELS, SPECULAR_EVALS, SPECULARS, Scene, Where,
                                     define_value, load_scene, shading_model, uniform_value)
 from phongref.validate import terminal
@@ -384,7 +384,7 @@ def main(argv: list[str] | None = None) -> int:
             threads.from_environment()
             threads.set_threads(args.threads)
         # SIGTERM raises, like Ctrl-C, so that temporary files are removed on the way out
-        with _search_folders(args), tempfiles.stop_signals_raise():
+        with _search_folders(args), signals.stop_signals_raise():
             return COMMANDS[args.command](args)
     except (InputError, OSError, MemoryError) as exc:
         if debug:
@@ -401,7 +401,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_UNUSABLE
     except KeyboardInterrupt:
         return 130
-    except tempfiles.Terminated:
+    except signals.Terminated:
         return 128 + signal.SIGTERM
 
 

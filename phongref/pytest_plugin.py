@@ -82,7 +82,7 @@ one that cannot be is a usage error.
 
 One GL context serves the whole session (:func:`gpu.context.get_context`,
 ``PHONGREF_GL`` picks the backend).  The CPU reference's threads follow
-``PHONGREF_THREADS``, else :mod:`cpu_ref.threads`' default (one per
+``PHONGREF_THREADS``, else :mod:`runtime.threads`' default (one per
 pytest-xdist worker).  Importing this module loads neither GL,
 numba nor OpenImageIO: it is imported by every pytest run in an environment
 where phongref is installed.
@@ -201,7 +201,7 @@ class _Rendered:
 
 def check_environment() -> None:
     """Refuse a malformed PHONGREF_THREADS before the first check, with its one-line message."""
-    from phongref.cpu_ref import threads
+    from phongref.runtime import threads
 
     threads.from_environment()
 

@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from phongref.cpu_ref import pipeline
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 from phongref.cpu_ref.output import png_bytes, write_pixels
 from phongref.cpu_ref.programs import program_class
 from phongref.cpu_ref.scene import Scene

@@ -42,7 +42,7 @@ CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
 clock = time.perf_counter
 
 from phongref.cpu_ref import raster
-from phongref.cpu_ref.allocator import reuse_freed_memory
+from phongref.runtime.allocator import reuse_freed_memory
 from phongref.cpu_ref.geometry import vertex_inputs
 from phongref.cpu_ref.pipeline import CpuOptions, RasterTarget, prepare, render
 from phongref.cpu_ref.programs import program
@@ -225,7 +225,7 @@ def main() -> None:
     if args.section in ("all", "steps"):
         print("\nsteps of a warm frame, one thread, now and before, in turn; ms best / median")
         print(f"{'step':36s} {'now':>15s} {'before':>15s} {'now/before':>11s}")
-        from phongref.cpu_ref.threads import render_threads
+        from phongref.runtime.threads import render_threads
 
         # As in a frame, BLAS on one thread; numba on one too: the kernels alone, not a second thread's luck.
         with render_threads(threads=1):

@@ -38,7 +38,7 @@ import time
 
 import numpy as np
 
-from phongref.cpu_ref.allocator import reuse_freed_memory
+from phongref.runtime.allocator import reuse_freed_memory
 from phongref.cpu_ref.geometry import vertex_inputs
 from phongref.cpu_ref.pipeline import CpuOptions, RasterTarget, prepare, render
 from phongref.cpu_ref.programs import program

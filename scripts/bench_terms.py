@@ -31,7 +31,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # python -P leaves the script's folder out
 
 from phongref.cpu_ref import programs as cpu_programs  # noqa: E402
-from phongref.cpu_ref.allocator import reuse_freed_memory  # noqa: E402
+from phongref.runtime.allocator import reuse_freed_memory  # noqa: E402
 from phongref.cpu_ref.mesh import Mesh  # noqa: E402
 from phongref.cpu_ref.pipeline import prepare, render  # noqa: E402
 from phongref.cpu_ref.scene import Image, Model, Scene, Shading  # noqa: E402

@@ -5,8 +5,8 @@
 Two 512x512 Phong frames (the dodecahedron, and icosphere:6 with about 80k
 triangles), each with 1 and 2 numba threads (up to the cores numba may use),
 with the BLAS pools limited to one thread during the frame (threadpoolctl, as
-``cpu_ref.threads`` does) and left as they are, and with the default that
-``cpu_ref.threads`` chooses.  First idle, then under each load of ``--load``
+``runtime.threads`` does) and left as they are, and with the default that
+``runtime.threads`` chooses.  First idle, then under each load of ``--load``
 busy processes (default: one fewer than the cores, and one per core), each
 a Python loop that ends by itself
 after at most ``--max-load-seconds``, started here and stopped when the
@@ -30,8 +30,8 @@ import sys
 import time
 from collections import Counter
 
-from phongref.cpu_ref import threads
-from phongref.cpu_ref.allocator import reuse_freed_memory
+from phongref.runtime import threads
+from phongref.runtime.allocator import reuse_freed_memory
 from phongref.cpu_ref.geometry import vertex_inputs
 from phongref.cpu_ref.pipeline import CpuOptions, RasterTarget, prepare, render_frame
 from phongref.cpu_ref.programs import program
@@ -64,7 +64,7 @@ def configurations(max_threads: int) -> list[tuple[str, int | None, int | None]]
     counts = sorted({1, min(2, max_threads)})
     configs = [(f"{n} thread{'s' * (n > 1)}, BLAS {'limited' if blas else 'as is'}", n, blas)
                for n in counts for blas in (threads.BLAS_THREADS, None)]
-    configs.append(("default (cpu_ref.threads)", None, threads.BLAS_THREADS))
+    configs.append(("default (runtime.threads)", None, threads.BLAS_THREADS))
     return configs
 
 

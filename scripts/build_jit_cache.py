@@ -4,7 +4,7 @@
 
 Run before building a wheel (``scripts/test-wheel`` does): the package's
 first process then loads these kernels instead of compiling them
-(:func:`phongref.cpu_ref.jit_cache.seed_cache`).  A fresh process with an
+(:func:`phongref.runtime.jit_cache.seed_cache`).  A fresh process with an
 empty ``NUMBA_CACHE_DIR`` renders the agreement suite's scenes on the CPU as
 ``phongref check`` and ``phongref render`` do, with every shading model,
 both interpolations, both precisions and the seed's polygon fill and
@@ -33,7 +33,8 @@ WORKLOAD = """
 import sys, tempfile
 from pathlib import Path
 from phongref import api
-from phongref.cpu_ref import jit_cache, pipeline
+from phongref.cpu_ref import pipeline
+from phongref.runtime import jit_cache
 from phongref.seed.suite import write_suite
 from phongref.validate import check
 

@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # python -P leaves the
 import numpy as np  # noqa: E402
 
 import phongref  # noqa: E402
-from phongref.cpu_ref.errors import InputError  # noqa: E402
+from phongref.runtime.errors import InputError  # noqa: E402
 import test_extremes_geometry as cases  # noqa: E402
 from unchecked import refusals_off  # noqa: E402
 

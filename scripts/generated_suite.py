@@ -24,7 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from phongref.cpu_ref.allocator import reuse_freed_memory
+from phongref.runtime.allocator import reuse_freed_memory
 from phongref.cpu_ref.pipeline import CpuOptions
 from phongref.cpu_ref.scene import load_scene
 from phongref.gpu import context

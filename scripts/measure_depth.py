@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 import phongref
-from phongref.cpu_ref.allocator import reuse_freed_memory
+from phongref.runtime.allocator import reuse_freed_memory
 from phongref.cpu_ref.scene import Camera, Image, Lights, Model, PointLight, Scene, Shading
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # python -P leaves the script's folder out

@@ -1,4 +1,4 @@
-"""Peak memory of one frame per pixel, the figure behind cpu_ref.limits.FRAME_BYTES_PER_PIXEL.
+"""Peak memory of one frame per pixel, the figure behind runtime.limits.FRAME_BYTES_PER_PIXEL.
 
 Each size and backend runs in a fresh process: the peak resident set
 (ru_maxrss) after one warm-up frame at 64x64 (JIT, GL context) and after one

@@ -32,7 +32,7 @@ import time
 from pathlib import Path
 
 from phongref.cpu_ref import pipeline
-from phongref.cpu_ref.allocator import reuse_freed_memory
+from phongref.runtime.allocator import reuse_freed_memory
 from phongref.cpu_ref.scene import parse_scene
 from phongref.gpu import context
 from phongref.gpu import render as gpu_render

@@ -12,7 +12,7 @@ from unittest import mock
 
 import phongref
 from phongref.cpu_ref import pipeline, transforms
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 
 
 @contextlib.contextmanager

@@ -8,7 +8,7 @@ import pytest
 import phongref
 from phongref.cpu_ref import pipeline
 from phongref.cpu_ref.analytic import Ellipsoid, Sphere, render_exact, surface_of
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 from phongref.cpu_ref.mesh import icosphere
 from tolerances import EXACT_TOL
 

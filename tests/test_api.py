@@ -231,7 +231,7 @@ def test_an_image_saves_as_exr_and_png(scene_file, tmp_path):
 
 
 def test_the_cpu_thread_count_is_an_argument_and_never_changes_the_image(scene_file):
-    from phongref.cpu_ref import threads
+    from phongref.runtime import threads
 
     one = phongref.render(scene_file, "cpu", threads=1)
     assert threads.last_used().threads == 1 and threads.last_used().source == "caller"

@@ -16,8 +16,8 @@ import pytest
 
 from phongref import api
 from phongref.cli import main
-from phongref.cpu_ref import limits
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime import limits
+from phongref.runtime.errors import InputError
 from phongref.cpu_ref.mesh import read_obj
 from phongref.cpu_ref.scene import Scene, load_scene
 from test_jit_cache import read_only

@@ -16,7 +16,7 @@ from pathlib import Path
 import OpenImageIO  # noqa: F401 - imported before pytester's module snapshots: its bindings do not survive a re-import
 import pytest
 
-from phongref.cpu_ref import tempfiles
+from phongref.runtime import tempfiles
 from phongref.cpu_ref.output import Frame, read_image, write_image
 from phongref.validate import check, references
 
@@ -187,7 +187,7 @@ def test_a_run_killed_at_a_random_point_leaves_nothing_half_written_that_is_trus
 # compiles): the exception it raises there is dropped by ctypes, so it must come back later.
 IN_A_CALLBACK = """
 import ctypes, os, signal, sys, time
-from phongref.cpu_ref import tempfiles
+from phongref.runtime import signals
 
 def callback():
     os.kill(os.getpid(), signal.{sig})
@@ -196,7 +196,7 @@ def callback():
 
 callback = ctypes.CFUNCTYPE(None)(callback)
 try:
-    with tempfiles.stop_signals_raise():
+    with signals.stop_signals_raise():
         try:
             callback()
             time.sleep(5)  # the signal is sent again, and raises here
@@ -215,7 +215,7 @@ except ({error}) as exc:
 # code ("RuntimeError: no compiled object yet" as the cache saved it).
 IN_A_COMPILATION = """
 import os, signal, sys, time
-from phongref.cpu_ref import jit_cache, tempfiles
+from phongref.runtime import jit_cache, signals
 numba = jit_cache.load()
 from numba.core import codegen, event
 
@@ -248,7 +248,7 @@ def twice(x):
     return 2.0 * x
 
 try:
-    with tempfiles.stop_signals_raise():
+    with signals.stop_signals_raise():
         try:
             twice(1.0)
             time.sleep(5)
@@ -272,7 +272,7 @@ def _stopped_quietly(run: subprocess.CompletedProcess, error: str) -> None:
 
 
 @pytest.mark.parametrize("where", ["callback", "compiler"])
-@pytest.mark.parametrize("sig, error", [("SIGTERM", "tempfiles.Terminated"), ("SIGINT", "KeyboardInterrupt")])
+@pytest.mark.parametrize("sig, error", [("SIGTERM", "signals.Terminated"), ("SIGINT", "KeyboardInterrupt")])
 def test_a_stop_signal_inside_numbas_compiler_waits_for_the_compilation_and_prints_nothing(tmp_path, where, sig, error):
     script = tmp_path / "compile.py"  # a file: numba caches only what has one
     script.write_text(IN_A_COMPILATION.format(sig=sig, error=error, where=where, times=1))
@@ -291,13 +291,13 @@ def test_the_same_stop_signal_twice_inside_numbas_compiler_stops_at_once(tmp_pat
     assert list((tmp_path / "numba").rglob("compile.twice-*.nbi")) == []  # it did not wait for the compilation
 
 
-@pytest.mark.parametrize("sig, error", [("SIGTERM", "tempfiles.Terminated"), ("SIGINT", "KeyboardInterrupt")])
+@pytest.mark.parametrize("sig, error", [("SIGTERM", "signals.Terminated"), ("SIGINT", "KeyboardInterrupt")])
 def test_a_stop_signal_inside_a_callback_is_not_lost_and_prints_nothing(sig, error):
     _stopped_quietly(_python("-c", IN_A_CALLBACK.format(sig=sig, error=error)), error)
 
 
 def test_outside_the_block_an_exception_dropped_in_a_callback_is_reported_as_before():
-    script = IN_A_CALLBACK.replace("with tempfiles.stop_signals_raise():", "if True:")
+    script = IN_A_CALLBACK.replace("with signals.stop_signals_raise():", "if True:")
     run = _python("-c", script.format(sig="SIGINT", error="KeyboardInterrupt"))
     # Python's own handler: the KeyboardInterrupt is dropped, said so, and the program goes on
     assert "Exception ignored" in run.stderr and "not stopped" in run.stdout, (run.stdout, run.stderr)
@@ -307,7 +307,7 @@ def test_outside_the_block_an_exception_dropped_in_a_callback_is_reported_as_bef
 # stop is under way, so that is not reported; a destructor's error without a stop still is.
 HALF_MADE = """
 import os, signal, sys
-from phongref.cpu_ref import tempfiles
+from phongref.runtime import signals
 
 class Made:
     def __init__(self, stop):
@@ -323,13 +323,13 @@ class Made:
         raise ValueError("a destructor's own error") if {own_error} else None
 
 try:
-    with tempfiles.stop_signals_raise():
+    with signals.stop_signals_raise():
         try:
             Made({stop})
             print("not stopped")
         finally:
             print("cleaned up")
-except tempfiles.Terminated:
+except signals.Terminated:
     print("stopped by Terminated")
 """
 

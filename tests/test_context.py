@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 from phongref.gpu import context
 from phongref.gpu.context import (
     BACKENDS,
@@ -80,7 +80,7 @@ def run_in_fresh_process(backend, **env):
     """
     code = (
         "import sys\n"
-        "from phongref.cpu_ref.errors import InputError\n"
+        "from phongref.runtime.errors import InputError\n"
         "from phongref.gpu.context import create_context\n"
         "try:\n"
         "    print('ok', create_context(sys.argv[1]).extra)\n"

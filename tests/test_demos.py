@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from phongref.cpu_ref import pipeline
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 from phongref.cpu_ref.output import read_image
 from phongref.cpu_ref.scene import Model
 from phongref.cpu_ref.transforms import model_matrix

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import phongref
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 from phongref.cpu_ref.pipeline import prepare
 from phongref.cpu_ref.scene import Camera, Image, Lights, Model, PointLight, Scene, Shading, parse_scene
 from phongref.cpu_ref.transforms import model_matrix

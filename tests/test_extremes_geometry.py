@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 import phongref
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 from phongref.cpu_ref.scene import FLOAT32_STEP, min_fov_degrees
 from tolerances import (EXTREME_INCREMENTAL_F32_TOL, SCALE_INVARIANCE_TOL, VECTOR_TOL)
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from phongref.cli import main
-from phongref.cpu_ref import tempfiles
+from phongref.runtime import tempfiles
 from phongref.validate import check, report as html_report
 
 SHADERS = Path(__file__).parent.parent / "shaders"

@@ -17,7 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from phongref.cpu_ref import scene as scene_module
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 from phongref.cpu_ref.mesh import Mesh, read_obj
 from phongref.cpu_ref.scene import SECTIONS, Scene, parse_scene, parse_toml
 

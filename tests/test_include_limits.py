@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from phongref.cpu_ref import limits
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime import limits
+from phongref.runtime.errors import InputError
 from phongref.gpu import programs
 
 SCENE = Path(__file__).parent / "fixtures" / "vectors" / "seed_phong.toml"

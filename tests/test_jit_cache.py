@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from phongref.cpu_ref import jit_cache
+from phongref.runtime import jit_cache
 
 SCENE = Path(__file__).parent / "fixtures" / "vectors" / "seed_phong.toml"
 
@@ -37,7 +37,7 @@ def install_copy(dest: Path) -> Path:
     skip = shutil.ignore_patterns("__pycache__", "*.pyc", "*.nbi", "*.nbc")
     root = dest / "phongref"
     shutil.copytree(Path(phongref.__file__).parent, root, ignore=skip)
-    for sub in ("cpu_ref", "gpu", "shaders"):  # mapped in from the checkout's folders, or already there
+    for sub in ("runtime", "cpu_ref", "gpu", "shaders"):  # mapped in from the checkout's folders, or already there
         source = Path(importlib.import_module(f"phongref.{sub}").__file__).parent
         if not (root / sub).exists():
             shutil.copytree(source, root / sub, ignore=skip)
@@ -196,7 +196,7 @@ def triple(x):
 SHIPPED_CHILD = """
 import sys
 from pathlib import Path
-from phongref.cpu_ref import jit_cache
+from phongref.runtime import jit_cache
 jit_cache.load()
 folder, shipped = Path(sys.argv[1]), Path(sys.argv[2])
 sys.path.insert(0, str(folder))

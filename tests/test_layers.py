@@ -1,6 +1,8 @@
 """The package's layers import only the layers below them.
 
-Bottom to top: the scene model and CPU reference (cpu_ref), the GL renderer
+Bottom to top: process plumbing (runtime: errors, options, limits, threads,
+signals, temporary files, numba's cache, the allocator), the scene model and
+CPU reference (cpu_ref), the GL renderer
 (gpu), validation (compare, check, references, report), the seed's demos,
 and on top the API, the command line, the pytest plugin and the study
 (phongref.study, imported only by the command line).  Every import is
@@ -15,7 +17,7 @@ import pytest
 import phongref
 
 ROOT = Path(phongref.__file__).parent
-LAYERS = ["phongref.cpu_ref", "phongref.gpu", "phongref.validate", "phongref.seed", "phongref"]
+LAYERS = ["phongref.runtime", "phongref.cpu_ref", "phongref.gpu", "phongref.validate", "phongref.seed", "phongref"]
 
 
 def _layer(module: str) -> int:
@@ -29,7 +31,7 @@ def _layer(module: str) -> int:
 def _modules() -> dict[str, Path]:
     """phongref's modules by dotted name, whichever folder each is installed from."""
     found = {}
-    for package in ("phongref", "phongref.cpu_ref", "phongref.gpu", "phongref.validate", "phongref.seed",
+    for package in ("phongref", "phongref.runtime", "phongref.cpu_ref", "phongref.gpu", "phongref.validate", "phongref.seed",
                     "phongref.study"):
         folder = Path(__import__(package, fromlist=["_"]).__file__).parent
         for path in folder.glob("*.py"):

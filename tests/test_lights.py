@@ -8,7 +8,7 @@ import pytest
 
 import phongref
 from phongref.cli import main
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 from phongref.gpu import context, programs
 
 # The built-in programs' uniforms besides the per-light arrays, in float components:

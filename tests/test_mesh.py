@@ -6,7 +6,7 @@ import pathlib
 import numpy as np
 import pytest
 
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 from phongref.cpu_ref.mesh import (
     MAX_SUBDIVISIONS,
     Mesh,

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from phongref.cpu_ref import pipeline
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 from phongref.cpu_ref.output import Frame, read_image, write_image, write_pixels
 from phongref.cpu_ref.scene import Scene, load_scene
 from phongref.validate import compare, references

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 from phongref.cpu_ref.mesh import cube, dodecahedron
 from phongref.cpu_ref.pipeline import prepare
 from phongref.cpu_ref.scene import Camera, Material, Model, Scene, load_scene, parse_scene

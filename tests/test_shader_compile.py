@@ -6,7 +6,7 @@ import re
 
 import pytest
 
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 from phongref.cpu_ref.scene import Lights, PointLight, Scene, Shading
 from phongref.gpu.programs import (
     LINE_BLOCK,

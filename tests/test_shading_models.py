@@ -16,7 +16,7 @@ import pytest
 import phongref
 from phongref.cli import main
 from phongref.cpu_ref import programs
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 from phongref.cpu_ref.provenance import CHECKED_AGAINST, CHECKED_BY_CPU, NOT_CHECKED
 from phongref.validate.references import stored_attributes
 

@@ -12,7 +12,7 @@ import phongref
 from phongref import cli
 from phongref.cpu_ref import pipeline
 from phongref.cpu_ref.analytic import Sphere, render_exact
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 from phongref.cpu_ref.output import Frame
 from phongref.study import metrics, plan, plot, sweep
 

@@ -12,7 +12,7 @@ import pytest
 
 import phongref
 from phongref.cpu_ref import lighting, pipeline, programs
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 from phongref.cpu_ref.geometry import Primitives, VertexInputs
 from phongref.cpu_ref.mesh import fan_triangles
 from phongref.cpu_ref.pipeline import RasterTarget, prepare, render

@@ -11,7 +11,8 @@ import pytest
 import threadpoolctl
 
 from phongref import cli
-from phongref.cpu_ref import pipeline, raster, threads
+from phongref.cpu_ref import pipeline, raster
+from phongref.runtime import threads
 from phongref.cpu_ref.pipeline import CpuOptions, prepare, render
 from phongref.cpu_ref.scene import Image, Model, Scene, Shading
 from phongref.validate import check
@@ -181,7 +182,7 @@ def test_bad_variable_exits_2_through_the_entry_point(tmp_path):
 
 
 def test_bad_variable_fails_the_pytest_fixture(monkeypatch):
-    from phongref.cpu_ref.errors import InputError
+    from phongref.runtime.errors import InputError
     from phongref.pytest_plugin import check_environment
 
     monkeypatch.setenv(threads.ENV, "-2")
@@ -190,7 +191,7 @@ def test_bad_variable_fails_the_pytest_fixture(monkeypatch):
 
 
 USER_TEST = """
-from phongref.cpu_ref import threads
+from phongref.runtime import threads
 
 def test_user(phongref):
     phongref.check({scene!r}, image={{"width": 48, "height": 48}})

@@ -30,8 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
-from phongref.cpu_ref import pipeline, provenance, tempfiles
-from phongref.cpu_ref.errors import InputError
+from phongref.cpu_ref import pipeline, provenance
+from phongref.runtime import tempfiles
+from phongref.runtime.errors import InputError
 from phongref.cpu_ref.mesh import load_mesh
 from phongref.cpu_ref.output import Frame, png_bytes, write_image, write_pixels
 from phongref.cpu_ref.scene import Image, Lights, Material, PointLight, Scene, Shading
@@ -191,7 +192,7 @@ def _staged(out_dir: Path) -> Iterator[Path]:
 
     On failure the staging folder is removed, and so is ``out_dir`` if this
     call created it and it is still empty.  Its name carries this process's
-    id (cpu_ref.tempfiles), so that the next run removes one a SIGKILL left.
+    id (runtime.tempfiles), so that the next run removes one a SIGKILL left.
     """
     created = not out_dir.exists()
     try:

@@ -14,8 +14,8 @@ from collections.abc import Callable, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
-from phongref.cpu_ref.errors import InputError
-from phongref.cpu_ref.options import option_number
+from phongref.runtime.errors import InputError
+from phongref.runtime.options import option_number
 from phongref.study import sweep
 
 EXIT_OK, EXIT_NOT_MET = 0, 1
@@ -54,7 +54,7 @@ def repeats(value: str | None, default: int) -> int:
 
 def sizes(text: str | None, default: Sequence[int]) -> tuple[int, ...]:
     """``--sizes 256,512``: square image sizes within the image-size cap."""
-    from phongref.cpu_ref import limits
+    from phongref.runtime import limits
 
     if text is None:
         return tuple(default)

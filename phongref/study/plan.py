@@ -15,7 +15,7 @@ the scene that change the image, the candidate, the GL backend asked for,
 the package version and the machine.  The folder is
 ``$XDG_CACHE_HOME/phongref/plan`` (``~/.cache/phongref/plan``); when that
 cannot be written (a read-only or missing home), a private folder under the
-temporary folder, as the JIT cache does (:mod:`phongref.cpu_ref.jit_cache`);
+temporary folder, as the JIT cache does (:mod:`phongref.runtime.jit_cache`);
 when neither can, nothing is cached.
 """
 
@@ -32,7 +32,7 @@ from pathlib import Path
 
 from phongref import __version__
 from phongref.cpu_ref.analytic import Ellipsoid, surface_of
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 from phongref.cpu_ref.scene import SHADING_MODELS, Scene
 from phongref.study import sweep
 
@@ -83,7 +83,7 @@ def cache_key(scene: Scene, candidate: sweep.Candidate, gl: str | None = None) -
 
 def cache_folder() -> Path | None:
     """Where measurements are cached (see the module's docstring); None when nothing can be written."""
-    from phongref.cpu_ref.jit_cache import own_temp_folder, writable
+    from phongref.runtime.jit_cache import own_temp_folder, writable
 
     home = os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache")
     if home and not home.startswith("~") and writable(Path(home) / "phongref" / "plan"):

@@ -44,9 +44,10 @@ from pathlib import Path
 
 import numpy as np
 
-from phongref.cpu_ref import pipeline, provenance, tempfiles, threads
-from phongref.cpu_ref.errors import InputError
-from phongref.cpu_ref.options import option_number
+from phongref.cpu_ref import pipeline, provenance
+from phongref.runtime import tempfiles, threads
+from phongref.runtime.errors import InputError
+from phongref.runtime.options import option_number
 from phongref.cpu_ref.output import Frame, check_writable_folder
 from phongref.cpu_ref.programs import model_label, program_class, uniform_values
 from phongref.cpu_ref.scene import Scene
@@ -441,7 +442,7 @@ def staged_report(report: Path | None):
     """A staging folder beside ``report`` (None: none), swapped in for it when the run succeeds.
 
     An interrupted, killed or disk-full run leaves the earlier report as it
-    was (and its own staging folder, named by cpu_ref.tempfiles' scheme, is
+    was (and its own staging folder, named by runtime.tempfiles' scheme, is
     removed then, or by the next run); a finished run replaces the whole
     folder, so no failure folder of an earlier run stays.  A folder that holds
     anything but a phongref report is refused rather than replaced.

@@ -31,7 +31,7 @@ import signal
 import threading
 from typing import Callable, Sequence
 
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 
 from . import workers
 

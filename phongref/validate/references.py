@@ -76,9 +76,9 @@ from typing import Sequence
 
 import numpy as np
 
-from phongref.cpu_ref import tempfiles
-from phongref.cpu_ref.errors import InputError
-from phongref.cpu_ref.limits import require_regular_file
+from phongref.runtime import tempfiles
+from phongref.runtime.errors import InputError
+from phongref.runtime.limits import require_regular_file
 from phongref.cpu_ref.output import Frame, read_image, write_image, write_pixels
 from phongref.cpu_ref.programs import model_label
 from phongref.cpu_ref.scene import Scene
@@ -134,7 +134,7 @@ def check_reference_dir(ref_dir: str | Path, update: bool) -> Path:
     A folder that does not exist is fine without ``update`` (every reference is
     then missing); with ``update`` it is created, and it (and its variant
     folders) must be writable; stale temporary files that a killed update left
-    in them (cpu_ref.tempfiles) are removed.
+    in them (runtime.tempfiles) are removed.
 
     Raises
     ------

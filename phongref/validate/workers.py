@@ -35,7 +35,7 @@ import traceback
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
-from phongref.cpu_ref.errors import InputError
+from phongref.runtime.errors import InputError
 
 # How long a worker asked to stop may take before it is killed.
 STOP_GRACE_S = 2.0
@@ -224,7 +224,7 @@ class _Worker:
 
 def _worker_main(conn, setup, work, settings) -> None:
     """A worker's loop: set up once, then run each job received until the pipe closes."""
-    from phongref.cpu_ref.tempfiles import Terminated, stop_signals_raise
+    from phongref.runtime.signals import Terminated, stop_signals_raise
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the supervisor ends workers
     _die_with_parent()

@@ -43,7 +43,7 @@ fit (other sources, another numba, another CPU) is ignored by numba and the
 kernel is compiled and cached as without one.
 
 While the main thread compiles, SIGTERM and SIGINT wait for the compile to
-end (:func:`tempfiles.hold_signals`): numba's compiler is not safe against
+end (:func:`signals.hold_signals`): numba's compiler is not safe against
 an exception raised inside it.
 
 The command line's ``--help`` loads neither numba nor this module, and
@@ -63,11 +63,13 @@ from pathlib import Path
 from typing import Any, Callable
 
 ENV = "NUMBA_CACHE_DIR"
-_HERE = Path(__file__).resolve().parent
+# The CPU reference's modules, whose kernels numba caches: the cpu_ref folder beside this one
+# (installed, phongref/cpu_ref beside phongref/runtime; in a checkout, the top-level folders).
+KERNELS = Path(__file__).resolve().parent.parent / "cpu_ref"
 # Compiled kernels shipped with the package: numba's index (.nbi) and data (.nbc) files of the
-# kernels in this folder's modules, as numba wrote them (scripts/build_jit_cache.py).
-SHIPPED = _HERE / "jit-cache"
-_PACKAGE = __name__.rpartition(".")[0].rpartition(".")[0] or "phongref"  # phongref.cpu_ref.jit_cache -> phongref
+# kernels in cpu_ref's modules, as numba wrote them (scripts/build_jit_cache.py).
+SHIPPED = KERNELS / "jit-cache"
+_PACKAGE = __name__.rpartition(".")[0].rpartition(".")[0] or "phongref"  # phongref.runtime.jit_cache -> phongref
 
 
 def writable(folder: str | Path) -> bool:
@@ -92,7 +94,7 @@ def user_cache_dir() -> Path:
 def numba_cache_dir() -> Path | None:
     """The folder numba will use for this package's kernels, None when it has none."""
     configured = os.environ.get(ENV)
-    candidates = ([Path(configured)] if configured else []) + [_HERE / "__pycache__", user_cache_dir()]
+    candidates = ([Path(configured)] if configured else []) + [KERNELS / "__pycache__", user_cache_dir()]
     return next((c for c in candidates if writable(c)), None)
 
 
@@ -159,11 +161,11 @@ def run_uncached() -> None:
     Dispatcher.enable_caching = enable_caching
 
 
-def kernel_cache_path(source: Path = Path(__file__)) -> Path | None:
+def kernel_cache_path(source: Path = KERNELS / "__init__.py") -> Path | None:
     """The folder numba caches the kernels of the module ``source`` in (None: none), found as numba
     finds it: the first of its cache locators that accepts the file.  Every locator places a
-    module's entries by the module's folder alone, so this module's folder serves all the
-    kernels' modules beside it."""
+    module's entries by the module's folder alone, so the folder of cpu_ref's ``__init__.py``
+    serves all the kernels' modules in it."""
     from numba.core import config
     from numba.core.caching import CacheImpl
 
@@ -290,18 +292,18 @@ def load():
 
 def _hold_stop_signals_while_compiling() -> None:
     """Have SIGTERM and SIGINT wait while the main thread holds numba's compiler lock
-    (:func:`tempfiles.hold_signals`): numba's compiler and llvmlite are not safe against an
+    (:func:`signals.hold_signals`): numba's compiler and llvmlite are not safe against an
     exception raised anywhere inside them.  A compile takes seconds at most."""
     from numba.core import event
 
-    from . import tempfiles
+    from . import signals
 
     class HoldStopSignals(event.Listener):
         def on_start(self, _):  # before the lock is taken
-            tempfiles.hold_signals()
+            signals.hold_signals()
 
         def on_end(self, _):  # after it is given back: may raise a held signal's exception
-            tempfiles.release_signals()
+            signals.release_signals()
 
     event.register("numba:compiler_lock", HoldStopSignals())
 
