@@ -338,26 +338,3 @@ def _normalize_batch(v, out, ft):
         inv = ft(1) / np.sqrt(v[k, 0] * v[k, 0] + v[k, 1] * v[k, 1] + v[k, 2] * v[k, 2])
         out[k, 0], out[k, 1], out[k, 2] = v[k, 0] * inv, v[k, 1] * inv, v[k, 2] * inv
 
-
-FLOAT32_ULP = 2.0 ** -24  # u: half the gap between float32 numbers at 1
-
-
-def specular_bound(n: float) -> float:
-    """Bound on |specular_float32 - specular_exact| (the specular factor, before Ks Ip), stable form.
-
-    From the GLSL precision rules: each component of D = R - V (or N - H)
-    carries at most k = 16 u absolute error (R and V each: the float32
-    inputs, the difference, the division by the largest component at 2.5 ULP,
-    normalize's dot product and inversesqrt at 2 ULP: <= 8 u per unit
-    component).  Then |dd| <= |D| sqrt(3) k u = sqrt(2 d) sqrt(3) k u, and with
-    t = n d, spec ~ e^-t moves by e^-t n |dd| = e^-t sqrt(2 n t) sqrt(3) k u,
-    at most sqrt(n) sqrt(3) k u e^-1/2 (at t = 1/2).  log1m's 8 ULP and exp's
-    (3 + 2|x|) ULP add e^-t (3 + 10 t) u <= 7 u.  So
-
-        B(n) = (sqrt(3) * 16 * e^-1/2 * sqrt(n) + 7) * u ~ 1.0e-6 sqrt(n) + 4e-7,
-
-    which grows as sqrt(n), where the naive pow(R.V, n) grows as n: its R.V
-    carries ~8 u absolute, which pow turns into a factor exp(8 u n).
-    """
-    k = 16.0
-    return (np.sqrt(3.0) * k * np.exp(-0.5) * np.sqrt(n) + 7.0) * FLOAT32_ULP

@@ -30,7 +30,8 @@ import numpy as np
 
 from ..runtime import limits
 from ..runtime.errors import InputError
-from .scene import FLOAT32_MAX, NORMALS_MODES
+from .float32 import FLOAT32_MAX
+from .scene import NORMALS_MODES
 
 PHI = (1.0 + np.sqrt(5.0)) / 2.0  # the golden ratio
 

@@ -40,13 +40,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..runtime.errors import InputError
+from .float32 import U
 from .transforms import camera_basis
 
 if TYPE_CHECKING:  # pipeline imports this module
     from .pipeline import PreparedModel
     from .scene import Scene
 
-FLOAT32_UNIT_ROUNDOFF = 2.0 ** -24
 # Roundings of magnitude M a position goes through before the eye-space value is
 # formed: the model matrix's translation added, then the view's subtracted.
 POSITION_ROUNDINGS = 2
@@ -88,7 +88,7 @@ def _require_coordinates(scene: "Scene", world: list[np.ndarray], eye: np.ndarra
     if not excess > 0.0 or distance == 0.0:
         return
     pixel = 2.0 * math.tan(math.radians(scene.camera.fov) / 2.0) * distance / scene.image.height
-    moved = POSITION_ROUNDINGS * FLOAT32_UNIT_ROUNDOFF * excess / pixel
+    moved = POSITION_ROUNDINGS * U * excess / pixel
     if moved > PLACEMENT_LIMIT:
         raise InputError(
             f"{scene.source}: [camera] relative: absolute coordinates up to {magnitude:.3g} for models "
@@ -98,7 +98,7 @@ def _require_coordinates(scene: "Scene", world: list[np.ndarray], eye: np.ndarra
 
 def _require_depth(scene: "Scene", world: list[np.ndarray], eye: np.ndarray, near: float, far: float) -> None:
     f = camera_basis(scene.camera).f
-    least = DEPTH_STEPS * FLOAT32_UNIT_ROUNDOFF
+    least = DEPTH_STEPS * U
     for k, points in enumerate(world):
         centre, _ = _bounds(points)
         d = float(np.dot(centre - eye, f))

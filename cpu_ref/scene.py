@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 from ..runtime import limits
 from ..runtime.errors import InputError
 from ..runtime.limits import MESH_PATH_ENV
+from .float32 import FLOAT32_MAX, FLOAT32_STEP
 
 if TYPE_CHECKING:  # mesh loads numba: imported where a mesh is loaded, so that --help never does
     from .mesh import Mesh, Normals
@@ -45,7 +46,6 @@ INTERPOLATIONS = ("perspective", "screen")
 SPECULARS = ("phong", "blinn")
 DEPTH_MODES = ("standard", "reversed")
 SPECULAR_EVALS = ("stable", "naive")  # exp(n log(1 - d)), d = |R - V|^2 / 2 | the seed's pow(R.V, n)
-FLOAT32_MAX = 3.4028234663852886e38  # the GPU takes every value as float32; beyond this it would be inf
 # How corner normals are made when an OBJ file gives none: the seed's average over
 # the polygons sharing a vertex, or each polygon's plane normal (or a crease angle).
 NORMALS_MODES = ("averaged", "face")
@@ -599,13 +599,10 @@ SECTIONS = ("image", "camera", "model", "models", "material", "lights", "shading
 
 # The narrowest pixel float32 can place: a pixel spans 2 tan(fov/2) / height of
 # the distance d to what it shows, and in general position the eye-space
-# coordinates are differences of size ~d, each carried to a float32 step,
-# 2^-23 d, or finer only by luck of alignment.  A pixel narrower than one step
-# is rounding on both renderers (the report: fov 1e-6 degrees at 128x128, 1664
-# coverage mismatches); it is refused when the scene is loaded.
-FLOAT32_STEP = 2.0 ** -23
-
-
+# coordinates are differences of size ~d, each carried to a float32 step
+# (FLOAT32_STEP), 2^-23 d, or finer only by luck of alignment.  A pixel narrower
+# than one step is rounding on both renderers (the report: fov 1e-6 degrees at
+# 128x128, 1664 coverage mismatches); it is refused when the scene is loaded.
 def min_fov_degrees(height: int) -> float:
     """The smallest vertical fov whose pixels span one float32 step of the distance."""
     return math.degrees(2.0 * math.atan(height * FLOAT32_STEP / 2.0))

@@ -21,7 +21,8 @@ import sys
 import numpy as np
 
 import phongref
-from phongref.cpu_ref.lighting import LightingUniforms, intensity, specular_bound
+from phongref.cpu_ref.lighting import LightingUniforms, intensity
+from phongref.validate.bounds import specular_bound
 
 EXPONENTS = (1e4, 1e6, 1e8)
 

@@ -58,7 +58,7 @@ def test_the_derived_bound_follows_the_counted_ulps():
 
 
 def test_the_stable_forms_bound_is_absolute_and_grows_as_the_root_of_n():
-    from phongref.cpu_ref.lighting import specular_bound
+    from phongref.validate.bounds import specular_bound
 
     u = 2.0**-24
     scene = phongref.load_scene(SEED.format(ip=1.0))  # stable, the default

@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 import phongref
-from phongref.cpu_ref.lighting import TINY, specular_bound
+from phongref.cpu_ref.lighting import TINY
+from phongref.validate.bounds import specular_bound
 from phongref.cpu_ref.mesh import load_mesh
 from tolerances import ANALYTIC_ABS, ANALYTIC_REL, DIFFUSE_F32_TOL
 

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import phongref
-from phongref.cpu_ref.lighting import (TINY, LightingUniforms, _log1m, intensity, interpolated_normal,
-                                       specular_bound)
+from phongref.cpu_ref.lighting import TINY, LightingUniforms, _log1m, intensity, interpolated_normal
+from phongref.validate.bounds import specular_bound
 from phongref.cpu_ref.scene import Lights, Material, PointLight, Scene, Shading
 from phongref.gpu.programs import scene_defines
 from tolerances import DIFFUSE_F32_TOL, EXACT_TOL, FAR_LIGHT_TOL, FLOAT32_TOL

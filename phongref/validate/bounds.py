@@ -59,7 +59,7 @@ and the bound says so (:func:`derived` reports it; the summary prints it).
 The stable form (``specular_eval = "stable"``, the default: 1 - R.V as
 |R - V|^2 / 2, the power as exp(n log(1 - d))) has no exponent amplification:
 its specular factor is within B(n) ~ 1.0e-6 sqrt(n) of the exact one, an
-absolute bound (:func:`phongref.cpu_ref.lighting.specular_bound`, derived
+absolute bound (:func:`specular_bound`, derived
 from the same rules).  Then the relative part keeps only interpolation,
 exp's constant, the products and the sum, u * (10 + 6 + 4 + L), and the
 specular's whole error goes into the absolute part:
@@ -76,9 +76,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
+from phongref.cpu_ref.float32 import U  # one correct rounding, relative
 from phongref.cpu_ref.scene import Scene, rgb
 
-U = 2.0**-24  # one correct rounding, relative
 INTERPOLATED = 10 * U
 DIRECTION = INTERPOLATED + 1 * U + 1.5 * U + 4 * U + 1 * U
 DOT = 3 * U + 2 * DIRECTION
@@ -104,10 +106,29 @@ class Bounds:
         return f"{floor:g} + {self.scale:.2g} + {self.relative:.2g} * |CPU|"
 
 
+def specular_bound(n: float) -> float:
+    """Bound on |specular_float32 - specular_exact| (the specular factor, before Ks Ip), stable form.
+
+    From the GLSL precision rules: each component of D = R - V (or N - H)
+    carries at most k = 16 u absolute error (R and V each: the float32
+    inputs, the difference, the division by the largest component at 2.5 ULP,
+    normalize's dot product and inversesqrt at 2 ULP: <= 8 u per unit
+    component).  Then |dd| <= |D| sqrt(3) k u = sqrt(2 d) sqrt(3) k u, and with
+    t = n d, spec ~ e^-t moves by e^-t n |dd| = e^-t sqrt(2 n t) sqrt(3) k u,
+    at most sqrt(n) sqrt(3) k u e^-1/2 (at t = 1/2).  log1m's 8 ULP and exp's
+    (3 + 2|x|) ULP add e^-t (3 + 10 t) u <= 7 u.  So
+
+        B(n) = (sqrt(3) * 16 * e^-1/2 * sqrt(n) + 7) * u ~ 1.0e-6 sqrt(n) + 4e-7,
+
+    which grows as sqrt(n), where the naive pow(R.V, n) grows as n: its R.V
+    carries ~8 u absolute, which pow turns into a factor exp(8 u n).
+    """
+    k = 16.0
+    return (np.sqrt(3.0) * k * np.exp(-0.5) * np.sqrt(n) + 7.0) * U
+
+
 def derived(scene: Scene) -> Bounds:
     """The float32 rounding bound of the scene's lighting equation (see the module text)."""
-    from phongref.cpu_ref.lighting import specular_bound
-
     lights = scene.lights.points
     materials = [scene.material_of(m) for m in scene.models] or [scene.material]
     n = max(float(m.n) for m in materials)
