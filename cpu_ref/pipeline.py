@@ -123,7 +123,8 @@ class PreparedScene:
 
     @functools.cached_property
     def _representable_in_float32(self) -> bool:
-        representable.require_float32(self.scene, self.models)
+        representable.require_float32(self.scene, [m.transforms for m in self.models],
+                                      [m.mesh.positions for m in self.models])
         return True
 
     @property

@@ -35,17 +35,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..runtime.errors import InputError
 from .float32 import U
-from .transforms import camera_basis
-
-if TYPE_CHECKING:  # pipeline imports this module
-    from .pipeline import PreparedModel
-    from .scene import Scene
+from .scene import Scene
+from .transforms import Transforms, camera_basis
 
 # Roundings of magnitude M a position goes through before the eye-space value is
 # formed: the model matrix's translation added, then the view's subtracted.
@@ -58,19 +54,29 @@ PLACEMENT_LIMIT = 1.0 / 512.0
 DEPTH_STEPS = 4
 
 
-def require_float32(scene: "Scene", models: Sequence["PreparedModel"]) -> None:
-    """Raise InputError when a float32 renderer cannot represent the prepared scene."""
-    world = [_programs_positions(m) for m in models]
-    t = models[0].transforms
+def require_float32(scene: Scene, transforms: Sequence[Transforms],
+                    object_positions: Sequence[np.ndarray]) -> None:
+    """Raise InputError when a float32 renderer cannot represent the prepared scene.
+
+    Parameters
+    ----------
+    scene : Scene
+    transforms : sequence of Transforms
+        Each model's, in ``scene.models`` order (:func:`.transforms.model_transforms`).
+    object_positions : sequence of (V, 3) float64
+        Each model's mesh positions, in object space.
+    """
+    world = [_programs_positions(p, t) for p, t in zip(object_positions, transforms)]
+    t = transforms[0]
     _require_coordinates(scene, world, t.eye)
     if t.depth == "standard":
         _require_depth(scene, world, t.eye, t.near, t.far)
 
 
-def _programs_positions(model: "PreparedModel") -> np.ndarray:
-    """(V, 3) float64: the model's vertices in the coordinates the programs see."""
-    m = model.transforms.model
-    return model.mesh.positions @ m[:3, :3].T + m[:3, 3]
+def _programs_positions(positions: np.ndarray, t: Transforms) -> np.ndarray:
+    """(V, 3) float64: a model's vertices in the coordinates the programs see."""
+    m = t.model
+    return positions @ m[:3, :3].T + m[:3, 3]
 
 
 def _bounds(points: np.ndarray) -> tuple[np.ndarray, float]:
@@ -79,7 +85,7 @@ def _bounds(points: np.ndarray) -> tuple[np.ndarray, float]:
     return centre, float(np.linalg.norm(points - centre, axis=1).max())
 
 
-def _require_coordinates(scene: "Scene", world: list[np.ndarray], eye: np.ndarray) -> None:
+def _require_coordinates(scene: Scene, world: list[np.ndarray], eye: np.ndarray) -> None:
     points = np.concatenate(world)
     magnitude = max(float(np.abs(points).max()), float(np.abs(eye).max()))
     excess = magnitude - float(np.abs(points - eye).max())  # 0 in relative mode (eye = 0)
@@ -96,7 +102,7 @@ def _require_coordinates(scene: "Scene", world: list[np.ndarray], eye: np.ndarra
             f"{PLACEMENT_LIMIT:.2g} px snapping moves it; set relative = true (camera-relative)")
 
 
-def _require_depth(scene: "Scene", world: list[np.ndarray], eye: np.ndarray, near: float, far: float) -> None:
+def _require_depth(scene: Scene, world: list[np.ndarray], eye: np.ndarray, near: float, far: float) -> None:
     f = camera_basis(scene.camera).f
     least = DEPTH_STEPS * U
     for k, points in enumerate(world):
