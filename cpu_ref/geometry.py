@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mesh import Mesh, fan_triangles
+from .mesh_type import Mesh
+from .normals import fan_triangles
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,8 @@ from ..runtime import threads
 from .clip import clip, clip_planes
 from .geometry import Primitives, VertexInputs, vertex_inputs
 from .lighting import LightingUniforms
-from .mesh import Mesh, fan_triangles
+from .mesh_type import Mesh
+from .normals import fan_triangles
 from ..runtime.options import EVALUATIONS, PRECISIONS, PRIMITIVES
 from .output import Frame
 from ..runtime.errors import InputError

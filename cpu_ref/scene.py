@@ -24,8 +24,9 @@ from ..runtime.errors import InputError
 from ..runtime.limits import MESH_PATH_ENV
 from .float32 import FLOAT32_MAX, FLOAT32_STEP
 
-if TYPE_CHECKING:  # mesh loads numba: imported where a mesh is loaded, so that --help never does
-    from .mesh import Mesh, Normals
+if TYPE_CHECKING:  # the meshes' modules load numpy: only named here, so that --help never loads them
+    from .mesh_type import Mesh
+    from .normals import Normals
 
 Vec3 = tuple[float, float, float]
 # A coefficient or intensity: a scalar (grey: the same value in R, G and B) or
@@ -46,9 +47,6 @@ INTERPOLATIONS = ("perspective", "screen")
 SPECULARS = ("phong", "blinn")
 DEPTH_MODES = ("standard", "reversed")
 SPECULAR_EVALS = ("stable", "naive")  # exp(n log(1 - d)), d = |R - V|^2 / 2 | the seed's pow(R.V, n)
-# How corner normals are made when an OBJ file gives none: the seed's average over
-# the polygons sharing a vertex, or each polygon's plane normal (or a crease angle).
-NORMALS_MODES = ("averaged", "face")
 
 
 @dataclass(frozen=True)
@@ -94,7 +92,7 @@ class Model:
     mesh : a built-in name, an .obj path, or a Mesh (used as it is); the
         loader puts the loaded Mesh here.
     normals : "averaged" | "face" | a crease angle in degrees (see
-        ``mesh.corner_normals``); applied when the mesh is loaded by name.
+        ``normals.corner_normals``); applied when the mesh is loaded by name.
     material : Material fields (ka, kd, ks, n) that override the scene's
         [material] for this model; the others are the scene's.
     """
@@ -402,6 +400,8 @@ def _resolve_mesh(mesh: str, base_dir: Path | None, mesh_dirs: tuple[Path, ...],
 
 
 def _normals(value: Any, where: Where) -> Normals:
+    from .normals import NORMALS_MODES  # numpy: loaded with the meshes, never for --help
+
     expected = (f"expected {' or '.join(repr(m) for m in NORMALS_MODES)}, or a crease angle in degrees "
                 f"(0 to {MAX_CREASE_DEGREES:g})")
     if isinstance(value, str):

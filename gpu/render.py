@@ -58,7 +58,7 @@ import numpy as np
 
 from phongref.runtime.errors import InputError
 from phongref.cpu_ref.geometry import vertex_inputs
-from phongref.cpu_ref.mesh import Mesh
+from phongref.cpu_ref.mesh_type import Mesh
 from phongref.cpu_ref.output import Frame
 from phongref.cpu_ref.pipeline import PreparedModel, PreparedScene
 from phongref.cpu_ref.programs import typed_uniform

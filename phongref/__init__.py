@@ -42,7 +42,7 @@ _LAZY = {
     "Comparison": "phongref.validate.compare",
     "Image": "phongref.api",
     "InputError": "phongref.runtime.errors",
-    "Mesh": "phongref.cpu_ref.mesh",
+    "Mesh": "phongref.cpu_ref.mesh_type",
     "Scene": "phongref.cpu_ref.scene",
     "compare": "phongref.api",
     "load_scene": "phongref.api",
@@ -54,7 +54,7 @@ _LAZY = {
 if TYPE_CHECKING:
     from phongref.api import Image, compare, load_scene, mesh_from_arrays, mesh_from_trimesh, render
     from phongref.runtime.errors import InputError
-    from phongref.cpu_ref.mesh import Mesh
+    from phongref.cpu_ref.mesh_type import Mesh
     from phongref.cpu_ref.scene import Scene
     from phongref.validate.compare import Comparison
 

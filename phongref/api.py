@@ -34,7 +34,7 @@ from phongref.cpu_ref.scene import SECTIONS, Scene, parse_scene, parse_toml, rea
 if TYPE_CHECKING:
     import numpy as np
 
-    from phongref.cpu_ref.mesh import Mesh
+    from phongref.cpu_ref.mesh_type import Mesh
     from phongref.validate.compare import Comparison
 
 BACKENDS = ("gpu", "cpu")
@@ -492,7 +492,8 @@ def mesh_from_arrays(positions: Any, polygons: Any, *, offsets: Any = None, norm
     """
     import numpy as np
 
-    from phongref.cpu_ref.mesh import Mesh, _degenerate_polygons, vertex_normals
+    from phongref.cpu_ref.mesh_type import Mesh
+    from phongref.cpu_ref.normals import degenerate_polygons, vertex_normals
 
     P = _float_array(positions, "positions")
     if P.ndim != 2 or P.shape[1] != 3 or len(P) == 0:
@@ -501,7 +502,7 @@ def mesh_from_arrays(positions: Any, polygons: Any, *, offsets: Any = None, norm
     if indices.size and (indices.min() < 0 or indices.max() >= len(P)):
         bad = int(indices[(indices < 0) | (indices >= len(P))][0])
         raise ValueError(f"mesh_from_arrays: polygons: index {bad} is out of range for {len(P)} positions")
-    degenerate = np.flatnonzero(_degenerate_polygons(P, indices, offs))
+    degenerate = np.flatnonzero(degenerate_polygons(P, indices, offs))
     if degenerate.size:
         raise ValueError(f"mesh_from_arrays: polygons: polygon {int(degenerate[0])} has no area, so no normal")
     if normals is None:
@@ -535,7 +536,7 @@ def mesh_from_trimesh(mesh: Any, *, use_normals: bool = False) -> Mesh:
 
 
 def _mesh(mesh: Any) -> Mesh:
-    from phongref.cpu_ref.mesh import Mesh
+    from phongref.cpu_ref.mesh_type import Mesh
 
     if isinstance(mesh, Mesh):
         return mesh

@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # python -P leaves the
 
 from phongref.cpu_ref import programs as cpu_programs  # noqa: E402
 from phongref.runtime.allocator import reuse_freed_memory  # noqa: E402
-from phongref.cpu_ref.mesh import Mesh  # noqa: E402
+from phongref.cpu_ref.mesh_type import Mesh  # noqa: E402
 from phongref.cpu_ref.pipeline import prepare, render  # noqa: E402
 from phongref.cpu_ref.scene import Image, Model, Scene, Shading  # noqa: E402
 from phongref.gpu import context  # noqa: E402

@@ -9,7 +9,7 @@ import phongref
 from phongref.cpu_ref import pipeline
 from phongref.cpu_ref.analytic import Ellipsoid, Sphere, render_exact, surface_of
 from phongref.runtime.errors import InputError
-from phongref.cpu_ref.mesh import icosphere
+from phongref.cpu_ref.solids import icosphere
 from tolerances import EXACT_TOL
 
 SIZE = 257  # odd: the centre pixel's ray is the view axis

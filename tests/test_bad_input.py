@@ -18,7 +18,7 @@ from phongref import api
 from phongref.cli import main
 from phongref.runtime import limits
 from phongref.runtime.errors import InputError
-from phongref.cpu_ref.mesh import read_obj
+from phongref.cpu_ref.obj import read_obj
 from phongref.cpu_ref.scene import Scene, load_scene
 from test_jit_cache import read_only
 

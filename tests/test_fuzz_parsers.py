@@ -18,7 +18,8 @@ from hypothesis import strategies as st
 
 from phongref.cpu_ref import scene as scene_module
 from phongref.runtime.errors import InputError
-from phongref.cpu_ref.mesh import Mesh, read_obj
+from phongref.cpu_ref.mesh_type import Mesh
+from phongref.cpu_ref.obj import read_obj
 from phongref.cpu_ref.scene import SECTIONS, Scene, parse_scene, parse_toml
 
 FUZZ = settings(max_examples=150, deadline=None, database=None,

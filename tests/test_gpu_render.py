@@ -176,7 +176,8 @@ def test_the_gpu_keeps_the_earlier_model_at_equal_depth(gl_context, tmp_path):
 
 
 def test_models_sharing_a_mesh_share_its_vertex_array(gl_context):
-    from phongref.cpu_ref.mesh import Mesh, cube
+    from phongref.cpu_ref.mesh_type import Mesh
+    from phongref.cpu_ref.solids import cube
     from phongref.gpu import render as gpu_module
 
     c = cube()

@@ -7,20 +7,11 @@ import numpy as np
 import pytest
 
 from phongref.runtime.errors import InputError
-from phongref.cpu_ref.mesh import (
-    MAX_SUBDIVISIONS,
-    Mesh,
-    corner_normals,
-    cube,
-    dodecahedron,
-    fan_triangles,
-    icosphere,
-    load_mesh,
-    newell_normals,
-    polygon_centers,
-    read_obj,
-    vertex_normals,
-)
+from phongref.cpu_ref.mesh import MAX_SUBDIVISIONS, load_mesh
+from phongref.cpu_ref.mesh_type import Mesh
+from phongref.cpu_ref.normals import corner_normals, fan_triangles, newell_normals, polygon_centers, vertex_normals
+from phongref.cpu_ref.obj import read_obj
+from phongref.cpu_ref.solids import cube, dodecahedron, icosphere
 
 # Exact-in-real-arithmetic quantities computed in float64 from O(1)
 # coordinates: a handful of operations each rounding at 2.2e-16, so 1e-12

@@ -14,7 +14,7 @@ import phongref
 from phongref.cpu_ref import lighting, pipeline, programs
 from phongref.runtime.errors import InputError
 from phongref.cpu_ref.geometry import Primitives, VertexInputs
-from phongref.cpu_ref.mesh import fan_triangles
+from phongref.cpu_ref.normals import fan_triangles
 from phongref.cpu_ref.pipeline import RasterTarget, prepare, render
 from phongref.gpu.programs import expand, package_file, program_for, scene_defines
 

@@ -25,7 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from phongref.cpu_ref.analytic import Ellipsoid, Sphere, render_exact
-from phongref.cpu_ref.mesh import Mesh, corner_normals, icosphere
+from phongref.cpu_ref.mesh_type import Mesh
+from phongref.cpu_ref.normals import corner_normals
+from phongref.cpu_ref.solids import icosphere
 from phongref.cpu_ref.scene import Scene
 from phongref.study.metrics import Reference, errors
 
