@@ -29,7 +29,8 @@ from ..runtime.options import EVALUATIONS, PRECISIONS, PRIMITIVES
 from .output import Frame
 from ..runtime.errors import InputError
 from .programs import Program, Uniforms, link, program, uniform_values
-from .scene import Scene, loaded_models
+from .scene import Scene
+from .scene_file import loaded_models
 from .transforms import Transforms, model_transforms, standard_depth, window_coordinates
 
 

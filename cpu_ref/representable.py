@@ -5,7 +5,7 @@ positions and depth in float32.  Two kinds of scene are beyond that, and each
 has a mode that removes the problem, so such a scene is refused with the reason
 and the fix instead of being rendered wrong (the float64 CPU reference renders
 both; the fov limit, which no mode removes, is checked when a scene is loaded,
-see :func:`cpu_ref.scene.min_fov_degrees`):
+see :func:`cpu_ref.scene_file.min_fov_degrees`):
 
 - Absolute coordinates far from the scene's own scale.  With ``relative =
   false`` the programs see world coordinates of magnitude M (the largest

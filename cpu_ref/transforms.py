@@ -30,7 +30,8 @@ from dataclasses import dataclass
 from ..runtime.jit_cache import numba  # numba, once its first kernel runs
 import numpy as np
 
-from .scene import Camera, Model, Scene, Where, _require_resolvable_pixels
+from .scene import Camera, Model, Scene
+from .scene_file import Where, require_resolvable_pixels
 
 # Fitted near/far planes keep this fraction of the bounding sphere's radius as
 # slack, so that geometry on the bounds is never clipped by rounding.
@@ -194,7 +195,7 @@ def model_transforms(scene: Scene, object_positions: Sequence[np.ndarray]) -> tu
             far = fit_far if fit_far > near else near * 2.0
     width, height = scene.image.width, scene.image.height
     # A size given after loading (render(size=...)) is held to the loader's rule.
-    _require_resolvable_pixels(cam.fov, height, Where(scene.source, "camera"))
+    require_resolvable_pixels(cam.fov, height, Where(scene.source, "camera"))
     # Camera-relative: the programs' origin is the eye, subtracted here in float64.
     origin = basis.eye.copy() if cam.relative else np.zeros(3)
     local = dataclasses.replace(basis, eye=basis.eye - origin)

@@ -29,7 +29,8 @@ from typing import TYPE_CHECKING, Any
 
 from phongref.runtime.errors import InputError
 from phongref.cpu_ref.provenance import CPU_RENDERER
-from phongref.cpu_ref.scene import SECTIONS, Scene, parse_scene, parse_toml, read_scene_document
+from phongref.cpu_ref.scene import Scene
+from phongref.cpu_ref.scene_file import SECTIONS, parse_scene, parse_toml, read_scene_document
 
 if TYPE_CHECKING:
     import numpy as np
@@ -276,7 +277,7 @@ def with_model(scene: Scene, model: str | Path | None = None, uniforms: Mapping[
                defines: Mapping[str, Any] | None = None, base_dir: Path | None = None) -> Scene:
     """The scene with another shading model (a user model's file relative to ``base_dir``,
     default the current folder) and more uniforms and defines, validated as in a scene file."""
-    from phongref.cpu_ref.scene import Where, define_value, shading_model, uniform_value
+    from phongref.cpu_ref.scene_file import Where, define_value, shading_model, uniform_value
 
     shading = {}
     if model is not None:

@@ -32,8 +32,8 @@ from phongref.runtime.allocator import reuse_freed_memory
 from phongref.runtime.errors import InputError
 from phongref.runtime.limits import INCLUDE_PATH_ENV, MESH_PATH_ENV
 from phongref.runtime.options import EVALUATIONS, PRECISIONS, PRIMITIVES
-from phongref.cpu_ref.scene import (INTERPOLATIONS, SHADING_MODELS, SPECULAR_EVALS, SPECULARS, Scene, Where,
-                                    define_value, load_scene, shading_model, uniform_value)
+from phongref.cpu_ref.scene import INTERPOLATIONS, SHADING_MODELS, SPECULAR_EVALS, SPECULARS, Scene
+from phongref.cpu_ref.scene_file import Where, define_value, load_scene, shading_model, uniform_value
 from phongref.validate import terminal
 
 EXIT_OK, EXIT_FAILED, EXIT_UNUSABLE = 0, 1, 2

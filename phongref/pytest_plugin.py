@@ -236,7 +236,7 @@ class Phongref:
               name: str | None = None, options: CpuOptions | None = None, **overrides: dict) -> Checked:
         """Render ``scene`` on the GPU and assert agreement; see the module docstring."""
         __tracebackhide__ = True
-        from phongref.cpu_ref.scene import load_scene
+        from phongref.cpu_ref.scene_file import load_scene
         from phongref.validate.compare import DEFAULT_MIN_COVERAGE, DEFAULT_THRESHOLD
 
         if allow_empty and min_coverage is not None:

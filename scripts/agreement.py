@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from phongref.cpu_ref.pipeline import CpuOptions
-from phongref.cpu_ref.scene import SPECULAR_EVALS, load_scene
+from phongref.cpu_ref.scene import SPECULAR_EVALS
+from phongref.cpu_ref.scene_file import load_scene
 from phongref.gpu import context
 from phongref.validate import check, compare
 from phongref.seed.suite import CASES, INTERPOLATIONS, MODELS, write_suite

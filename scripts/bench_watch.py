@@ -22,7 +22,7 @@ import threading
 import time
 from pathlib import Path
 
-from phongref.cpu_ref.scene import load_scene
+from phongref.cpu_ref.scene_file import load_scene
 from phongref.watch import Session, file_changes, watch
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "toon"

@@ -26,7 +26,7 @@ from pathlib import Path
 
 from phongref.runtime.allocator import reuse_freed_memory
 from phongref.cpu_ref.pipeline import CpuOptions
-from phongref.cpu_ref.scene import load_scene
+from phongref.cpu_ref.scene_file import load_scene
 from phongref.gpu import context
 from phongref.seed.generated import write_generated
 from phongref.validate import check, compare

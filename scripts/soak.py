@@ -33,7 +33,7 @@ from pathlib import Path
 
 from phongref.cpu_ref import pipeline
 from phongref.runtime.allocator import reuse_freed_memory
-from phongref.cpu_ref.scene import parse_scene
+from phongref.cpu_ref.scene_file import parse_scene
 from phongref.gpu import context
 from phongref.gpu import render as gpu_render
 from phongref.validate import compare

@@ -19,7 +19,8 @@ from phongref.cli import main
 from phongref.runtime import limits
 from phongref.runtime.errors import InputError
 from phongref.cpu_ref.obj import read_obj
-from phongref.cpu_ref.scene import Scene, load_scene
+from phongref.cpu_ref.scene import Scene
+from phongref.cpu_ref.scene_file import load_scene
 from test_jit_cache import read_only
 
 pytest_plugins = ["pytester"]

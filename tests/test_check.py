@@ -310,7 +310,7 @@ def test_the_batch_keeps_each_cases_metrics_not_its_images(tmp_path):
     import pickle
 
     from phongref.cpu_ref.pipeline import CpuOptions
-    from phongref.cpu_ref.scene import load_scene
+    from phongref.cpu_ref.scene_file import load_scene
     from phongref.validate import check
 
     scenes = [load_scene(VECTORS / "seed_phong.toml").with_overrides(image={"width": s, "height": s})

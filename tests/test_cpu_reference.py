@@ -8,7 +8,8 @@ import pytest
 
 from phongref.cpu_ref.output import read_image
 from phongref.cpu_ref.pipeline import CpuOptions, prepare, render
-from phongref.cpu_ref.scene import Camera, Image, Model, Scene, Shading, load_scene
+from phongref.cpu_ref.scene import Camera, Image, Model, Scene, Shading
+from phongref.cpu_ref.scene_file import load_scene
 from tolerances import (
     FLOAT32_TOL,
     INCREMENTAL_TOL_F32,

@@ -11,7 +11,8 @@ import pytest
 import phongref
 from phongref.runtime.errors import InputError
 from phongref.cpu_ref.pipeline import prepare
-from phongref.cpu_ref.scene import Camera, Image, Lights, Model, PointLight, Scene, Shading, parse_scene
+from phongref.cpu_ref.scene import Camera, Image, Lights, Model, PointLight, Scene, Shading
+from phongref.cpu_ref.scene_file import parse_scene
 from phongref.cpu_ref.transforms import model_matrix
 from test_gpu_render import AGREEMENT_TOL, DEPTH_TOL
 from tolerances import DEPTH_ORDER_MIN_WRONG_FRACTION, FAR_F64_TOL, FAR_FROM_ORIGIN_MIN_DIFF, RELATIVE_F64_TOL

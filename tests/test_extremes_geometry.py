@@ -24,7 +24,7 @@ import pytest
 import phongref
 from phongref.runtime.errors import InputError
 from phongref.cpu_ref.float32 import FLOAT32_STEP
-from phongref.cpu_ref.scene import min_fov_degrees
+from phongref.cpu_ref.scene_file import min_fov_degrees
 from tolerances import (EXTREME_INCREMENTAL_F32_TOL, SCALE_INVARIANCE_TOL, VECTOR_TOL)
 
 SHADINGS = ("phong", "gouraud", "flat")

@@ -20,7 +20,8 @@ from phongref.cpu_ref import scene as scene_module
 from phongref.runtime.errors import InputError
 from phongref.cpu_ref.mesh_type import Mesh
 from phongref.cpu_ref.obj import read_obj
-from phongref.cpu_ref.scene import SECTIONS, Scene, parse_scene, parse_toml
+from phongref.cpu_ref.scene import Scene
+from phongref.cpu_ref.scene_file import SECTIONS, parse_scene, parse_toml
 
 FUZZ = settings(max_examples=150, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])

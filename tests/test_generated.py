@@ -22,7 +22,7 @@ import pytest
 from phongref.cpu_ref import pipeline, raster
 from phongref.cpu_ref.geometry import vertex_inputs
 from phongref.cpu_ref.output import Frame
-from phongref.cpu_ref.scene import load_scene, parse_scene
+from phongref.cpu_ref.scene_file import load_scene, parse_scene
 from phongref.gpu.render import render as gpu_render
 from phongref.seed.generated import MESHES, generated_scene, write_generated
 from phongref.seed.suite import INTERPOLATIONS, MODELS, to_toml

@@ -10,7 +10,8 @@ import pytest
 from phongref.cpu_ref.output import Frame, write_image
 from phongref.cpu_ref.pipeline import prepare
 from phongref.cpu_ref.pipeline import render as cpu_render
-from phongref.cpu_ref.scene import Model, parse_scene
+from phongref.cpu_ref.scene import Model
+from phongref.cpu_ref.scene_file import parse_scene
 from phongref.gpu.programs import program_for
 from phongref.gpu.render import render as gpu_render
 from phongref.gpu.render import warm_frame_ms

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from phongref.cpu_ref.pipeline import CpuOptions, prepare, render, render_with_geometry
-from phongref.cpu_ref.scene import Scene, parse_scene
+from phongref.cpu_ref.scene import Scene
+from phongref.cpu_ref.scene_file import parse_scene
 from phongref.validate.compare import EDGE_MARGIN
 from tolerances import EXACT_TOL, FAR_LIGHT_TOL
 

@@ -9,7 +9,7 @@ import pytest
 import phongref
 from phongref.cli import main
 from phongref.cpu_ref.provenance import CPU_RENDERER, scene_canonical, scene_digest
-from phongref.cpu_ref.scene import load_scene
+from phongref.cpu_ref.scene_file import load_scene
 from phongref.gpu.programs import shader_digest
 
 SHADERS = Path(__file__).parent.parent / "shaders"

@@ -9,7 +9,8 @@ import pytest
 from phongref.cpu_ref import pipeline
 from phongref.runtime.errors import InputError
 from phongref.cpu_ref.output import Frame, read_image, write_image, write_pixels
-from phongref.cpu_ref.scene import Scene, load_scene
+from phongref.cpu_ref.scene import Scene
+from phongref.cpu_ref.scene_file import load_scene
 from phongref.validate import compare, references
 from phongref.gpu.render import render as gpu_render
 

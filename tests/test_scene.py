@@ -6,7 +6,8 @@ import pytest
 from phongref.runtime.errors import InputError
 from phongref.cpu_ref.solids import cube, dodecahedron
 from phongref.cpu_ref.pipeline import prepare
-from phongref.cpu_ref.scene import Camera, Material, Model, Scene, load_scene, parse_scene
+from phongref.cpu_ref.scene import Camera, Material, Model, Scene
+from phongref.cpu_ref.scene_file import load_scene, parse_scene
 from phongref.cpu_ref.transforms import FIT_SLACK, camera_basis, model_matrix, model_transforms, scene_transforms
 from tolerances import EXACT_TOL
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from phongref.cli import main
-from phongref.cpu_ref.scene import load_scene
+from phongref.cpu_ref.scene_file import load_scene
 from phongref.watch import Session, Sweep, file_changes, watch
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"

@@ -172,7 +172,7 @@ def plan(args: argparse.Namespace) -> int:
     Exit status 0 when a configuration meets the bound, 1 when none does (the best
     achievable is printed), 2 for unusable input, a scene no exact reference covers included.
     """
-    from phongref.cpu_ref.scene import load_scene
+    from phongref.cpu_ref.scene_file import load_scene
     from phongref.study import plan as planning
 
     bound = max_error(args.max_error)
