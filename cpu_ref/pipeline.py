@@ -23,12 +23,14 @@ from ..runtime import threads
 from .clip import clip, clip_planes
 from .geometry import Primitives, VertexInputs, vertex_inputs
 from .lighting import LightingUniforms
-from .mesh import Mesh, fan_triangles
+from .mesh_type import Mesh
+from .normals import fan_triangles
 from ..runtime.options import EVALUATIONS, PRECISIONS, PRIMITIVES
 from .output import Frame
 from ..runtime.errors import InputError
 from .programs import Program, Uniforms, link, program, uniform_values
-from .scene import Scene, loaded_models
+from .scene import Scene
+from .scene_file import loaded_models
 from .transforms import Transforms, model_transforms, standard_depth, window_coordinates
 
 
@@ -123,7 +125,8 @@ class PreparedScene:
 
     @functools.cached_property
     def _representable_in_float32(self) -> bool:
-        representable.require_float32(self.scene, self.models)
+        representable.require_float32(self.scene, [m.transforms for m in self.models],
+                                      [m.mesh.positions for m in self.models])
         return True
 
     @property

@@ -10,7 +10,8 @@ import pytest
 from phongref.cpu_ref.output import Frame, write_image
 from phongref.cpu_ref.pipeline import prepare
 from phongref.cpu_ref.pipeline import render as cpu_render
-from phongref.cpu_ref.scene import Model, parse_scene
+from phongref.cpu_ref.scene import Model
+from phongref.cpu_ref.scene_file import parse_scene
 from phongref.gpu.programs import program_for
 from phongref.gpu.render import render as gpu_render
 from phongref.gpu.render import warm_frame_ms
@@ -176,7 +177,8 @@ def test_the_gpu_keeps_the_earlier_model_at_equal_depth(gl_context, tmp_path):
 
 
 def test_models_sharing_a_mesh_share_its_vertex_array(gl_context):
-    from phongref.cpu_ref.mesh import Mesh, cube
+    from phongref.cpu_ref.mesh_type import Mesh
+    from phongref.cpu_ref.solids import cube
     from phongref.gpu import render as gpu_module
 
     c = cube()
