@@ -394,18 +394,31 @@ def test_a_twins_stage_that_returns_other_than_it_declares_is_refused(tint, chan
         phongref.render(phongref.load_scene(tint), "cpu")
 
 
-def _walkthrough_blocks() -> dict[str, str]:
-    """The README walk-through's GLSL, Python and TOML blocks, as a user copies them."""
-    readme = (EXAMPLES.parent / "README.md").read_text()
-    section = readme.split("### Walk-through", 1)[1].split("\n### ", 1)[0]
+def _blocks(section: str, languages: tuple[str, ...]) -> dict[str, str]:
+    """The first code block of each language in a Markdown section, as a user copies it."""
     blocks = {}
-    for language in ("glsl", "python", "toml"):
+    for language in languages:
         body = section.split(f"```{language}\n", 1)[1].split("```", 1)[0]
         blocks[language] = textwrap.dedent(body)
     return blocks
 
 
-def test_the_readme_walkthrough_from_phong_frag_to_a_passing_check(capsys, tmp_path):
+def _walkthrough_blocks() -> dict[str, str]:
+    """The walk-through's GLSL, Python and TOML blocks (docs/shading-models.md)."""
+    page = (EXAMPLES.parent / "docs" / "shading-models.md").read_text()
+    section = page.split("## Walk-through", 1)[1].split("\n## ", 1)[0]
+    return _blocks(section, ("glsl", "python", "toml"))
+
+
+def test_the_readmes_shading_model_is_the_walkthroughs():
+    readme = (EXAMPLES.parent / "README.md").read_text()
+    section = readme.split("## Your own shading model", 1)[1].split("\n## ", 1)[0]
+    walkthrough = _walkthrough_blocks()
+    for language, body in _blocks(section, ("glsl", "python")).items():
+        assert body == walkthrough[language], f"the README's {language} block is not the walk-through's"
+
+
+def test_the_walkthrough_from_phong_frag_to_a_passing_check(capsys, tmp_path):
     blocks = _walkthrough_blocks()
     (tmp_path / "my_toon.frag").write_text(blocks["glsl"])
     (tmp_path / "my_toon.py").write_text(blocks["python"])
