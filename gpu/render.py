@@ -15,7 +15,7 @@ Render state, per frame:
   and B, and coverage (A) read from the depth: a covered pixel passed the
   depth test against the clear value, so its depth differs from it.  Clearing
   and reading back a quarter of the colour bytes makes a grey 1024x1024 Phong
-  frame about 0.7x as long (``scripts/bench_gpu.py --section targets``);
+  frame about 0.7x as long (``scripts bench gpu --section targets``);
 - depth: a 32-bit float depth texture (moderngl's 24-bit one, its storage
   specified again as GL_DEPTH_COMPONENT32F), cleared to 1, test LESS, with
   glClipControl(GL_LOWER_LEFT, GL_NEGATIVE_ONE_TO_ONE) (GL's default); with

@@ -32,7 +32,7 @@ kernels are compiled in every process instead of cached (about 15 s per
 process, nothing written); numba's other users are left as they are.
 
 A package may also ship compiled kernels (:data:`SHIPPED`, filled by
-``scripts/build_jit_cache.py`` before a wheel is built): :func:`seed_cache`
+``scripts/build/build_jit_cache.py`` before a wheel is built): :func:`seed_cache`
 copies those numba's folder lacks into it before any kernel is a
 dispatcher, so the first process of a fresh environment loads them instead
 of compiling.  numba (0.68 and later) keys an entry by the source's contents
@@ -67,7 +67,7 @@ ENV = "NUMBA_CACHE_DIR"
 # (installed, phongref/cpu_ref beside phongref/runtime; in a checkout, the top-level folders).
 KERNELS = Path(__file__).resolve().parent.parent / "cpu_ref"
 # Compiled kernels shipped with the package: numba's index (.nbi) and data (.nbc) files of the
-# kernels in cpu_ref's modules, as numba wrote them (scripts/build_jit_cache.py).
+# kernels in cpu_ref's modules, as numba wrote them (scripts/build/build_jit_cache.py).
 SHIPPED = KERNELS / "jit-cache"
 _PACKAGE = __name__.rpartition(".")[0].rpartition(".")[0] or "phongref"  # phongref.runtime.jit_cache -> phongref
 

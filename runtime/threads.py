@@ -7,7 +7,7 @@ library's that numpy links (OpenBLAS), which the vertex stage's matrix
 products wake.  OpenBLAS's threads keep spinning for a while after a call and
 then compete with numba's, and numba's fork-join loops wait for their slowest
 thread: on a machine that is busy with other processes a frame with two
-threads measured ten times slower than with one (``scripts/bench_threads.py``
+threads measured ten times slower than with one (``scripts bench threads``
 and the README's speed section have the numbers).  So :func:`render_threads`,
 which ``pipeline.render_with_geometry`` enters for every frame, sets numba's
 thread count for the frame, limits the BLAS pools to one thread through

@@ -1,7 +1,7 @@
 """The rasterizer against its stored expectation, bit for bit.
 
 tests/fixtures/raster/expected.npz holds, for several scenes, what the
-pipeline gave the rasterizer and what it wrote (``scripts/raster_expected.py``
+pipeline gave the rasterizer and what it wrote (``scripts/build/raster_expected.py``
 made it): Phong, Gouraud and flat (flat varyings take the provoking vertex),
 perspective-correct and screen-linear varyings, culling on and off, polygons
 cut by the near plane, the three evaluation modes, float32 and float64, and

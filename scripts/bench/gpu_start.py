@@ -1,8 +1,10 @@
 """Wall time of a one-frame GPU command, against a bare moderngl script doing the same.
 
-    .venv/bin/python -P scripts/bench_gpu_start.py [--repeat 9]
+    .venv/bin/python -P scripts bench gpu_start [--repeat 9] [--json FILE]
 
-Fresh process each, median of ``--repeat`` runs, min-max: ``phongref render
+Fresh process each, median of ``--repeat`` runs, min-max, the three taken in
+turn (after one untimed run each: the files they read are then in the
+page cache, as for a user's second command): ``phongref render
 --backend gpu`` of the seed's Phong scene (256x256, EXR), the API's
 ``render(scene, "gpu")`` alone, and a script that creates a headless EGL
 context with moderngl, compiles a two-stage program, draws a triangle into an
@@ -12,15 +14,14 @@ imported numba.
 
 from __future__ import annotations
 
-import argparse
-import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from bench import harness
+
+ROOT = harness.SCRIPTS.parent
 SCENE = ROOT / "tests" / "fixtures" / "vectors" / "seed_phong.toml"
 REPORT = "import sys; print('numba' in sys.modules)"
 
@@ -51,25 +52,29 @@ frame = np.frombuffer(fbo.read(components=4, dtype="f4"), "f4")
 """
 
 
-def timed(code: str, out: Path) -> tuple[float, str]:
-    start = time.perf_counter()
+def run(code: str, out: Path) -> str:
+    """Run the code in a fresh process; the last line it printed (whether numba was imported)."""
     done = subprocess.run([sys.executable, "-P", "-c", code, str(out)], check=True, capture_output=True, text=True)
-    return time.perf_counter() - start, done.stdout.strip().splitlines()[-1]
+    return done.stdout.strip().splitlines()[-1]
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = harness.parser(__doc__)
     parser.add_argument("--repeat", type=int, default=9)
     args = parser.parse_args()
+    report = harness.Report("gpu_start", args, harness.gl_renderer())
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "frame.exr"
-        print(f"fresh process each; wall seconds, median of {args.repeat} [min-max]; numba imported?")
-        for label, code in (("phongref render --backend gpu", CLI), ('phongref.render(scene, "gpu")', API),
-                            ("bare moderngl script", BARE)):
-            runs = [timed(code, out) for _ in range(args.repeat)]
-            seconds = [s for s, _ in runs]
-            print(f"{label:32s} {statistics.median(seconds):5.2f} [{min(seconds):.2f}-{max(seconds):.2f}]  "
-                  f"numba: {runs[-1][1]}", flush=True)
+        print(f"fresh process each; wall seconds, median [min-max] of {args.repeat}, in turn; numba imported?")
+        labels = ("phongref render --backend gpu", 'phongref.render(scene, "gpu")', "bare moderngl script")
+        said: dict[str, str] = {}
+        candidates = [harness.Candidate(label, lambda label=label, code=code: said.update({label: run(code, out)}))
+                      for label, code in zip(labels, (CLI, API, BARE))]
+        report.section("one-frame GPU commands, fresh process each (seconds)")
+        for timing in harness.interleaved(candidates, args.repeat):
+            print(f"{timing.label:32s} {timing.cell(scale=1, digits=2):>18s}  numba: {said[timing.label]}", flush=True)
+            report.row(command=timing.label, seconds=timing, numba=said[timing.label] == "True")
+    report.write()
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """Soak: render and check thousands of varied scenes in one process, watching memory, GL objects and time.
 
-    .venv/bin/python scripts/soak.py [--count 5000] [--gl both|egl|osmesa] [--checkpoints 10] [--seed 1]
+    .venv/bin/python -P scripts bench soak [--count 5000] [--gl both|egl|osmesa] [--checkpoints 10] [--seed 1]
+                                           [--json FILE]
 
 Each scene is drawn at random (seeded): an image size out of 48 (16 to 200
 pixels a side, more sizes than the GPU renderer keeps framebuffers for),
@@ -23,7 +24,6 @@ printed; they are a matter for the agreement suite, not the soak.
 
 from __future__ import annotations
 
-import argparse
 import random
 import resource
 import statistics
@@ -31,6 +31,7 @@ import sys
 import time
 from pathlib import Path
 
+from bench import harness
 from phongref.cpu_ref import pipeline
 from phongref.runtime.allocator import reuse_freed_memory
 from phongref.cpu_ref.scene_file import parse_scene
@@ -73,12 +74,13 @@ def check_one(scene, ctx) -> bool:
 
 
 def probe_ms(ctx) -> float:
+    """The median of 7 warm frames (render and readback) of the probe scene, after one to warm up."""
     probe = pipeline.prepare(parse_scene({"image": {"width": 128, "height": 128}}))
-    return gpu_render.warm_frame_ms(probe, ctx, repeats=7)
+    return harness.medians_ms([lambda: gpu_render.render(probe, ctx)], 7)[0]
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = harness.parser(__doc__)
     parser.add_argument("--count", type=int, default=5000)
     parser.add_argument("--gl", choices=("both", "egl", "osmesa"), default="both")
     parser.add_argument("--checkpoints", type=int, default=10)
@@ -87,6 +89,8 @@ def main() -> int:
     reuse_freed_memory()  # as the command line does
     backends = ("egl", "osmesa") if args.gl == "both" else (args.gl,)
     contexts = {b: context.create_context(b) for b in backends}
+    report = harness.Report("soak", args, "; ".join(f"{b}: {harness.gl_renderer(c)}" for b, c in contexts.items()))
+    report.section("checkpoints", probe="128x128 Phong, median of 7 warm frames (ms)")
     rng = random.Random(args.seed)
     every = max(1, args.count // args.checkpoints)
     rows, failed, start = [], 0, time.perf_counter()
@@ -100,6 +104,7 @@ def main() -> int:
                    "gl": {b: gpu_render.gl_object_counts(c) for b, c in contexts.items()},
                    "probe": {b: probe_ms(c) for b, c in contexts.items()}}
             rows.append(row)
+            report.row(**row)
             print(f"{i:>6} {row['rss']:>9.1f} {row['maxrss']:>9.1f}  " + "  ".join(
                 f"{'/'.join(str(v) for v in row['gl'][b].values()):>34}  {row['probe'][b]:>12.2f}" for b in backends),
                 flush=True)
@@ -115,6 +120,9 @@ def main() -> int:
         probes = [r["probe"][b] for r in rows]
         print(f"{b}: GL objects {'grew' if b in gl_grew else 'flat'}; probe frame {probes[0]:.2f} -> {probes[-1]:.2f} ms "
               f"(median {statistics.median(probes):.2f}, range {min(probes):.2f} .. {max(probes):.2f})")
+    report.section("totals")
+    report.row(cases=args.count, seconds=elapsed, failed=failed, rss_growth=growth, gl_grew=gl_grew)
+    report.write()
     return 1 if growth >= GROWTH_LIMIT or gl_grew else 0
 
 

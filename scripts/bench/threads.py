@@ -1,6 +1,6 @@
 """The CPU reference's thread settings, on an idle machine and under load: a table of frame times.
 
-    .venv/bin/python scripts/bench_threads.py [--repeat N] [--load N,N,...] [--size S]
+    .venv/bin/python -P scripts bench threads [--repeat N] [--load N,N,...] [--size S] [--json FILE]
 
 Two 512x512 Phong frames (the dodecahedron, and icosphere:6 with about 80k
 triangles), each with 1 and 2 numba threads (up to the cores numba may use),
@@ -13,23 +13,25 @@ after at most ``--max-load-seconds``, started here and stopped when the
 measurement ends.
 
 Warm frames (the JIT compiled, the mesh loaded, the buffers reused).  The
-configurations are measured in rounds, one frame of each in a shuffled
-order (a frame right after a two-thread one finds the threads of that frame
-still spinning), so that the machine's own background (other users' jobs)
-and that after-effect fall on all of them alike; the table gives the median
-of ``--repeat`` rounds, and the quartiles' spread.
+scenes' configurations are measured in rounds, one frame of each in a
+shuffled order (a frame right after a two-thread one finds the threads of
+that frame still spinning), so that the machine's own background (other
+users' jobs) and that after-effect fall on all of them alike; the table gives
+the median of ``--repeat`` rounds, and the quartiles' spread (``--json``: the
+range too).  The thread settings are entered and left outside the timed
+frame.
 """
 
 from __future__ import annotations
 
-import argparse
+import contextlib
 import random
-import statistics
 import subprocess
 import sys
 import time
 from collections import Counter
 
+from bench import harness
 from phongref.runtime import threads
 from phongref.runtime.allocator import reuse_freed_memory
 from phongref.cpu_ref.geometry import vertex_inputs
@@ -51,12 +53,15 @@ class Case:
         self.target = RasterTarget()
         self.triangles = len(self.inputs.primitives.offsets) - 1
 
-    def frame(self, count: int | None, blas: int | None) -> tuple[float, int]:
-        """One frame's seconds and the numba threads it ran with (count None: the default)."""
+    def frame(self) -> None:
+        render_frame(self.prepared, self.options, self.inputs, self.target)
+
+    @contextlib.contextmanager
+    def settings(self, count: int | None, blas: int | None, used: list[int]):
+        """The thread settings of one frame (count None: the default); the numba threads chosen go to ``used``."""
         with threads.render_threads(blas_threads=blas, threads=count) as chosen:
-            start = time.perf_counter()
-            render_frame(self.prepared, self.options, self.inputs, self.target)
-            return time.perf_counter() - start, chosen.threads
+            used.append(chosen.threads)
+            yield
 
 
 def configurations(max_threads: int) -> list[tuple[str, int | None, int | None]]:
@@ -69,20 +74,17 @@ def configurations(max_threads: int) -> list[tuple[str, int | None, int | None]]
 
 
 def measure(cases: list[Case], configs, repeat: int) -> dict:
-    """{(case label, config label): (times, Counter of thread counts)}, in interleaved rounds."""
-    results = {(c.label, label): ([], Counter()) for c in cases for label, _, _ in configs}
+    """{(case label, config label): (Timing, Counter of thread counts)}, in interleaved rounds."""
+    keys, candidates, used = [], [], []
     for case in cases:
-        for _, count, blas in configs:
-            case.frame(count, blas)  # warm-up: JIT (or cache load), first-touch pages
-    order = random.Random(1)
-    for _ in range(repeat):
-        for case in cases:
-            for label, count, blas in order.sample(configs, len(configs)):
-                seconds, used = case.frame(count, blas)
-                times, counts = results[(case.label, label)]
-                times.append(seconds)
-                counts[used] += 1
-    return results
+        for label, count, blas in configs:
+            keys.append((case.label, label))
+            used.append([])
+            candidates.append(harness.Candidate(f"{case.label}, {label}", case.frame,
+                                                lambda c=case, n=count, b=blas, u=used[-1]: c.settings(n, b, u)))
+    # warm-up: JIT (or cache load), first-touch pages; the first thread count of each is the warm-up's
+    timings = harness.interleaved(candidates, repeat, shuffle=random.Random(1))
+    return {key: (timing, Counter(seen[1:])) for key, timing, seen in zip(keys, timings, used)}
 
 
 class Load:
@@ -105,13 +107,8 @@ class Load:
             p.wait()
 
 
-def quartiles(times: list[float]) -> tuple[float, float, float]:
-    q = statistics.quantiles(times, n=4) if len(times) > 1 else [times[0]] * 3
-    return q[0] * 1e3, statistics.median(times) * 1e3, q[2] * 1e3
-
-
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = harness.parser(__doc__)
     parser.add_argument("--repeat", type=int, default=15, help="rounds per condition (default 15)")
     cores = threads.cores()
     parser.add_argument("--load", default=",".join(str(n) for n in sorted({max(cores - 1, 1), cores})),
@@ -120,6 +117,7 @@ def main() -> None:
     parser.add_argument("--max-load-seconds", type=float, default=300.0, help="the busy processes end by themselves after this")
     args = parser.parse_args()
     reuse_freed_memory()
+    report = harness.Report("threads", args, None)
 
     image = Image(args.size, args.size)
     cases = [Case("dodecahedron", Scene(image=image, shading=Shading(model="phong"))),
@@ -136,6 +134,9 @@ def main() -> None:
         with Load(load, args.max_load_seconds):
             table[name] = measure(cases, configs, args.repeat)
         print(f"  {name}: {time.perf_counter() - start:.1f} s, /proc/loadavg before: {' '.join(before[:4])}", flush=True)
+        report.section(name, busy_processes=load, loadavg_before=before[:4])
+        for (case_label, label), (timing, used) in table[name].items():
+            report.row(scene=case_label, configuration=label, frame=timing, threads_used=dict(used))
 
     header = f"{'scene':26s} {'configuration':28s}" + "".join(f"{name:>24s}" for name, _ in conditions)
     print(header)
@@ -143,8 +144,7 @@ def main() -> None:
         for label, count, _ in configs:
             cells = []
             for name, _ in conditions:
-                times, used = table[name][(case.label, label)]
-                lo, med, hi = quartiles(times)
+                lo, med, hi = (1e3 * t for t in table[name][(case.label, label)][0].quartiles())
                 cells.append(f"{med:8.1f} [{lo:5.1f}-{hi:5.1f}]")
             extra = ""
             if count is None:
@@ -152,6 +152,7 @@ def main() -> None:
                     f"{name} " + ", ".join(f"{n}x{k}" for k, n in sorted(table[name][(case.label, label)][1].items()))
                     for name, _ in conditions)
             print(f"{case.label + f' ({case.triangles} tris)':26s} {label:28s}" + "".join(f"{c:>24s}" for c in cells) + extra)
+    report.write()
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """Compile the CPU reference's kernels into ``cpu_ref/jit-cache/``, the cache a wheel ships.
 
-    .venv/bin/python -P scripts/build_jit_cache.py [--size 48]
+    .venv/bin/python -P scripts/build/build_jit_cache.py [--size 48]
 
 Run before building a wheel (``scripts/test-wheel`` does): the package's
 first process then loads these kernels instead of compiling them
@@ -26,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ROOT / "cpu_ref" / "jit-cache"
 
 WORKLOAD = """

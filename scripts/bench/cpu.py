@@ -1,20 +1,21 @@
 """Frame time of the CPU reference: the dodecahedron at several sizes, and larger meshes.
 
-    .venv/bin/python scripts/bench_cpu.py [--repeat N] [--section all|frames|switches|colour|raster|steps]
-                                          [--clock wall|cpu]
+    .venv/bin/python -P scripts bench cpu [--repeat N] [--section all|frames|switches|colour|raster|steps]
+                                          [--clock wall|cpu] [--json FILE]
 
 Warm frames: the numba kernels are compiled (and cached on disk) before
 timing, the mesh is loaded once; a frame is the whole pipeline from vertex
-stage to the finished image.  Prints the best of N runs and the median.
+stage to the finished image.  Prints the median of N runs and their range
+(min-max).
 
 The colour section renders a grey and a colour version of the same scene
 (the same geometry, coloured material and lights) side by side, their frames
-taken in turn, and prints the colour/grey ratio of the best and median times:
+taken in turn, and prints the colour/grey ratio of the fastest and median times:
 a grey scene computes one channel and replicates it, a colour scene three.
 
 The raster section times the rasterizer inside whole frames (large meshes
-at 1024x1024, Phong): the frame and its ``raster.rasterize`` call, best and
-median, and the rasterizer's share.
+at 1024x1024, Phong): the frame and its ``raster.rasterize`` call, median
+and range, and the rasterizer's share.
 
 The steps section times single steps of a warm frame's work on that frame's
 own data (Phong, 1024x1024: the dodecahedron's visible fragments, the
@@ -34,13 +35,7 @@ has delayed, and the colour/grey ratios repeat best.
 
 from __future__ import annotations
 
-import argparse
-import statistics
-import time
-
-CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
-clock = time.perf_counter
-
+from bench import harness
 from phongref.cpu_ref import raster
 from phongref.runtime.allocator import reuse_freed_memory
 from phongref.cpu_ref.geometry import vertex_inputs
@@ -49,30 +44,25 @@ from phongref.cpu_ref.programs import program
 from phongref.cpu_ref.scene import Image, Lights, Model, PointLight, Scene, Shading
 
 
-def frame_times(scene: Scene, options: CpuOptions, repeat: int) -> list[float]:
-    return interleaved_frame_times([scene], options, repeat)[0]
+def frame_times(scene: Scene, options: CpuOptions, repeat: int, clock) -> harness.Timing:
+    return interleaved_frame_times([scene], options, repeat, clock)[0]
 
 
-def interleaved_frame_times(scenes: list[Scene], options: CpuOptions, repeat: int) -> list[list[float]]:
+def interleaved_frame_times(scenes: list[Scene], options: CpuOptions, repeat: int, clock) -> list[harness.Timing]:
     """Warm frame times of several scenes, one frame of each in turn per repeat.
 
     Taking the frames in turn exposes the scenes to the same machine load, so
-    their ratio means something on a shared machine.
+    their ratio means something on a shared machine.  The warm-up frame
+    compiles the kernels (or loads them from the cache) and makes the
+    target's buffers.
     """
-    runs = []
+    frames = []
     for scene in scenes:
         prepared = prepare(scene)
         inputs = vertex_inputs(prepared.mesh, program(scene.shading.model).attributes, options.primitive)
         target = RasterTarget()
-        render(prepared, options, inputs, target)  # warm-up: JIT (or cache load) and first-touch allocations
-        runs.append((prepared, inputs, target))
-    times: list[list[float]] = [[] for _ in scenes]
-    for _ in range(repeat):
-        for (prepared, inputs, target), t in zip(runs, times):
-            start = clock()
-            render(prepared, options, inputs, target)
-            t.append(clock() - start)
-    return times
+        frames.append(lambda prepared=prepared, inputs=inputs, target=target: render(prepared, options, inputs, target))
+    return harness.interleaved(frames, repeat, clock=clock)
 
 
 def cases():
@@ -104,37 +94,26 @@ def colour_cases():
                                                           shading=Shading(model=model))
 
 
-def raster_times(scene: Scene, repeat: int) -> tuple[list[float], list[float]]:
+def raster_times(scene: Scene, repeat: int, clock) -> tuple[harness.Timing, harness.Timing]:
     """Warm frame times and the times of the rasterizer call within them."""
-    inner, rasterize = [], raster.rasterize
+    inner, rasterize = harness.Timing("rasterize"), raster.rasterize
 
     def timed(*args):
         start = clock()
         rasterize(*args)
-        inner.append(clock() - start)
+        inner.add(clock() - start)
 
     raster.rasterize = timed
     try:
-        frames = frame_times(scene, CpuOptions(), repeat)
+        frames = frame_times(scene, CpuOptions(), repeat, clock)
     finally:
         raster.rasterize = rasterize
-    return frames, inner[-repeat:]
+    inner.seconds[:] = inner.seconds[-repeat:]  # the timed frames' calls, not the warm-up's
+    return frames, inner
 
 
-def _in_turn(now, before, repeat: int) -> tuple[tuple[float, float], tuple[float, float]]:
-    """Best and median times of two ways of doing a step, one run of each in turn."""
-    now(), before()
-    times: tuple[list[float], list[float]] = ([], [])
-    for _ in range(repeat):
-        for fn, t in zip((now, before), times):
-            start = clock()
-            fn()
-            t.append(clock() - start)
-    return tuple((min(t), statistics.median(t)) for t in times)
-
-
-def step_cases(repeat: int):
-    """(label, best/median now, best/median before) for the steps the pipeline does in one kernel now."""
+def step_cases(repeat: int, clock):
+    """(label, Timing now, Timing before) for the steps the pipeline does in one kernel now."""
     import numpy as np
 
     from phongref.cpu_ref.clip import _certainly_inside, clip_planes
@@ -148,7 +127,7 @@ def step_cases(repeat: int):
     u = prepared.lighting
     now, before = (lambda: intensity(P, N, u, renormalize=True)), (lambda: intensity(P, interpolated_normal(N), u))
     assert now().tobytes() == before().tobytes()
-    yield f"lighting, {len(P)} fragments", *_in_turn(now, before, repeat)
+    yield f"lighting, {len(P)} fragments", *harness.interleaved([now, before], repeat, clock=clock)
 
     big = Scene(image=Image(1024, 1024), models=(Model(mesh="icosphere:8"),), shading=Shading(model="phong"))
     prepared = prepare(big)
@@ -160,7 +139,7 @@ def step_cases(repeat: int):
     planes = clip_planes(1024, 1024, np.float64)
     now, before = (lambda: _certainly_inside(position, planes)), (lambda: not (position @ planes.T < 0).any())
     assert now() and before()
-    yield f"clip test, {len(position)} corners", *_in_turn(now, before, repeat)
+    yield f"clip test, {len(position)} corners", *harness.interleaved([now, before], repeat, clock=clock)
 
     def old_window():
         inv_w = 1.0 / position[:, 3]
@@ -171,7 +150,7 @@ def step_cases(repeat: int):
 
     now = lambda: window_coordinates(position, 1024, 1024)  # noqa: E731
     assert now().tobytes() == old_window().tobytes()
-    yield f"divide + viewport, {len(position)} corners", *_in_turn(now, old_window, repeat)
+    yield f"divide + viewport, {len(position)} corners", *harness.interleaved([now, old_window], repeat, clock=clock)
 
 
 SWITCHES = ({}, {"precision": "float32"}, {"evaluation": "incremental"}, {"primitive": "polygons"},
@@ -179,59 +158,68 @@ SWITCHES = ({}, {"precision": "float32"}, {"evaluation": "incremental"}, {"primi
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = harness.parser(__doc__)
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--precision", default="float64", choices=("float64", "float32"))
     parser.add_argument("--section", default="all", choices=("all", "frames", "switches", "colour", "raster", "steps"))
-    parser.add_argument("--clock", default="wall", choices=tuple(CLOCKS))
+    parser.add_argument("--clock", default="wall", choices=tuple(harness.CLOCKS))
     args = parser.parse_args()
-    global clock
-    clock = CLOCKS[args.clock]
+    clock = harness.CLOCKS[args.clock]
     reuse_freed_memory()
+    report = harness.Report("cpu", args, None)
     options = CpuOptions(precision=args.precision)
-    print(f"CPU reference, {args.precision}, warm frames, best and median of {args.repeat}, {args.clock} clock")
+    print(f"CPU reference, {args.precision}, warm frames, median [min-max] of {args.repeat}, {args.clock} clock")
     if args.section in ("all", "frames"):
-        print(f"{'scene':40s} {'size':>9s} {'best ms':>9s} {'median ms':>10s}")
+        print(f"{'scene':40s} {'size':>9s} {'ms':>24s}")
+        report.section("frames", precision=args.precision, clock=args.clock)
         for label, size, scene in cases():
-            times = frame_times(scene, options, args.repeat)
-            print(f"{label:40s} {size:>4d}x{size:<4d} {min(times) * 1e3:9.1f} {statistics.median(times) * 1e3:10.1f}",
-                  flush=True)
+            times = frame_times(scene, options, args.repeat, clock)
+            print(f"{label:40s} {size:>4d}x{size:<4d} {times.cell():>24s}", flush=True)
+            report.row(scene=label, size=size, frame=times)
     if args.section in ("all", "switches"):
         print("\nthe accuracy switches, dodecahedron phong 1024x1024")
+        report.section("the accuracy switches, dodecahedron phong 1024x1024", clock=args.clock)
         scene = Scene(image=Image(1024, 1024), shading=Shading(model="phong"))
         for switches in SWITCHES:
-            times = frame_times(scene, CpuOptions(**switches), args.repeat)
+            times = frame_times(scene, CpuOptions(**switches), args.repeat, clock)
             label = ", ".join(f"{k}={v}" for k, v in switches.items()) or "defaults (triangles, float64, direct)"
-            print(f"{label:50s} {min(times) * 1e3:9.1f} {statistics.median(times) * 1e3:10.1f}", flush=True)
+            print(f"{label:50s} {times.cell():>24s}", flush=True)
+            report.row(switches=switches, frame=times)
     if args.section in ("all", "colour"):
-        print("\ngrey and colour versions of the same scene at 1024x1024, frames in turn; ms best / median")
-        print(f"{'scene':36s} {'grey':>15s} {'colour':>15s} {'colour/grey':>16s}")
+        print("\ngrey and colour versions of the same scene at 1024x1024, frames in turn; ms median [min-max]")
+        print(f"{'scene':36s} {'grey':>24s} {'colour':>24s} {'colour/grey fastest, median':>28s}")
+        report.section("grey and colour versions of the same scene at 1024x1024", precision=args.precision,
+                       clock=args.clock)
         for label, scene in colour_cases():
-            grey, colour = interleaved_frame_times([scene, coloured(scene)], options, args.repeat)
-            g, c = (min(grey), statistics.median(grey)), (min(colour), statistics.median(colour))
-            print(f"{label:36s} {g[0] * 1e3:7.1f} {g[1] * 1e3:7.1f} {c[0] * 1e3:7.1f} {c[1] * 1e3:7.1f}"
-                  f" {c[0] / g[0]:7.2f}x {c[1] / g[1]:7.2f}x", flush=True)
+            grey, colour = interleaved_frame_times([scene, coloured(scene)], options, args.repeat, clock)
+            print(f"{label:36s} {grey.cell():>24s} {colour.cell():>24s}"
+                  f" {colour.min / grey.min:13.2f}x {colour.median / grey.median:13.2f}x", flush=True)
+            report.row(scene=label, grey=grey, colour=colour)
 
     if args.section in ("all", "raster"):
-        print("\nthe rasterizer within the frame, phong 1024x1024; ms best / median")
-        print(f"{'scene':36s} {'frame':>15s} {'rasterize':>15s} {'share':>6s}")
+        print("\nthe rasterizer within the frame, phong 1024x1024; ms median [min-max]")
+        print(f"{'scene':36s} {'frame':>24s} {'rasterize':>24s} {'share':>6s}")
+        report.section("the rasterizer within the frame, phong 1024x1024", clock=args.clock)
         for mesh, label in (("icosphere:6", "82k"), ("icosphere:7", "328k"), ("icosphere:8", "1.3M")):
             scene = Scene(image=Image(1024, 1024), models=(Model(mesh=mesh),), shading=Shading(model="phong"))
-            frames, inner = raster_times(scene, args.repeat)
-            f, r = (min(frames), statistics.median(frames)), (min(inner), statistics.median(inner))
-            print(f"{mesh + ' (' + label + ' tris)':36s} {f[0] * 1e3:7.1f} {f[1] * 1e3:7.1f} {r[0] * 1e3:7.1f} "
-                  f"{r[1] * 1e3:7.1f} {r[1] / f[1]:6.0%}", flush=True)
+            frames, inner = raster_times(scene, args.repeat, clock)
+            print(f"{mesh + ' (' + label + ' tris)':36s} {frames.cell():>24s} {inner.cell():>24s} "
+                  f"{inner.median / frames.median:6.0%}", flush=True)
+            report.row(scene=f"{mesh} ({label} tris)", frame=frames, rasterize=inner)
 
     if args.section in ("all", "steps"):
-        print("\nsteps of a warm frame, one thread, now and before, in turn; ms best / median")
-        print(f"{'step':36s} {'now':>15s} {'before':>15s} {'now/before':>11s}")
+        print("\nsteps of a warm frame, one thread, now and before, in turn; ms median [min-max]")
+        print(f"{'step':36s} {'now':>24s} {'before':>24s} {'now/before':>11s}")
+        report.section("steps of a warm frame, one thread, now and before", clock=args.clock)
         from phongref.runtime.threads import render_threads
 
         # As in a frame, BLAS on one thread; numba on one too: the kernels alone, not a second thread's luck.
         with render_threads(threads=1):
-            for label, n, b in step_cases(args.repeat):
-                print(f"{label:36s} {n[0] * 1e3:7.2f} {n[1] * 1e3:7.2f} {b[0] * 1e3:7.2f} {b[1] * 1e3:7.2f}"
-                      f" {n[1] / b[1]:10.2f}x", flush=True)
+            for label, n, b in step_cases(args.repeat, clock):
+                print(f"{label:36s} {n.cell(digits=2):>24s} {b.cell(digits=2):>24s} {n.median / b.median:10.2f}x",
+                      flush=True)
+                report.row(step=label, now=n, before=b)
+    report.write()
 
 
 if __name__ == "__main__":

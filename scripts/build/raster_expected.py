@@ -1,6 +1,6 @@
 """Write the rasterizer's stored expectation, tests/fixtures/raster/expected.npz.
 
-    .venv/bin/python -P scripts/raster_expected.py
+    .venv/bin/python -P scripts/build/raster_expected.py
 
 For each case below the script renders the scene, captures what the
 pipeline hands :func:`cpu_ref.raster.rasterize` (window coordinates,
@@ -18,15 +18,16 @@ in the commit.
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import numpy as np
 
 from phongref.cpu_ref import pipeline, raster
 from phongref.cpu_ref.pipeline import CpuOptions, prepare, render
-from phongref.cpu_ref.scene import Camera, Image, Model, Scene, Shading
+from phongref.cpu_ref.scene import Camera, Image, Model, Scene
 
-OUT = Path(__file__).resolve().parent.parent / "tests" / "fixtures" / "raster" / "expected.npz"
+OUT = Path(__file__).resolve().parents[2] / "tests" / "fixtures" / "raster" / "expected.npz"
 
 TILTED = Model(mesh="dodecahedron", rotate=(20.0, 30.0, 10.0))
 # The eye inside the dodecahedron's bounds: polygons cut by the near plane and
@@ -80,6 +81,7 @@ def captured(scene: Scene, options: CpuOptions, bands: int) -> dict[str, np.ndar
 
 
 def main() -> None:
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()
     arrays = {}
     for name, scene, options, bands in cases():
         for key, value in captured(scene, options, bands).items():

@@ -1,10 +1,10 @@
 """What computing only what the scene uses saves, on both backends side by side.
 
-    .venv/bin/python -P scripts/bench_terms.py [--size 1024] [--mesh-size 512] [--repeat 9]
+    .venv/bin/python -P scripts bench terms [--size 1024] [--mesh-size 512] [--repeat 9] [--json FILE]
 
-Three tables of warm frame medians (ms), the GPU (llvmpipe) and the CPU
-reference (float64) measured in one process, each case's frames run in turn
-(see bench_gpu):
+Three Markdown tables of warm frame medians (ms; ``--json`` has their ranges
+too), the GPU (llvmpipe) and the CPU reference (float64) measured in one
+process, each case's frames run in turn (bench.harness):
 
 1. Terms, the seed's dodecahedron at SIZE x SIZE, Phong and Gouraud: the seed's
    material, Ks = 0, Kd = 0, both, and no lights; each with the skips (the
@@ -20,25 +20,20 @@ reference (float64) measured in one process, each case's frames run in turn
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import dataclasses
-import sys
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # python -P leaves the script's folder out
-
-from phongref.cpu_ref import programs as cpu_programs  # noqa: E402
-from phongref.runtime.allocator import reuse_freed_memory  # noqa: E402
-from phongref.cpu_ref.mesh_type import Mesh  # noqa: E402
-from phongref.cpu_ref.pipeline import prepare, render  # noqa: E402
-from phongref.cpu_ref.scene import Image, Model, Scene, Shading  # noqa: E402
-from phongref.gpu import context  # noqa: E402
-from phongref.gpu import programs as gpu_programs  # noqa: E402
-from phongref.gpu import render as gpu_render  # noqa: E402
-from bench_gpu import interleaved_medians_ms  # noqa: E402
+from bench import harness
+from phongref.cpu_ref import programs as cpu_programs
+from phongref.runtime.allocator import reuse_freed_memory
+from phongref.cpu_ref.mesh_type import Mesh
+from phongref.cpu_ref.pipeline import prepare, render
+from phongref.cpu_ref.scene import Image, Model, Scene, Shading
+from phongref.gpu import context
+from phongref.gpu import programs as gpu_programs
+from phongref.gpu import render as gpu_render
 
 TERMS = (("the seed's material", {}), ("Ks = 0", {"ks": 0.0}), ("Kd = 0", {"kd": 0.0}),
          ("Kd = Ks = 0", {"kd": 0.0, "ks": 0.0}), ("no lights", None))
@@ -97,57 +92,67 @@ def _cpu(prepared, full: bool = False):
     return frame
 
 
-def _table(title: str, columns: tuple[str, ...]) -> None:
+def _table(report: harness.Report, title: str, columns: tuple[str, ...]) -> None:
     print(f"\n{title}\n")
     print("| " + " | ".join(columns) + " |")
     print("|" + "---|" * len(columns))
+    report.section(title, columns=columns)
 
 
-def terms(ctx, size: int, repeat: int) -> None:
-    _table(f"Terms: dodecahedron, {size}x{size}",
-           ("shading", "case", "GPU", "GPU, every term", "CPU", "CPU, every term"))
+def _cells(times: list[harness.Timing]) -> str:
+    return " | ".join(f"{t.median * 1e3:.1f}" for t in times)
+
+
+def terms(ctx, size: int, repeat: int, report: harness.Report) -> None:
+    columns = ("GPU", "GPU, every term", "CPU", "CPU, every term")
+    _table(report, f"Terms: dodecahedron, {size}x{size}", ("shading", "case", *columns))
     for shading in ("phong", "gouraud"):
         prepared = [prepare(_scene(size, shading, m)) for _, m in TERMS]
         fns = [f for p in prepared for f in (_gpu(ctx, p), _gpu(ctx, p, True), _cpu(p), _cpu(p, True))]
-        times = interleaved_medians_ms(fns, repeat)
+        times = harness.interleaved(fns, repeat)
         for k, (name, _) in enumerate(TERMS):
-            print(f"| {shading} | {name} | " + " | ".join(f"{t:.1f}" for t in times[4 * k:4 * k + 4]) + " |")
+            print(f"| {shading} | {name} | " + _cells(times[4 * k:4 * k + 4]) + " |")
+            report.row(shading=shading, case=name, **dict(zip(columns, times[4 * k:4 * k + 4])))
 
 
-def shared_vertices(ctx, size: int, repeat: int) -> None:
-    _table(f"Shared vertices: Gouraud, {size}x{size}",
-           ("mesh", "vertices", "corners", "GPU shared", "GPU per corner", "CPU shared", "CPU per corner"))
+def shared_vertices(ctx, size: int, repeat: int, report: harness.Report) -> None:
+    columns = ("GPU shared", "GPU per corner", "CPU shared", "CPU per corner")
+    _table(report, f"Shared vertices: Gouraud, {size}x{size}", ("mesh", "vertices", "corners", *columns))
     for level in (6, 7):
         shared = prepare(_scene(size, "gouraud", {}, f"icosphere:{level}"))
         corners = _per_corner(shared)
-        times = interleaved_medians_ms([_gpu(ctx, shared), _gpu(ctx, corners), _cpu(shared), _cpu(corners)], repeat)
+        times = harness.interleaved([_gpu(ctx, shared), _gpu(ctx, corners), _cpu(shared), _cpu(corners)], repeat)
         mesh = shared.mesh
-        print(f"| icosphere:{level} | {mesh.n_vertices} | {len(mesh.indices)} | "
-              + " | ".join(f"{t:.1f}" for t in times) + " |")
+        print(f"| icosphere:{level} | {mesh.n_vertices} | {len(mesh.indices)} | " + _cells(times) + " |")
+        report.row(mesh=f"icosphere:{level}", vertices=int(mesh.n_vertices), corners=len(mesh.indices),
+                   **dict(zip(columns, times)))
 
 
-def channels(ctx, size: int, repeat: int) -> None:
-    _table(f"Channels: dodecahedron, {size}x{size}, a grey scene",
-           ("shading", "GPU", "GPU (same frame)", "CPU 1 channel", "CPU 3 channels"))
+def channels(ctx, size: int, repeat: int, report: harness.Report) -> None:
+    columns = ("GPU", "GPU (same frame)", "CPU 1 channel", "CPU 3 channels")
+    _table(report, f"Channels: dodecahedron, {size}x{size}, a grey scene", ("shading", *columns))
     for shading in ("phong", "gouraud"):
         grey = prepare(_scene(size, shading, {}))
         rgb = _lighting(grey, channels=3)
-        times = interleaved_medians_ms([_gpu(ctx, grey), _gpu(ctx, rgb), _cpu(grey), _cpu(rgb)], repeat)
-        print(f"| {shading} | " + " | ".join(f"{t:.1f}" for t in times) + " |")
+        times = harness.interleaved([_gpu(ctx, grey), _gpu(ctx, rgb), _cpu(grey), _cpu(rgb)], repeat)
+        print(f"| {shading} | " + _cells(times) + " |")
+        report.row(shading=shading, **dict(zip(columns, times)))
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = harness.parser(__doc__)
     parser.add_argument("--size", type=int, default=1024)
     parser.add_argument("--mesh-size", type=int, default=512)
     parser.add_argument("--repeat", type=int, default=9)
     args = parser.parse_args()
     reuse_freed_memory()
     ctx = context.get_context()
-    print(f"{ctx.info['GL_RENDERER']}; warm frame medians of {args.repeat}, ms")
-    terms(ctx, args.size, args.repeat)
-    shared_vertices(ctx, args.mesh_size, args.repeat)
-    channels(ctx, args.size, args.repeat)
+    report = harness.Report("terms", args, harness.gl_renderer(ctx))
+    print(f"warm frame medians of {args.repeat}, ms")
+    terms(ctx, args.size, args.repeat, report)
+    shared_vertices(ctx, args.mesh_size, args.repeat, report)
+    channels(ctx, args.size, args.repeat, report)
+    report.write()
     return 0
 
 

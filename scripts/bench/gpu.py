@@ -1,7 +1,7 @@
 """GPU frame against CPU reference frame, side by side in one process.
 
-    .venv/bin/python scripts/bench_gpu.py [--repeat N] [--gl egl|osmesa] [--section all|frames|targets]
-                                          [--clock wall|cpu]
+    .venv/bin/python -P scripts bench gpu [--repeat N] [--gl egl|osmesa] [--section all|frames|targets]
+                                          [--clock wall|cpu] [--json FILE]
 
 Prints, for the dodecahedron with Phong and Gouraud shading at 256, 1024 and
 2048 pixels square: the warm GPU frame (render + float readback of colour and
@@ -9,10 +9,10 @@ depth) and the warm CPU reference frame, and their ratio; then context
 creation and shader compile times; then the project's GPU path against a bare
 moderngl render of the same frame (same shaders, buffers and framebuffer
 format: R32F for these grey scenes).
-Medians of N runs after one warm-up each, the three frames of a case run in
-turn so that the machine's load falls on them alike.  The targets section
-measures, for grey Phong frames, the RGBA32F colour target against an R32F
-one with coverage taken from the depth: whole frame, clear and readback.
+Medians [min-max] of N runs after one warm-up each, the three frames of a case
+run in turn so that the machine's load falls on them alike.  The targets
+section measures, for grey Phong frames, the RGBA32F colour target against an
+R32F one with coverage taken from the depth: whole frame, clear and readback.
 
 ``--clock cpu`` times by the process's CPU time, every thread's (llvmpipe's
 threads are the process's too): the work a frame takes, which other jobs on
@@ -21,13 +21,12 @@ a shared machine disturb far less than its wall time.
 
 from __future__ import annotations
 
-import argparse
-import statistics
 import time
 
 import moderngl
 import numpy as np
 
+from bench import harness
 from phongref.runtime.allocator import reuse_freed_memory
 from phongref.cpu_ref.geometry import vertex_inputs
 from phongref.cpu_ref.pipeline import CpuOptions, RasterTarget, prepare, render
@@ -35,24 +34,6 @@ from phongref.cpu_ref.programs import program as cpu_program
 from phongref.cpu_ref.scene import Image, Scene, Shading
 from phongref.gpu import context, programs
 from phongref.gpu import render as gpu_render
-
-
-CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
-clock = time.perf_counter
-
-
-def interleaved_medians_ms(fns, repeat: int) -> list[float]:
-    """Median time of each function, run in turn (a, b, a, b, ...) after one warm-up each,
-    so that drift in the machine's load falls on all of them alike."""
-    for fn in fns:
-        fn()
-    times = [[] for _ in fns]
-    for _ in range(repeat):
-        for fn, t in zip(fns, times):
-            start = clock()
-            fn()
-            t.append(clock() - start)
-    return [statistics.median(t) * 1e3 for t in times]
 
 
 def bare_moderngl_frame(ctx: moderngl.Context, prepared, components: int = 4, parts: str = "frame"):
@@ -117,19 +98,22 @@ def bare_moderngl_frame(ctx: moderngl.Context, prepared, components: int = 4, pa
     return {"frame": frame, "empty": empty, "read": read}[parts]
 
 
-def target_formats(ctx: moderngl.Context, repeat: int) -> None:
+def target_formats(ctx: moderngl.Context, repeat: int, clock_name: str, report: harness.Report) -> None:
     """RGBA32F against R32F (coverage from depth) for grey Phong frames, bare moderngl, in turn:
     the whole frame, an empty one (clear and readback) and the readback alone."""
-    print(f"\ncolour target for a grey scene, bare moderngl, phong, median of {repeat} (ms)")
-    print(f"{'size':>9s} {'part':>6s} {'RGBA32F':>8s} {'R32F':>8s} {'R32F/RGBA':>10s}")
+    print(f"\ncolour target for a grey scene, bare moderngl, phong, median [min-max] of {repeat} (ms)")
+    print(f"{'size':>9s} {'part':>6s} {'RGBA32F':>22s} {'R32F':>22s} {'R32F/RGBA':>10s}")
+    report.section("colour target for a grey scene, bare moderngl, phong", clock=clock_name)
     for size in (1024, 2048):
         prepared = prepare(Scene(image=Image(size, size), shading=Shading(model="phong")))
         for part in ("frame", "empty", "read"):
             with ctx:
                 rgba, r = (bare_moderngl_frame(ctx, prepared, components, part) for components in (4, 1))
             fns = [lambda fn=fn: _in_context(ctx, fn) for fn in (rgba, r)]
-            rgba_ms, r_ms = interleaved_medians_ms(fns, repeat)
-            print(f"{size:>4d}x{size:<4d} {part:>6s} {rgba_ms:8.2f} {r_ms:8.2f} {r_ms / rgba_ms:10.2f}", flush=True)
+            rgba_t, r_t = harness.interleaved(fns, repeat, clock=harness.CLOCKS[clock_name])
+            print(f"{size:>4d}x{size:<4d} {part:>6s} {rgba_t.cell(digits=2):>22s} {r_t.cell(digits=2):>22s} "
+                  f"{r_t.median / rgba_t.median:10.2f}", flush=True)
+            report.row(size=size, part=part, rgba32f=rgba_t, r32f=r_t)
 
 
 def _in_context(ctx: moderngl.Context, fn):
@@ -138,38 +122,43 @@ def _in_context(ctx: moderngl.Context, fn):
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = harness.parser(__doc__)
     parser.add_argument("--repeat", type=int, default=15)
     parser.add_argument("--gl", default="egl", choices=("egl", "osmesa"))
     parser.add_argument("--section", default="all", choices=("all", "frames", "targets"))
-    parser.add_argument("--clock", default="wall", choices=tuple(CLOCKS))
+    parser.add_argument("--clock", default="wall", choices=tuple(harness.CLOCKS))
     args = parser.parse_args()
-    global clock
-    clock = CLOCKS[args.clock]
     reuse_freed_memory()
 
     start = time.perf_counter()
     ctx = context.create_context(args.gl)
     create_ms = (time.perf_counter() - start) * 1e3
-    print(f"GL: {ctx.info['GL_RENDERER']} / {ctx.info['GL_VERSION']} via {args.gl}")
+    report = harness.Report("gpu", args, harness.gl_renderer(ctx))
+    print(f"GL version: {ctx.info['GL_VERSION']} via {args.gl}")
     print(f"context creation: {create_ms:.1f} ms")
+    report.section("start-up (ms, one each)")
+    report.row(what="context creation", ms=create_ms, gl=args.gl, version=ctx.info["GL_VERSION"])
     for model in ("phong", "gouraud", "flat"):
         scene = Scene(image=Image(64, 64), shading=Shading(model=model))
         start = time.perf_counter()
         with ctx:
             programs.program_for(ctx, scene)
-        print(f"shader compile + link ({model}): {(time.perf_counter() - start) * 1e3:.1f} ms")
+        compile_ms = (time.perf_counter() - start) * 1e3
+        print(f"shader compile + link ({model}): {compile_ms:.1f} ms")
+        report.row(what=f"shader compile + link ({model})", ms=compile_ms)
 
     if args.section in ("all", "frames"):
-        frames(ctx, args.repeat)
+        frames(ctx, args.repeat, args.clock, report)
     if args.section in ("all", "targets"):
-        target_formats(ctx, args.repeat)
+        target_formats(ctx, args.repeat, args.clock, report)
+    report.write()
 
 
-def frames(ctx: moderngl.Context, repeat: int) -> None:
+def frames(ctx: moderngl.Context, repeat: int, clock_name: str, report: harness.Report) -> None:
     """GPU, CPU and bare moderngl frames of the dodecahedron, side by side."""
-    print(f"\nwarm frames, median of {repeat} (ms, {'wall' if clock is time.perf_counter else 'CPU'} clock)")
-    print(f"{'scene':24s} {'size':>9s} {'GPU':>8s} {'CPU':>8s} {'CPU/GPU':>8s} {'bare GL':>8s} {'overhead':>9s}")
+    print(f"\nwarm frames, median [min-max] of {repeat} (ms, {'wall' if clock_name == 'wall' else 'CPU'} clock)")
+    print(f"{'scene':24s} {'size':>9s} {'GPU':>22s} {'CPU':>22s} {'CPU/GPU':>8s} {'bare GL':>22s} {'overhead':>9s}")
+    report.section("warm frames, dodecahedron", clock=clock_name)
     for model in ("phong", "gouraud"):
         for size in (256, 1024, 2048):
             prepared = prepare(Scene(image=Image(size, size), shading=Shading(model=model)))
@@ -182,11 +171,13 @@ def frames(ctx: moderngl.Context, repeat: int) -> None:
                 with ctx:
                     bare()
 
-            gpu_ms, cpu_ms, bare_ms = interleaved_medians_ms(
+            gpu, cpu, bare_t = harness.interleaved(
                 [lambda: gpu_render.render(prepared, ctx), lambda: render(prepared, CpuOptions(), inputs, target),
-                 bare_frame], repeat)
-            print(f"dodecahedron {model:11s} {size:>4d}x{size:<4d} {gpu_ms:8.2f} {cpu_ms:8.2f} {cpu_ms / gpu_ms:8.2f} "
-                  f"{bare_ms:8.2f} {100 * (gpu_ms / bare_ms - 1):8.1f}%", flush=True)
+                 bare_frame], repeat, clock=harness.CLOCKS[clock_name])
+            print(f"dodecahedron {model:11s} {size:>4d}x{size:<4d} {gpu.cell(digits=2):>22s} {cpu.cell(digits=2):>22s} "
+                  f"{cpu.median / gpu.median:8.2f} {bare_t.cell(digits=2):>22s} "
+                  f"{100 * (gpu.median / bare_t.median - 1):8.1f}%", flush=True)
+            report.row(scene=f"dodecahedron {model}", size=size, gpu=gpu, cpu=cpu, bare_gl=bare_t)
 
 
 if __name__ == "__main__":

@@ -1,18 +1,20 @@
 """First-process cost of numba's JIT: a fresh cache, a fresh cache with the shipped kernels, a kept cache.
 
-    .venv/bin/python -P scripts/bench_jit_cache.py [--repeat N] [--kernels]
+    .venv/bin/python -P scripts bench jit_cache [--repeat N] [--kernels] [--json FILE]
 
 Each measurement is a fresh process with ``NUMBA_CACHE_DIR`` pointing at a
 folder of this script's.  "cold" runs start with the folder empty and no
 shipped kernels (``cpu_ref/jit-cache`` moved aside for the run): everything
 is compiled.  "shipped" runs start with the folder empty and the kernels
-``scripts/build_jit_cache.py`` made (it is run first when they are missing):
+``scripts/build/build_jit_cache.py`` made (it is run first when they are missing):
 they are copied in and loaded.  "warm" runs find the folder the cold run
 filled.  Three commands: ``phongref check`` of the seed's Phong scene
 (256x256), ``phongref render`` of it at 512x512 on the CPU, and the test
 suite's first test (``tests/test_check.py``, a ``phongref check`` of the
 expected-image scenes).  Prints the wall time of the whole process, median
-of ``--repeat`` runs.
+[min-max] of ``--repeat`` rounds, each round running every command cold,
+warm and shipped in turn (no warm-up: what is measured is the first
+process's state).
 
 ``--kernels`` first lists what a cold ``phongref check`` of that scene
 compiles: each kernel specialization numba compiles at its first call (the
@@ -23,18 +25,17 @@ check's worker does.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import os
 import shutil
-import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from bench import harness
+
+ROOT = harness.SCRIPTS.parent
 SHIPPED = ROOT / "cpu_ref" / "jit-cache"
 SCENE = ROOT / "tests" / "fixtures" / "vectors" / "seed_phong.toml"
 FIRST_TEST = "tests/test_check.py::test_check_passes_the_vectors_and_prints_the_contract_json"
@@ -83,10 +84,10 @@ def commands(out: Path) -> dict[str, list[str]]:
 
 
 def timed(command: list[str], cache: Path) -> float:
+    """The wall seconds of the command, run with NUMBA_CACHE_DIR=cache."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
-    start = time.perf_counter()
-    subprocess.run(command, cwd=ROOT, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return time.perf_counter() - start
+    return harness.timed(lambda: subprocess.run(command, cwd=ROOT, env=env, check=True, stdout=subprocess.DEVNULL,
+                                                stderr=subprocess.DEVNULL))
 
 
 @contextlib.contextmanager
@@ -101,12 +102,13 @@ def without_shipped():
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = harness.parser(__doc__)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--kernels", action="store_true", help="first list what a cold check compiles")
     args = parser.parse_args()
+    report = harness.Report("jit_cache", args, harness.gl_renderer())
     if not SHIPPED.is_dir():
-        subprocess.run([sys.executable, "-P", str(ROOT / "scripts" / "build_jit_cache.py")], check=True)
+        subprocess.run([sys.executable, "-P", str(ROOT / "scripts" / "build" / "build_jit_cache.py")], check=True)
     with tempfile.TemporaryDirectory(prefix="phongref-jit-") as tmp:
         tmp = Path(tmp)
         if args.kernels:
@@ -114,20 +116,26 @@ def main() -> None:
             with without_shipped():
                 env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp / "kernels"))
                 subprocess.run([sys.executable, "-P", "-c", KERNELS, str(SCENE)], env=env, check=True)
-        print(f"fresh process each, NUMBA_CACHE_DIR under {tmp}; wall seconds, median of {args.repeat} [min-max]")
-        print(f"{'command':32s} {'cold (empty cache)':>20s} {'shipped kernels':>20s} {'warm (cache kept)':>20s}")
-        for label, command in commands(tmp).items():
-            cold, shipped, warm = [], [], []
-            for i in range(args.repeat):
-                cache = tmp / f"cache-{i}"
+        print(f"fresh process each, NUMBA_CACHE_DIR under {tmp}; wall seconds, median [min-max] of {args.repeat}")
+        timings = {label: (harness.Timing("cold"), harness.Timing("shipped"), harness.Timing("warm"))
+                   for label in commands(tmp)}
+        for i in range(args.repeat):  # rounds: every command in turn, cold and warm, then shipped
+            for k, (label, command) in enumerate(commands(tmp).items()):
+                cold, shipped, warm = timings[label]
+                cache = tmp / f"cache-{i}-{k}"
                 with without_shipped():
-                    cold.append(timed(command, cache))
-                    warm.append(timed(command, cache))
+                    cold.add(timed(command, cache))
+                    warm.add(timed(command, cache))
                 shutil.rmtree(cache)
-                shipped.append(timed(command, cache))
+                shipped.add(timed(command, cache))
                 shutil.rmtree(cache)
-            cells = [f"{statistics.median(t):5.1f} [{min(t):4.1f}-{max(t):4.1f}]" for t in (cold, shipped, warm)]
+        print(f"{'command':32s} {'cold (empty cache)':>20s} {'shipped kernels':>20s} {'warm (cache kept)':>20s}")
+        report.section("first-process wall time (seconds)")
+        for label, (cold, shipped, warm) in timings.items():
+            cells = [t.cell(scale=1, digits=1) for t in (cold, shipped, warm)]
             print(f"{label:32s} {cells[0]:>20s} {cells[1]:>20s} {cells[2]:>20s}", flush=True)
+            report.row(command=label, cold=cold, shipped=shipped, warm=warm)
+    report.write()
 
 
 if __name__ == "__main__":
