@@ -57,7 +57,7 @@ MAX_IMAGE_SIZE = 8192
 
 # Peak memory of one frame per pixel: the growth of the resident set while the
 # seed's Phong scene renders at 1024x1024 and 2048x2048
-# (scripts/measure_frame_memory.py) was 85.7 and 84.7 bytes on the CPU
+# (scripts study measure_frame_memory) was 85.7 and 84.7 bytes on the CPU
 # reference (float64 varyings, depth, coverage, the frame and the API's
 # RGBA copy) and 61 on the GPU path; the estimate takes the larger.
 FRAME_BYTES_PER_PIXEL = 86

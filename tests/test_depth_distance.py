@@ -1,6 +1,6 @@
 """Depth and distance at the extremes: reversed-Z and camera-relative coordinates.
 
-Measured tables: ``scripts/measure_depth.py`` and the README's "Depth and distance".
+Measured tables: ``scripts study measure_depth`` and the README's "Depth and distance".
 """
 
 import dataclasses

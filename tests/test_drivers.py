@@ -20,7 +20,7 @@ from phongref.cpu_ref.pipeline import CpuOptions
 from phongref.gpu import context
 from phongref.validate import check, compare
 
-SCRIPTS = Path(__file__).parent.parent / "scripts"
+SCRIPTS = Path(__file__).parent.parent / "scripts"  # run as `python -P scripts study NAME`
 DRIVERS = [("softpipe", "egl"), ("softpipe", "osmesa"), ("llvmpipe", "egl"), ("llvmpipe", "osmesa")]
 # The subprocess runs: the agreement suite's 126 cases, and generated scenes, at 64x64 (softpipe
 # is several times slower than llvmpipe; the full runs at 128x128 and 512x512 are in the README).
@@ -55,9 +55,9 @@ def test_check_reads_the_subpixel_bits_of_the_context_it_renders_with(gl_context
     assert options.snap_bits == min(gl_context.info["GL_SUBPIXEL_BITS"], raster.MAX_SUBPIXEL_BITS)
 
 
-def _run(script: str, driver: str, gl: str, *args) -> str:
+def _run(study: str, driver: str, gl: str, *args) -> str:
     env = {k: v for k, v in os.environ.items() if k not in ("GALLIUM_DRIVER", "PHONGREF_GL")}
-    proc = subprocess.run([sys.executable, "-P", str(SCRIPTS / script), "--driver", driver, "--gl", gl, *args],
+    proc = subprocess.run([sys.executable, "-P", str(SCRIPTS), "study", study, "--driver", driver, "--gl", gl, *args],
                           capture_output=True, text=True, env=env, timeout=600)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     first = proc.stdout.splitlines()[0]
@@ -67,7 +67,7 @@ def _run(script: str, driver: str, gl: str, *args) -> str:
 
 @pytest.mark.parametrize("driver, gl", DRIVERS)
 def test_the_agreement_suite_passes_on_each_driver_and_backend(driver, gl):
-    out = _run("agreement.py", driver, gl, "--size", str(SIZE))
+    out = _run("agreement", driver, gl, "--size", str(SIZE))
     bits = {"softpipe": 4, "llvmpipe": 8}[driver]
     assert f"GL_SUBPIXEL_BITS {bits} (CPU reference snapped to {bits})" in out
     assert "126 cases, 0 failed" in out and "0 of them off edge pixels" in out
@@ -75,7 +75,7 @@ def test_the_agreement_suite_passes_on_each_driver_and_backend(driver, gl):
 
 @pytest.mark.parametrize("driver, gl", DRIVERS)
 def test_a_generated_suite_passes_on_each_driver_and_backend(driver, gl):
-    out = _run("generated_suite.py", driver, gl, "--count", str(GENERATED_COUNT), "--size", str(SIZE))
+    out = _run("generated_suite", driver, gl, "--count", str(GENERATED_COUNT), "--size", str(SIZE))
     assert f"{GENERATED_COUNT} cases, 0 failed" in out
 
 

@@ -7,16 +7,14 @@ except at edge pixels (centres within snapping distance of an edge, counted);
 and the CPU reference against a hand-computed value where one exists.  Scenes
 beyond float32 are refused when loaded, with the reason.
 
-The measured table: ``scripts/extremes_geometry.py`` and the README's
-"Extreme scenes: geometry".
+The cases and their measurement: ``scripts/study/extremes/geometry.py``,
+shared with the study that prints the measured table
+(``scripts study extremes_geometry``, the README's "Extreme scenes: geometry").
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 import pytest
@@ -25,156 +23,18 @@ import phongref
 from phongref.runtime.errors import InputError
 from phongref.cpu_ref.float32 import FLOAT32_STEP
 from phongref.cpu_ref.scene_file import min_fov_degrees
+from study.extremes.geometry import (CASES, SHADINGS, coplanar_squares, far_scene, load, long_spans, measure,
+                                     mesh_scene, scaled_scene, scene_doc, square, with_meshes)
 from tolerances import (EXTREME_INCREMENTAL_F32_TOL, SCALE_INVARIANCE_TOL, VECTOR_TOL)
-
-SHADINGS = ("phong", "gouraud", "flat")
-SIZE = 48
-# Far from the origin: components that float64 rounds when the eye is subtracted.
-DIRECTION = np.array([1.0, 0.6180339887498949, -0.41421356237309503])
-
-
-def _square(half=1.0, z=0.0, x=0.0):
-    p = np.array([[-half + x, -half, z], [half + x, -half, z], [half + x, half, z], [-half + x, half, z]])
-    return phongref.mesh_from_arrays(p, [[0, 1, 2, 3]])
-
-
-def _dodecahedron():
-    return phongref.load_scene({}).models[0].mesh
-
-
-def _scaled_dodecahedron(k):
-    m = _dodecahedron()
-    return phongref.mesh_from_arrays(m.positions * k, m.indices, offsets=m.offsets)
-
-
-def _with_meshes(scene, *meshes):
-    models = tuple(dataclasses.replace(model, mesh=mesh) for model, mesh in zip(scene.models, meshes))
-    return dataclasses.replace(scene, models=models)
-
-
-def _doc(width=SIZE, height=SIZE, **sections):
-    doc = {"image": {"width": width, "height": height}}
-    doc.update(sections)
-    return doc
-
-
-# --- the cases ----------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Case:
-    name: str
-    build: Callable[[str], phongref.Scene]  # shading model -> scene
-    shadings: tuple[str, ...] = SHADINGS
-
-
-def _load(doc, shading, **extra_shading):
-    doc = dict(doc)
-    doc["shading"] = {"model": shading, **doc.get("shading", {}), **extra_shading}
-    return phongref.load_scene(doc)
-
-
-def _far(d, relative):
-    o = d * DIRECTION
-
-    def build(shading):
-        return _load(_doc(camera={"vrp": list(o + [0, 0, 1]), "relative": relative},
-                          model={"translate": list(o)},
-                          lights={"points": [{"position": list(o + [0, 0, 20])}]}), shading)
-    return build
-
-
-def _scaled(k):
-    def build(shading):
-        scene = _load(_doc(camera={"vrp": [0, 0, k], "cop": 5 * k},
-                           lights={"points": [{"position": [0, 0, 20 * k]}]}), shading)
-        return _with_meshes(scene, _scaled_dodecahedron(k))
-    return build
-
-
-def _mesh_scene(mesh, width=SIZE, height=SIZE, **sections):
-    def build(shading):
-        return _with_meshes(_load(_doc(width, height, **sections), shading), mesh())
-    return build
-
-
-def _fan(n, radius=1.0):
-    """A disc of n sliver triangles around its centre, facing +z."""
-    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    p = np.concatenate([[[0.0, 0.0, 0.0]], np.stack([radius * np.cos(t), radius * np.sin(t), 0 * t], 1)])
-    tri = [[0, 1 + i, 1 + (i + 1) % n] for i in range(n)]
-    return phongref.mesh_from_arrays(p, tri)
-
-
-def _needle():
-    """One triangle 2.8 long and 0.02 (half a pixel) wide at its base: thinner than a pixel, across the frame."""
-    return phongref.mesh_from_arrays(np.array([[-1.2, -1.0, 0.0], [1.2, 1.0, 0.0], [1.2, 1.02, 0.0]]),
-                                     [[0, 1, 2]])
-
-
-def _coplanar(first_kd, second_kd):
-    def build(shading):
-        doc = _doc(models=[{"mesh": "cube", "material": {"kd": first_kd}},
-                           {"mesh": "cube", "material": {"kd": second_kd}}])
-        return _with_meshes(_load(doc, shading), _square(0.8, x=-0.3), _square(0.8, x=0.3))
-    return build
-
-
-CASES = [
-    Case("near/far 1e-5, standard", lambda s: _load(_doc(camera={"near": 1e-4, "far": 10.0}), s)),
-    Case("near/far 1e-7, reversed", lambda s: _load(_doc(camera={"near": 1e-6, "far": 10.0, "depth": "reversed"}), s)),
-    Case("near/far 1e-7, reversed, back faces drawn",
-         lambda s: _load(_doc(camera={"near": 1e-6, "far": 10.0, "depth": "reversed"}, shading={"cull": False}), s)),
-    Case("fov just above the float32 limit (128 px)",
-         lambda s: _load(_doc(128, 128, camera={"fov": 1.01 * min_fov_degrees(128)}), s)),
-    Case("fov 0.016 (zoomed highlight)", lambda s: _load(_doc(camera={"fov": 0.016}), s)),
-    Case("fov 90", lambda s: _load(_doc(camera={"fov": 90.0}), s)),
-    Case("fov 179.9, eye inside, back faces drawn",
-         lambda s: _load(_doc(camera={"fov": 179.9, "vrp": [0.013, 0.021, 0.034], "cop": 0.0},
-                              lights={"points": [{"position": [0.1, 0.2, 0.3]}]}, shading={"cull": False}), s)),
-    Case("model at 1e8, camera-relative", _far(1e8, True)),
-    Case("tiny model (1e-6)", _scaled(1e-6)),
-    Case("huge model (1e6)", _scaled(1e6)),
-    Case("sub-pixel triangles (icosphere:5, 32 px)", lambda s: _load(_doc(32, 32, model={"mesh": "icosphere:5"}), s)),
-    Case("4096 sliver triangles (fan)", _mesh_scene(lambda: _fan(4096), 64, 64)),
-    Case("needle thinner than a pixel", _mesh_scene(_needle, 64, 64)),
-    Case("coplanar overlapping squares", _coplanar(0.5, 0.1)),
-    Case("coplanar overlapping squares, swapped", _coplanar(0.1, 0.5)),
-    Case("image 1x1", _mesh_scene(lambda: _square(), 1, 1)),
-    Case("image 1x4096", lambda s: _load(_doc(1, 4096), s)),
-    Case("image 4096x1 (fov 0.0073: the model across the row)", lambda s: _load(_doc(4096, 1, camera={"fov": 0.0073}), s)),
-    Case("image 4096x4096", lambda s: _load(_doc(4096, 4096), s), shadings=("gouraud",)),
-]
-
-
-def _params():
-    return [pytest.param(case, shading, id=f"{case.name}-{shading}") for case in CASES for shading in case.shadings]
-
-
-@dataclass
-class Measured:
-    gpu: phongref.Image
-    cpu: phongref.Image
-    result: object  # phongref.compare's Comparison
-
-    @property
-    def edge_mismatches(self) -> int:
-        return int(np.sum((self.gpu.coverage != self.cpu.coverage) & self.cpu.edges))
-
-    @property
-    def bound(self) -> str:
-        return self.result.rule
-
-
-def measure(scene) -> Measured:
-    gpu = phongref.render(scene, "gpu")
-    cpu = phongref.render(scene, "cpu")
-    return Measured(gpu, cpu, phongref.compare(gpu, cpu))
 
 
 def _assert_finite(*images):
     for image in images:
         assert np.all(np.isfinite(image.rgba)) and np.all(np.isfinite(image.depth)), image.backend
+
+
+def _params():
+    return [pytest.param(case, shading, id=f"{case.name}-{shading}") for case in CASES for shading in case.shadings]
 
 
 @pytest.mark.parametrize("case, shading", _params())
@@ -196,8 +56,8 @@ def test_extreme_scene_renders_alike_on_both_renderers(case, shading, gl_context
 def test_scaled_scene_is_the_unit_scene_on_the_cpu_reference(k, shading):
     # Scaling the model, the camera and the light by k changes no angle and no
     # window position: the float64 reference gives the unit scene's image.
-    scaled = phongref.render(_scaled(k)(shading), "cpu")
-    unit = phongref.render(_scaled(1.0)(shading), "cpu")
+    scaled = phongref.render(scaled_scene(k)(shading), "cpu")
+    unit = phongref.render(scaled_scene(1.0)(shading), "cpu")
     assert np.array_equal(scaled.coverage, unit.coverage)
     assert np.abs(scaled.rgba.astype(np.float64) - unit.rgba).max() < SCALE_INVARIANCE_TOL
 
@@ -218,7 +78,7 @@ def test_one_pixel_image_is_the_hand_computed_value(shading, backend, gl_context
     # The 1x1 image's centre is the view axis, which meets the square (-1..1)^2
     # at its centre: Phong and flat evaluate there (N = L = V = +z: Ka + Kd + Ks);
     # Gouraud interpolates four equal corner values (the square's symmetry).
-    image = phongref.render(_mesh_scene(lambda: _square(), 1, 1)(shading), backend)
+    image = phongref.render(mesh_scene(lambda: square(), 1, 1)(shading), backend)
     N = np.array([0.0, 0.0, 1.0])
     expected = _seed_lighting(np.array([1.0, 1.0, 0.0]), N) if shading == "gouraud" else 1.2
     assert image.coverage[0, 0]
@@ -230,9 +90,9 @@ def test_one_pixel_image_is_the_hand_computed_value(shading, backend, gl_context
 def test_coplanar_faces_the_earlier_model_keeps_the_pixel(shading, backend, gl_context):
     # Two squares on one plane, overlapping: wherever the first covers, the
     # frame is the first's alone, and the second shows only beyond it.
-    both = phongref.render(_coplanar(0.5, 0.1)(shading), backend)
-    first = _load(_doc(), shading)
-    first = phongref.render(_with_meshes(first, _square(0.8, x=-0.3)), backend)
+    both = phongref.render(coplanar_squares(0.5, 0.1)(shading), backend)
+    first = load(scene_doc(), shading)
+    first = phongref.render(with_meshes(first, square(0.8, x=-0.3)), backend)
     assert first.coverage.sum() > 0 and (both.coverage & ~first.coverage).sum() > 0
     assert np.array_equal(both.rgba[first.coverage], first.rgba[first.coverage])
 
@@ -244,17 +104,17 @@ def test_fov_narrower_than_float32_resolves_is_refused_with_the_reason():
     # The report's case: fov 1e-6 degrees at 128 px, 1.4e-10 of the distance per
     # pixel, a thousandth of float32's step.
     with pytest.raises(InputError) as err:
-        phongref.load_scene(_doc(128, 128, camera={"fov": 1e-6}))
+        phongref.load_scene(scene_doc(128, 128, camera={"fov": 1e-6}))
     message = str(err.value)
     assert "[camera] fov: a pixel spans" in message and "below float32's step" in message
     assert f"{min_fov_degrees(128):.4g} degrees at height 128" in message
     # The limit is one float32 step per pixel.
     assert math.isclose(2 * math.tan(math.radians(min_fov_degrees(128)) / 2) / 128, FLOAT32_STEP)
-    phongref.load_scene(_doc(128, 128, camera={"fov": 1.01 * min_fov_degrees(128)}))
+    phongref.load_scene(scene_doc(128, 128, camera={"fov": 1.01 * min_fov_degrees(128)}))
 
 
 def test_fov_limit_follows_the_size_given_at_render_time(gl_context):
-    scene = phongref.load_scene(_doc(128, 128, camera={"fov": 1.5 * min_fov_degrees(128)}))
+    scene = phongref.load_scene(scene_doc(128, 128, camera={"fov": 1.5 * min_fov_degrees(128)}))
     for backend in ("gpu", "cpu"):
         with pytest.raises(InputError, match="below float32's step"):
             phongref.render(scene, backend, size=(256, 256))
@@ -273,9 +133,9 @@ def test_fov_refusal_exits_2_on_the_command_line(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("scene, message", [
-    (lambda: _load(_doc(camera={"near": 1e-6, "far": 10.0}), "phong"),
+    (lambda: load(scene_doc(camera={"near": 1e-6, "far": 10.0}), "phong"),
      'within 4 float32 steps (2.4e-07) of the cleared far value (near/far = 1e-07); set depth = "reversed"'),
-    (lambda: _far(1e8, False)("phong"), "[camera] relative: absolute coordinates up to 1e+08"),
+    (lambda: far_scene(1e8, False)("phong"), "[camera] relative: absolute coordinates up to 1e+08"),
 ])
 def test_scenes_float32_cannot_represent_are_refused_before_drawing(scene, message, gl_context):
     # Standard depth at near/far 1e-7 put window z within a float32 step of the
@@ -305,17 +165,9 @@ def test_check_refuses_a_scene_float32_cannot_represent_before_rendering(tmp_pat
 # --- the seed's incremental evaluation over 8192-pixel spans ------------------------
 
 
-def _long_spans(shading):
-    # A square wider than an 8192x2 frame: every span is 8192 pixels; the light
-    # off-centre so that intensity varies along them.
-    scene = _load(_doc(8192, 2, camera={"fov": 0.0073 / 2}, lights={"points": [{"position": [1.5, 0.3, 1.0]}]}),
-                  shading)
-    return _with_meshes(scene, _square(2.0))
-
-
 @pytest.mark.parametrize("shading", SHADINGS)
 def test_incremental_float32_over_8192_pixel_spans_stays_within_the_derived_bound(shading):
-    scene = _long_spans(shading)
+    scene = long_spans(shading)
     direct = phongref.render(scene, "cpu", precision="float32")
     incremental = phongref.render(scene, "cpu", precision="float32", evaluation="incremental")
     reference = phongref.render(scene, "cpu")

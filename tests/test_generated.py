@@ -28,7 +28,7 @@ from phongref.seed.generated import MESHES, generated_scene, write_generated
 from phongref.seed.suite import INTERPOLATIONS, MODELS, to_toml
 from phongref.validate import check, compare
 
-# Scenes at 64x64 run in pytest (about 0.1 s each); scripts/generated_suite.py runs 1,000 at 512x512.
+# Scenes at 64x64 run in pytest (about 0.1 s each); `scripts study generated_suite` runs 1,000 at 512x512.
 SUITE_COUNT = 150
 SUITE_SIZE = 64
 

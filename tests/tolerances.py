@@ -64,16 +64,8 @@ FAR_F64_TOL = 2.4e-7
 # 128x128: GPU 9.5e-7 / 1.1e-5 / 5.0e-5 and CPU float32 2.7e-6 / 7.7e-5 /
 # 4.4e-4 at n = 1e4 / 1e6 / 1e8, against bounds 5e-5 / 5e-4 / 5e-3.
 DIFFUSE_F32_TOL = 1.2e-6
-
-# The extreme scenes of the lighting matrix (tests/test_extremes_lighting.py): GPU against the
-# CPU reference in float64 is held to check's derived rule (phongref.compare with the scene known:
-# 1e-3 + the scene's float32 bound, phongref/validate/bounds.py), so no constant is needed there.
-# The CPU reference against a value worked by hand in mpmath at 30 digits: the frame is stored as
-# float32, half an ULP (2^-24 relative) of the value, doubled for float64's own rounding (~1e-15
-# relative per operation, far below it), plus an absolute 1e-12 for terms that vanish in exact
-# arithmetic (N.L of an in-plane light: the interpolated P off the plane by float64 rounding).
-ANALYTIC_REL = 2.0 ** -23
-ANALYTIC_ABS = 1e-12
+# The lighting matrix's CPU reference against its hand-worked values: ANALYTIC_REL and
+# ANALYTIC_ABS, with its cases (scripts/study/extremes/lighting.py).
 
 # Extreme scenes, geometry (tests/test_extremes_geometry.py).
 # Scaling model, camera and light by k (1e-6, 1e6) changes no angle and no

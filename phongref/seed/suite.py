@@ -1,6 +1,6 @@
 """The agreement suite: the seed's demo scenes, a varied set and colour scenes, as scene documents.
 
-Used by the tests, by ``scripts/agreement.py`` (the numbers in the README) and
+Used by the tests, by ``scripts study agreement`` (the numbers in the README) and
 by anyone who wants the same cases as scene files: :func:`write_suite` writes
 them as TOML, ready for ``phongref check DIR``.
 """

@@ -1,6 +1,6 @@
 """A generated suite through ``phongref check``'s rules: the false-failure count in the README.
 
-    .venv/bin/python -P scripts/generated_suite.py [--count 1000] [--size 512] [--seed 0]
+    .venv/bin/python -P scripts study generated_suite [--count 1000] [--size 512] [--seed 0]
         [--start 0] [--gl egl|osmesa] [--driver llvmpipe|softpipe] [--subpixel-bits N] [--json FILE]
 
 Renders scenes ``start`` .. ``start + count - 1`` of the seeded stream of

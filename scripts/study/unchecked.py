@@ -17,9 +17,11 @@ from phongref.runtime.errors import InputError
 
 @contextlib.contextmanager
 def refusals_off():
-    """The float32 refusals off, to measure what they prevent."""
+    """The float32 refusals off, to measure what they prevent: the representability check
+    (``PreparedScene.require_float32``) and the fov limit the transforms hold a scene to
+    (``require_resolvable_pixels``; the loader's is left on)."""
     with mock.patch.object(pipeline.PreparedScene, "require_float32", lambda self: None), \
-            mock.patch.object(transforms, "_require_resolvable_pixels", lambda *args: None):
+            mock.patch.object(transforms, "require_resolvable_pixels", lambda *args: None):
         yield
 
 

@@ -1,8 +1,9 @@
 """The lighting half of the extreme-scene matrix, as the README's table ("Extreme scenes: lighting").
 
-    .venv/bin/python -P scripts/extremes_lighting.py [--json FILE]
+    .venv/bin/python -P scripts study extremes_lighting [--json FILE]
 
-Each case of tests/test_extremes_lighting.py (48x48) on each shading model it applies to:
+Each case of the matrix (study/extremes/lighting.py, which tests/test_extremes_lighting.py
+holds to check's rules; 48x48) on each shading model it applies to:
 what the renderers do (render, or refuse with exit 2), max |GPU - CPU float64| over the
 pixels both cover with check's derived bound at the worst CPU value (floor + scale +
 relative * max |CPU|), the CPU reference against the value worked by hand where the frame is
@@ -19,9 +20,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-
-import test_extremes_lighting as matrix  # noqa: E402
+from study.extremes import lighting as matrix
 
 LETTER = {"phong": "P", "gouraud": "G", "flat": "F"}
 

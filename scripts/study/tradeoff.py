@@ -1,7 +1,7 @@
 """The README's "Speed against accuracy" numbers: run ``phongref tradeoff``, then read its JSON.
 
-    .venv/bin/python -P scripts/tradeoff.py [--sizes 256,512,1024] [--out DIR]
-    .venv/bin/python -P scripts/tradeoff.py --from DIR/tradeoff.json
+    .venv/bin/python -P scripts study tradeoff [--sizes 256,512,1024] [--out DIR]
+    .venv/bin/python -P scripts study tradeoff --from DIR/tradeoff.json
 
 The first form runs the whole sweep (every shading model, icosphere level 0
 to 7, backend and precision, interpolation and lighting set-up at the given

@@ -1,7 +1,7 @@
 """Every frame of a set of CPU scenes, saved, or compared byte for byte with a saved set.
 
-    .venv/bin/python -P scripts/frame_bits.py save before.npz      # on the code before a change
-    .venv/bin/python -P scripts/frame_bits.py compare before.npz   # on the code after it: exit 1 if any differs
+    .venv/bin/python -P scripts study frame_bits save before.npz      # on the code before a change
+    .venv/bin/python -P scripts study frame_bits compare before.npz   # on the code after it: exit 1 if any differs
 
 For changes that must not move a single bit.  160 scenes: the dodecahedron
 and icosphere:4; Phong, Gouraud and flat; both interpolations, both specular
@@ -11,6 +11,7 @@ lights; Ks = 0; each in float32 and float64, triangles direct and
 incremental and polygons.  Compared: colour, alpha, depth and the window
 coordinates the rasterizer was given.
 """
+import argparse
 import dataclasses
 import os
 import sys
@@ -88,10 +89,12 @@ def differing(now: dict[str, np.ndarray], saved) -> list[str]:
 
 
 def main() -> int:
-    if len(sys.argv) != 3 or sys.argv[1] not in ("save", "compare"):
-        print(__doc__.split("\n\n")[1], file=sys.stderr)
-        return 2
-    mode, path = sys.argv[1:]
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0], epilog=__doc__.split("\n\n")[1],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("mode", choices=("save", "compare"))
+    parser.add_argument("path")
+    args = parser.parse_args()
+    mode, path = args.mode, args.path
     now = frames()
     if mode == "save":
         fd, tmp = tempfile.mkstemp(suffix=".npz", dir=os.path.dirname(os.path.abspath(path)))

@@ -1,7 +1,7 @@
 """Depth and distance at the extremes: z-fighting with standard and reversed depth,
 and the error far from the origin with and without camera-relative coordinates.
 
-    .venv/bin/python -P scripts/measure_depth.py [--size N]
+    .venv/bin/python -P scripts study measure_depth [--size N]
 
 Prints the tables of the README's "Depth and distance" (Mesa llvmpipe as the
 GPU; the CPU reference in float64 and in float32).  A cell marked * is a scene
@@ -12,18 +12,13 @@ with the refusal off to show what it prevents.
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import sys
-from pathlib import Path
 
 import numpy as np
 
 import phongref
 from phongref.runtime.allocator import reuse_freed_memory
 from phongref.cpu_ref.scene import Camera, Image, Lights, Model, PointLight, Scene, Shading
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # python -P leaves the script's folder out
-from unchecked import render  # noqa: E402
+from study.unchecked import render
 
 RENDERERS = (("GPU", "gpu", {}), ("CPU f64", "cpu", {"precision": "float64"}),
              ("CPU f32", "cpu", {"precision": "float32"}))

@@ -4,11 +4,12 @@ Each size and backend runs in a fresh process: the peak resident set
 (ru_maxrss) after one warm-up frame at 64x64 (JIT, GL context) and after one
 frame at the size; their difference over the pixel count is the per-pixel peak.
 
-    .venv/bin/python -P scripts/measure_frame_memory.py [SIZE ...]
+    .venv/bin/python -P scripts study measure_frame_memory [SIZE ...]
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import subprocess
@@ -37,4 +38,6 @@ def main(sizes: list[int]) -> None:
 
 
 if __name__ == "__main__":
-    main([int(s) for s in sys.argv[1:]] or [1024, 2048])
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("sizes", nargs="*", type=int, metavar="SIZE", help="image sides (default 1024 2048)")
+    main(parser.parse_args().sizes or [1024, 2048])

@@ -1,6 +1,6 @@
 """The numerical-stability table in the README: the zoomed highlight, stable against naive specular.
 
-    .venv/bin/python -P scripts/stability.py [--size N] [--json FILE]
+    .venv/bin/python -P scripts study stability [--size N] [--json FILE]
 
 The seed's scene zoomed onto its highlight (fov 0.016 degrees, the view axis
 through the peak, where R = V) at n = 1e4, 1e6 and 1e8: for each

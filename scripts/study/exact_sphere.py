@@ -6,7 +6,7 @@ dodecahedron, each shading model, on the CPU reference in float64, against
 both cover, and the silhouette mismatches (covered by one and not the other)
 counted apart.
 
-    .venv/bin/python -P scripts/exact_sphere.py [--size 257] [--n 100]
+    .venv/bin/python -P scripts study exact_sphere [--size 257] [--n 100]
 """
 
 from __future__ import annotations

@@ -1,9 +1,9 @@
 """The agreement suite, GPU against the CPU reference: the numbers in the README.
 
-    .venv/bin/python -P scripts/agreement.py [--size N] [--gl egl|osmesa] [--driver llvmpipe|softpipe]
+    .venv/bin/python -P scripts study agreement [--size N] [--gl egl|osmesa] [--driver llvmpipe|softpipe]
         [--specular-eval stable|naive] [--json FILE]
 
-Renders every case of gpu/validate/suite.py (the seed's demos A to H and a varied set)
+Renders every case of phongref/seed/suite.py (the seed's demos A to H and a varied set)
 with each shading model and interpolation mode on the headless GL backend and
 on the CPU reference, and prints max |GPU - CPU| over covered pixels and the
 coverage mismatch per case, as a Markdown table; the exit status is 1 when a
@@ -50,7 +50,8 @@ def main() -> int:
         if args.specular_eval:
             scenes = [s.with_overrides(shading={"specular_eval": args.specular_eval}) for s in scenes]
         options = check.driver_options(CpuOptions(subpixel_bits=args.subpixel_bits), ctx)
-        results = check.run_cases(paths, scenes, ctx, options, None, None, compare.DEFAULT_THRESHOLD)
+        results = [check.run_case(path, scene, ctx, options, None, None, compare.DEFAULT_THRESHOLD)
+                   for path, scene in zip(paths, scenes)]
     by_name = {Path(r.case.scene).name: r.case for r in results}
     columns = [(m, i) for m in MODELS for i in INTERPOLATIONS]
     print(f"GL_RENDERER: {ctx.info['GL_RENDERER']} via {args.gl}; GL_SUBPIXEL_BITS {ctx.info['GL_SUBPIXEL_BITS']} "

@@ -1,30 +1,28 @@
 """Extreme scenes, the geometry half: the table of README "Extreme scenes: geometry".
 
-For each case of tests/test_extremes_geometry.py and each shading model: what
+For each case of the matrix (study/extremes/geometry.py, which
+tests/test_extremes_geometry.py holds to check's rules) and each shading model: what
 the renderers do, max |GPU - CPU float64| over the pixels both cover,
 coverage mismatches (all at edge pixels when the case passes) and check's
 derived bound; then the refused scenes.  "Before" is the same case with this
 project's extreme-scene measures off where they can be turned off: the seed's
 specular form, standard depth, absolute coordinates, and no float32 refusal.
 
-    .venv/bin/python -P scripts/extremes_geometry.py
+    .venv/bin/python -P scripts study extremes_geometry
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # python -P leaves the script's folder out
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-import phongref  # noqa: E402
-from phongref.runtime.errors import InputError  # noqa: E402
-import test_extremes_geometry as cases  # noqa: E402
-from unchecked import refusals_off  # noqa: E402
+import phongref
+from phongref.runtime.errors import InputError
+from study.extremes import geometry as cases
+from study.unchecked import refusals_off
 
 # The coplanar case's fix (depth as z0 + b1 (z1 - z0) + b2 (z2 - z0)) cannot be
 # turned off; its "before" was measured on the code it replaced.
@@ -53,6 +51,7 @@ def _md(text):
 
 
 def main() -> int:
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()
     print("| case | size | renderers | max abs GPU - CPU, Phong / Gouraud / flat | coverage mismatches (at edges) "
           "| bound | before: max abs [coverage mismatches] |")
     print("|---|---|---|---|---|---|---|")
@@ -71,13 +70,13 @@ def main() -> int:
             [case.build(shading) for shading in case.shadings])
         print(f"| {case.name} | {size} | {', '.join(sorted(does))} | {' / '.join(maxes)} | {mism} ({edge}) | "
               f"{_md('; '.join(sorted(rules)))} | {was} |")
-    narrow = phongref.load_scene(cases._doc(128, 128))
+    narrow = phongref.load_scene(cases.scene_doc(128, 128))
     narrow = dataclasses.replace(narrow, camera=dataclasses.replace(narrow.camera, fov=1e-6))
-    refused = [("fov 1e-6", "128x128", lambda: cases._load(cases._doc(128, 128, camera={"fov": 1e-6}), "phong"),
+    refused = [("fov 1e-6", "128x128", lambda: cases.load(cases.scene_doc(128, 128, camera={"fov": 1e-6}), "phong"),
                 narrow),
                ("near/far 1e-7, standard", "48x48",
-                lambda: cases._load(cases._doc(camera={"near": 1e-6, "far": 10.0}), "phong"), None),
-               ("model at 1e8, absolute", "48x48", lambda: cases._far(1e8, False)("phong"), None)]
+                lambda: cases.load(cases.scene_doc(camera={"near": 1e-6, "far": 10.0}), "phong"), None),
+               ("model at 1e8, absolute", "48x48", lambda: cases.far_scene(1e8, False)("phong"), None)]
     for name, size, build, unchecked in refused:
         try:
             scene = build()
@@ -88,7 +87,7 @@ def main() -> int:
         print(f"| {name} (phong) | {size} | {does} | - | - | - | {_before_cell([unchecked or build()])} |")
     maxes = []
     for shading in cases.SHADINGS:
-        scene = cases._long_spans(shading)
+        scene = cases.long_spans(shading)
         d = phongref.render(scene, "cpu", precision="float32")
         i = phongref.render(scene, "cpu", precision="float32", evaluation="incremental")
         diff = np.abs(i.rgba.astype(np.float64) - d.rgba).max()
