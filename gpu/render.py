@@ -47,7 +47,6 @@ and scenes that fit in the image do not.
 from __future__ import annotations
 
 import ctypes
-import time
 import weakref
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -175,21 +174,6 @@ def _grey(prepared: PreparedScene, vert: str | Path | None, frag: str | Path | N
     all read back (and compared), whatever the scene.
     """
     return prepared.channels == 1 and vert is None and frag is None and prepared.scene.shading.model in PROGRAM_FILES
-
-
-def warm_frame_ms(prepared: PreparedScene, ctx: moderngl.Context | None = None, repeats: int = 5,
-                  vert: str | Path | None = None, frag: str | Path | None = None) -> float:
-    """Median wall time of a warm frame (render + readback), in milliseconds.
-
-    One untimed render first compiles the program and allocates the buffers.
-    """
-    render(prepared, ctx, vert, frag)
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        render(prepared, ctx, vert, frag)
-        times.append(time.perf_counter() - start)
-    return 1000.0 * float(np.median(times))
 
 
 def max_target_size(info: dict) -> tuple[int, int]:

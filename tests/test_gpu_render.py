@@ -14,7 +14,6 @@ from phongref.cpu_ref.scene import Model
 from phongref.cpu_ref.scene_file import parse_scene
 from phongref.gpu.programs import program_for
 from phongref.gpu.render import render as gpu_render
-from phongref.gpu.render import warm_frame_ms
 from phongref.seed.suite import COLOUR, INTERPOLATIONS, MODELS, SEED_DEMOS, VARIED, scene_doc, write_objs
 
 # The project's agreement target.  llvmpipe shades in float32 (a few ULP per
@@ -340,7 +339,6 @@ def test_second_render_is_a_warm_frame_with_the_same_image(gl_context):
     assert np.array_equal(first.rgb, second.rgb)
     assert np.array_equal(first.depth, second.depth)
     assert gl_context.error == "GL_NO_ERROR"
-    assert warm_frame_ms(prepared, gl_context, repeats=2) > 0
 
 
 def test_depth_is_a_32_bit_float_texture(gl_context):
