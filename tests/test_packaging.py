@@ -50,6 +50,14 @@ def test_the_wheel_holds_one_top_level_package_and_its_shaders(wheel):
     assert b"phongref = phongref.pytest_plugin" in entry_points and b"phongref = phongref.cli:main" in entry_points
 
 
+def test_the_wheel_holds_the_html_reports_page(wheel):
+    names = zipfile.ZipFile(wheel).namelist()
+    templates = sorted(p.name for p in (CHECKOUT / "phongref" / "validate" / "templates").iterdir())
+    assert templates == ["report.css", "report.html", "report.js"]
+    for name in templates:  # validate/report.py reads them as package data
+        assert f"phongref/validate/templates/{name}" in names
+
+
 def test_installed_in_a_fresh_environment_it_adds_only_phongref(wheel, tmp_path):
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)

@@ -16,12 +16,16 @@ pixelated``).
 
 The GPU and CPU images are the contract's 8-bit PNG of the colour,
 clamp(RGB, 0, 1) with alpha; pixels no polygon covers show a blue checkerboard.
+The page's frame, style and script are package data
+(``phongref/validate/templates/report.html``, ``report.css``, ``report.js``).
 """
 
 from __future__ import annotations
 
 import base64
+import functools
 import html
+import importlib.resources
 import shutil
 import tempfile
 from dataclasses import asdict
@@ -85,14 +89,14 @@ def write_index(report_dir: Path, cases: list[Case], thresholds: dict) -> Path:
     """
     report_dir = Path(report_dir)
     numbered = sorted(enumerate(cases, 1), key=lambda item: item[1].comparison.passed)  # stable: failures first
-    head, tail = _PAGE.format(
+    head, tail = _template("report.html").format(
         title=_e(_counts_text(cases)),
         counts=_counts_html(cases),
         thresholds=_dl("thresholds", thresholds),
         summary="".join(_summary_row(n, c) for n, c in numbered),
         cases=_CASES_MARK,
-        css=_CSS,
-        js=_JS,
+        css=_template("report.css"),
+        js=_template("report.js"),
     ).split(_CASES_MARK)
     sections = report_dir / SECTIONS
     try:
@@ -109,6 +113,13 @@ def write_index(report_dir: Path, cases: list[Case], thresholds: dict) -> Path:
 
 SECTIONS = ".sections"  # the cases' parts of the page, until it is written
 _CASES_MARK = "\0cases\0"
+TEMPLATES = "templates"  # the page's files, package data beside this module
+
+
+@functools.cache
+def _template(name: str) -> str:
+    """A file of the page (report.html, report.css, report.js), read once per process."""
+    return (importlib.resources.files(__package__) / TEMPLATES / name).read_text(encoding="utf-8")
 
 
 def _legend() -> str:
@@ -230,100 +241,3 @@ def _data_uri(pixels: np.ndarray, channels: tuple[str, ...]) -> str:
     with tempfile.TemporaryDirectory() as tmp:
         path = write_pixels(pixels, channels, Path(tmp) / "image.png")
         return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
-
-
-_PAGE = """<!DOCTYPE html>
-<html lang="en">
-<head>
-<meta charset="utf-8">
-<meta name="viewport" content="width=device-width, initial-scale=1">
-<title>{title}</title>
-<style>{css}</style>
-</head>
-<body>
-<h1>phongref check</h1>
-<p class="counts">{counts}</p>
-{thresholds}
-<table class="summary">
-<thead><tr><th>#</th><th>result</th><th>scene</th><th>shading</th><th>size</th><th>max_abs</th><th>nfail</th>
-<th>coverage_mismatch</th><th>nonfinite</th><th>gpu_ms</th><th>cpu_ms</th></tr></thead>
-<tbody>{summary}</tbody>
-</table>
-{cases}
-<script>{js}</script>
-</body>
-</html>
-"""
-
-_CSS = """
-body { font: 14px/1.4 system-ui, sans-serif; margin: 16px 24px; color: #222; background: #fafafa; }
-h1 { margin: 0 0 4px; }
-h2 { font-size: 17px; margin: 0 0 4px; word-break: break-all; }
-.FAIL { --status: #c62828; } .PASS { --status: #2e7d32; }
-.counts .FAIL, .counts .PASS, tr td:nth-child(2) a { color: var(--status); font-weight: bold; }
-.summary { border-collapse: collapse; margin: 12px 0 24px; }
-.summary th, .summary td { padding: 2px 10px; border-bottom: 1px solid #ddd; text-align: right; }
-.summary td:nth-child(3) { text-align: left; word-break: break-all; }
-.case { border-left: 6px solid var(--status); background: #fff; padding: 12px 16px; margin: 0 0 24px; }
-.badge { background: var(--status); color: #fff; padding: 0 6px; border-radius: 3px; }
-.meta { margin: 0 0 8px; color: #555; }
-.reasons { margin: 0 0 8px; color: var(--status); font-weight: bold; }
-.values { display: flex; flex-wrap: wrap; gap: 4px 18px; margin: 4px 0; font-variant-numeric: tabular-nums; }
-.values div { display: flex; gap: 6px; } .values dt { color: #666; } .values dd { margin: 0; }
-.values .caption { font-weight: bold; min-width: 80px; }
-.images { display: flex; gap: 12px 24px; margin: 12px 0; }  /* large images shrink to stay side by side */
-figure { margin: 0; min-width: 0; } figcaption { color: #555; }
-img.px { image-rendering: pixelated; max-width: 100%; height: auto; display: block;
-  background: repeating-conic-gradient(#1c2a44 0 25%, #2c3f66 0 50%) 0 0 / 16px 16px; }
-.legend { position: relative; display: block; margin-top: 4px; }
-.legend img.px { width: 100%; height: 12px; }
-.legend i { position: absolute; top: -2px; bottom: -2px; border-left: 2px solid #0a0; }
-.ticks { position: relative; display: flex; justify-content: space-between; font-size: 12px; }
-.ticks .at { position: absolute; transform: translateX(-50%); white-space: nowrap; }
-.flip { outline-offset: 2px; } .flip .bar { margin: 4px 0; }
-.flip button { font: inherit; padding: 0 6px; } .flip button.on { font-weight: bold; }
-.flip .view { overflow: auto; max-width: 100%; cursor: pointer; }
-.flip .view img.px { max-width: none; }
-"""
-
-_JS = """
-"use strict";
-// Each flip view shows the GPU image; hovering it, clicking it, or pressing F
-// (anywhere on the page) shows the other one.
-const views = Array.from(document.querySelectorAll(".flip"));
-for (const view of views) {
-  const img = view.querySelector(".view img"), label = view.querySelector(".shown");
-  const src = {GPU: document.getElementById(view.dataset.gpu).src, CPU: document.getElementById(view.dataset.cpu).src};
-  let pinned = "GPU", hover = false;
-  view.show = () => {
-    const shown = (pinned === "GPU") !== hover ? "GPU" : "CPU";
-    img.src = src[shown]; img.dataset.shown = shown; label.textContent = shown;
-  };
-  view.flip = () => { pinned = pinned === "GPU" ? "CPU" : "GPU"; view.show(); };
-  const area = view.querySelector(".view");
-  area.addEventListener("mouseenter", () => { hover = true; view.show(); });
-  area.addEventListener("mouseleave", () => { hover = false; view.show(); });
-  area.addEventListener("click", view.flip);
-  for (const button of view.querySelectorAll("button")) {
-    button.addEventListener("click", () => {
-      img.style.width = img.naturalWidth * button.dataset.zoom + "px";
-      img.style.height = img.naturalHeight * button.dataset.zoom + "px";
-      for (const b of view.querySelectorAll("button")) b.classList.toggle("on", b === button);
-    });
-  }
-  view.show();
-}
-document.addEventListener("keydown", (event) => {
-  if (event.key === "f" || event.key === "F") views.forEach((view) => view.flip());
-});
-// Record each image's decoded size and place, so that headless checks can read
-// them with --dump-dom.
-window.addEventListener("load", () => {
-  for (const img of document.images) {
-    const r = img.getBoundingClientRect();
-    img.dataset.natural = img.naturalWidth + "x" + img.naturalHeight;
-    img.dataset.rect = [r.left + scrollX, r.top + scrollY, r.width, r.height].map(Math.round).join(",");
-  }
-  document.body.dataset.loaded = "true";
-});
-"""
