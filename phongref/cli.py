@@ -20,21 +20,27 @@ from __future__ import annotations
 import argparse
 import contextlib
 import errno
+import glob
+import math
 import os
 import signal
 import sys
 import tomllib
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from phongref import __version__
 from phongref.runtime import limits, signals, tempfiles, threads
 from phongref.runtime.allocator import reuse_freed_memory
 from phongref.runtime.errors import InputError
 from phongref.runtime.limits import INCLUDE_PATH_ENV, MESH_PATH_ENV
-from phongref.runtime.options import EVALUATIONS, PRECISIONS, PRIMITIVES
+from phongref.runtime.options import EVALUATIONS, PRECISIONS, PRIMITIVES, option_number
 from phongref.cpu_ref.scene import INTERPOLATIONS, SHADING_MODELS, SPECULAR_EVALS, SPECULARS, Scene
 from phongref.cpu_ref.scene_file import Where, define_value, load_scene, shading_model, uniform_value
 from phongref.validate import terminal
+
+if TYPE_CHECKING:  # imported when check runs: building the parser loads no numpy
+    from phongref.validate.check import CheckSettings
 
 EXIT_OK, EXIT_FAILED, EXIT_UNUSABLE = 0, 1, 2
 
@@ -288,15 +294,102 @@ def cmd_render(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def scene_paths(args: list[Path]) -> list[Path]:
+    """Scene files from the arguments: files as given, folders for their *.toml, and
+    glob patterns (``scenes/**/*.toml``, quoted so the shell leaves them alone)."""
+    paths: list[Path] = []
+    for arg in args:
+        if arg.is_dir():
+            found = sorted(arg.glob("*.toml"))
+            if not found:
+                raise InputError(f"{arg}: folder holds no .toml scene files")
+            paths.extend(found)
+        elif not arg.exists() and any(c in str(arg) for c in "*?["):
+            found = sorted(Path(p) for p in glob.glob(str(arg), recursive=True) if p.endswith(".toml"))
+            if not found:
+                raise InputError(f"{arg}: pattern matches no .toml scene files")
+            paths.extend(found)
+        else:
+            paths.append(arg)
+    return paths
+
+
+def parse_relative(text: str) -> float:
+    """``--relative``: a finite number >= 0 (0: absolute only)."""
+    return option_number(text, "--relative", positive=False, example="1e-4")
+
+
+def parse_threshold(text: str) -> float:
+    """``--threshold``: a positive finite number."""
+    return option_number(text, "--threshold", positive=True, example="1e-3")
+
+
+def coverage_rule(min_coverage: int | None, allow_empty: bool) -> int:
+    """The minimum covered pixels from ``--min-coverage`` and ``--allow-empty`` (0: no rule)."""
+    from phongref.validate import compare
+
+    if allow_empty:
+        if min_coverage is not None:
+            raise InputError("--allow-empty: cannot be combined with --min-coverage; give one of them")
+        return 0
+    if min_coverage is None:
+        return compare.DEFAULT_MIN_COVERAGE
+    if min_coverage < 1:
+        raise InputError(f"--min-coverage: expected 1 or more pixels, got {min_coverage}; "
+                         "use --allow-empty to accept empty frames")
+    return min_coverage
+
+
+def parse_timeout(value: float | None) -> float | None:
+    """``--timeout``: seconds >= 0 (None: the default; 0: no limit, returned as None)."""
+    from phongref.validate.check import DEFAULT_TIMEOUT_S
+
+    value = DEFAULT_TIMEOUT_S if value is None else value
+    if not (math.isfinite(value) and value >= 0):
+        raise InputError(f"--timeout: expected seconds >= 0 (0: no limit), got {value!r}")
+    return value or None
+
+
+def check_settings(args: argparse.Namespace) -> CheckSettings:
+    """``check``'s options, checked before anything renders, as the run's settings."""
+    from phongref.validate import ci, compare
+    from phongref.validate.check import CheckSettings
+
+    if args.jobs < 1:
+        raise InputError(f"--jobs: expected 1 or more worker processes, got {args.jobs}")
+    if args.update and not args.references:
+        raise InputError("--update: needs --references DIR")
+    if args.cluster is not None:
+        from phongref.validate.cluster import parse_address
+        parse_address(args.cluster)
+        if args.jobs != 1:
+            raise InputError("--cluster: the cluster's workers replace --jobs; give one of them")
+    threshold = compare.DEFAULT_THRESHOLD if args.threshold is None else parse_threshold(args.threshold)
+    # The derived bound unless a number is given: --threshold alone is absolute only.
+    relative = parse_relative(args.relative) if args.relative is not None else (
+        None if args.threshold is None else 0.0)
+    min_coverage = coverage_rule(args.min_coverage, args.allow_empty)
+    timeout = parse_timeout(args.timeout)
+    junit = ci.check_junit_path(args.junit_xml) if args.junit_xml else None
+    if args.no_cpu and not args.references:
+        raise InputError("--no-cpu: needs --references DIR; without the CPU reference only stored references "
+                         "check anything")
+    return CheckSettings(gl=args.gl, options=cpu_options(args), vert=args.vert, frag=args.frag, threads=args.threads,
+                         jobs=args.jobs, cluster=args.cluster, timeout=timeout, threshold=threshold,
+                         relative=relative, min_coverage=min_coverage, references=args.references,
+                         update=args.update, cpu_checked=not args.no_cpu, report=args.report, junit_xml=junit,
+                         json=args.json, quiet=args.quiet)
+
+
 def cmd_check(args: argparse.Namespace) -> int:
     from phongref.validate import check
 
-    paths = check.scene_paths(args.scenes)
+    paths = scene_paths(args.scenes)
     scenes = [apply_overrides(load_scene(p, args.mesh_dir), args) for p in paths]  # all validated before rendering
     largest = max(scenes, key=lambda s: s.image.width * s.image.height)
     # one case at a time is rendered, on the CPU side in each of --jobs workers
     limits.check_frame_memory(largest.image.width, largest.image.height, frames=max(1, args.jobs))
-    return check.main(args, paths, scenes, cpu_options(args))
+    return check.main(check_settings(args), paths, scenes)
 
 
 def cmd_watch(args: argparse.Namespace) -> int:

@@ -264,7 +264,7 @@ class Phongref:
             scene = with_model(scene, model, base_dir=self._base)
         name = name or re.sub(r"[^A-Za-z0-9._-]+", "_", self._request.node.name)
 
-        from phongref.validate.check import scene_bounds
+        from phongref.validate.cases import scene_bounds
 
         # check's rule: the derived float32 bound unless a number is given (threshold alone: absolute only)
         bounds = scene_bounds(scene, 0.0 if relative is None and threshold_given else relative)
@@ -297,7 +297,7 @@ class Phongref:
         from phongref.cpu_ref.pipeline import CpuOptions
 
         from phongref.gpu.context import get_context
-        from phongref.validate.check import driver_options
+        from phongref.validate.cases import driver_options
 
         # The CPU reference snaps to the sub-pixel grid of the context the GPU frame comes from.
         options = driver_options(options or CpuOptions(), get_context())
@@ -316,7 +316,7 @@ class Phongref:
         """The Comparison, and the failure's line (None when it passed); kept for the report."""
         from phongref.cpu_ref.programs import model_label
         from phongref.cpu_ref.provenance import difference_attributes
-        from phongref.validate.check import Case, CaseResult
+        from phongref.validate.results import Case, CaseResult
         from phongref.validate.compare import compare
         from phongref.validate.references import format_metrics
 

@@ -48,7 +48,8 @@ from phongref.cpu_ref.programs import program_class
 from phongref.cpu_ref.scene import Scene
 from phongref.gpu import context, programs
 from phongref.gpu import render as gpu_render
-from phongref.validate import check, compare
+from phongref.validate import cases, check, compare
+from phongref.validate.results import CaseResult
 from phongref.validate.legend import heat_legend
 
 SWEEP_DIR = "sweep"
@@ -161,7 +162,7 @@ class Session:
         """A file changed since the last run read it (a save the watcher was not yet started to see)."""
         return _stamps(self.files) != self.stamps
 
-    def _write(self, result: check.CaseResult) -> None:
+    def _write(self, result: CaseResult) -> None:
         """The latest images, 8-bit PNG (EXR would cost more than the frames: ~0.1 s each at 512x512)."""
         write_pixels(png_bytes(result.gpu), ("R", "G", "B", "A"), self.out_dir / "gpu.png", result.gpu_attributes)
         write_pixels(png_bytes(result.cpu), ("R", "G", "B", "A"), self.out_dir / "cpu.png", result.cpu_attributes)
@@ -170,7 +171,7 @@ class Session:
         if not legend.exists():
             write_pixels(heat_legend(result.case.comparison.threshold), ("R", "G", "B"), legend)
 
-    def _case(self, scene: Scene, path: Path | None = None) -> check.CaseResult:
+    def _case(self, scene: Scene, path: Path | None = None) -> CaseResult:
         """One frame on each backend (warm after the first run: no second frame to time) and their comparison."""
         prepared = pipeline.prepare(scene)
         start = time.perf_counter()
@@ -179,9 +180,9 @@ class Session:
         frame, geometry = pipeline.render_with_geometry(prepared, self.options, target=self.target)
         end = time.perf_counter()
         H, W = frame.alpha.shape
-        cpu = check.CpuRender(frame, geometry.edge_pixels(H, W, compare.EDGE_MARGIN), (end - middle) * 1e3,
+        cpu = cases.CpuRender(frame, geometry.edge_pixels(H, W, compare.EDGE_MARGIN), (end - middle) * 1e3,
                               self.options)
-        return check.compare_case(path or self.scene_path, scene, self.ctx.info["GL_RENDERER"], gpu,
+        return cases.compare_case(path or self.scene_path, scene, self.ctx.info["GL_RENDERER"], gpu,
                                   (middle - start) * 1e3, cpu, compare.DEFAULT_THRESHOLD, vert=self.vert,
                                   frag=self.frag)
 
@@ -231,7 +232,7 @@ def _stamps(files) -> dict[Path, tuple[int, int] | None]:
     return stamps
 
 
-def sweep_sheet(sweep: Sweep, results: list[check.CaseResult]) -> np.ndarray:
+def sweep_sheet(sweep: Sweep, results: list[CaseResult]) -> np.ndarray:
     """(H, W, 3) uint8: the GPU frames in a row over their heat maps, each captioned with its value."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure

@@ -26,7 +26,8 @@ from phongref.cpu_ref.pipeline import CpuOptions
 from phongref.cpu_ref.scene import SPECULAR_EVALS
 from phongref.cpu_ref.scene_file import load_scene
 from phongref.gpu import context
-from phongref.validate import check, compare
+from phongref.validate import cases, compare
+from phongref.validate.results import CaseResult
 from phongref.seed.suite import CASES, INTERPOLATIONS, MODELS, write_suite
 
 
@@ -49,8 +50,9 @@ def main() -> int:
         scenes = [load_scene(p) for p in paths]
         if args.specular_eval:
             scenes = [s.with_overrides(shading={"specular_eval": args.specular_eval}) for s in scenes]
-        options = check.driver_options(CpuOptions(subpixel_bits=args.subpixel_bits), ctx)
-        results = check.run_cases(paths, scenes, ctx, options, None, None, compare.DEFAULT_THRESHOLD)
+        options = cases.driver_options(CpuOptions(subpixel_bits=args.subpixel_bits), ctx)
+        results = [cases.run_case(path, scene, ctx, options, None, None, compare.DEFAULT_THRESHOLD)
+                   for path, scene in zip(paths, scenes)]
     by_name = {Path(r.case.scene).name: r.case for r in results}
     columns = [(m, i) for m in MODELS for i in INTERPOLATIONS]
     print(f"GL_RENDERER: {ctx.info['GL_RENDERER']} via {args.gl}; GL_SUBPIXEL_BITS {ctx.info['GL_SUBPIXEL_BITS']} "
@@ -85,7 +87,7 @@ def main() -> int:
     return 1 if failed else 0
 
 
-def _interior_max(result: check.CaseResult) -> float:
+def _interior_max(result: CaseResult) -> float:
     """max |GPU - CPU| over R, G, B of the pixels both cover that are not edge pixels."""
     inside = result.gpu.covered & result.cpu.covered & ~result.edge
     diff = np.abs(np.asarray(result.gpu.rgb, np.float64) - result.cpu.rgb)[inside]

@@ -59,10 +59,10 @@ compiles = Compiles()
 event.register("numba:compile", compiles)
 from phongref import api
 from phongref.cpu_ref import pipeline
-from phongref.validate import check
+from phongref.validate import cases
 
 start = time.perf_counter()
-check.render_cpu(pipeline.prepare(api.load_scene(sys.argv[1])), pipeline.CpuOptions(subpixel_bits=8))
+cases.render_cpu(pipeline.prepare(api.load_scene(sys.argv[1])), pipeline.CpuOptions(subpixel_bits=8))
 total = time.perf_counter() - start
 for seconds, name, args in compiles.done:
     dtypes = sorted({str(a.dtype) for a in args if hasattr(a, "dtype")})

@@ -36,7 +36,7 @@ from phongref import api
 from phongref.cpu_ref import pipeline
 from phongref.runtime import jit_cache
 from phongref.seed.suite import write_suite
-from phongref.validate import check
+from phongref.validate import cases
 
 size = int(sys.argv[1])
 variants = [dict(precision=p) for p in ("float64", "float32")]
@@ -46,7 +46,7 @@ with tempfile.TemporaryDirectory() as folder:
         scene = api.load_scene(path)
         for variant in variants:
             options = pipeline.CpuOptions(subpixel_bits=8, **variant)
-            check.render_cpu(pipeline.prepare(scene), options)  # what check's workers run
+            cases.render_cpu(pipeline.prepare(scene), options)  # what check's workers run
             api.render(scene, "cpu", **variant)  # what render and the API run
 print(jit_cache.kernel_cache_path())
 """

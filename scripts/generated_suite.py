@@ -29,7 +29,9 @@ from phongref.cpu_ref.pipeline import CpuOptions
 from phongref.cpu_ref.scene_file import load_scene
 from phongref.gpu import context
 from phongref.seed.generated import write_generated
-from phongref.validate import check, compare
+from phongref.validate import compare
+from phongref.validate.cases import driver_options, run_case
+from phongref.validate.results import CaseResult
 
 
 # The cases the neighbourhood rule alone would fail are named up to this many.
@@ -53,7 +55,7 @@ def main() -> int:
     if args.driver:
         context.select_gallium_driver(args.driver)
     ctx = context.get_context(args.gl)
-    options = check.driver_options(CpuOptions(subpixel_bits=args.subpixel_bits), ctx)
+    options = driver_options(CpuOptions(subpixel_bits=args.subpixel_bits), ctx)
     bits = options.snap_bits
     print(f"GL_RENDERER: {ctx.info['GL_RENDERER']} via {args.gl}; GL_SUBPIXEL_BITS {ctx.info['GL_SUBPIXEL_BITS']} "
           f"(CPU reference snaps to {bits}, edge margin {compare.edge_margin(bits):g} px); "
@@ -64,7 +66,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for path in write_generated(Path(tmp), args.count, args.seed, args.size, args.start):
             # One case at a time: only its metrics are kept, not its images.
-            result = check.run_case(path, load_scene(path), ctx, options, None, None, compare.DEFAULT_THRESHOLD)
+            result = run_case(path, load_scene(path), ctx, options, None, None, compare.DEFAULT_THRESHOLD)
             case, c = result.case, result.case.comparison
             cases.append(case)
             if not c.passed:
@@ -88,7 +90,7 @@ def main() -> int:
     return 1 if failed else 0
 
 
-def _neighbourhood_rule_passes(result: check.CaseResult) -> bool:
+def _neighbourhood_rule_passes(result: CaseResult) -> bool:
     """Whether the case passes check's rules without the edge fragments (the rule before them)."""
     c = result.case.comparison
     again, _ = compare.compare(result.gpu, result.cpu, result.edge, c.threshold, c.min_coverage,

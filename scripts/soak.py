@@ -8,7 +8,7 @@ the dodecahedron, the cube or an icosphere, a random rotation, one or two
 lights, and every shading model, interpolation and specular form.  Each is
 rendered on the GPU (one context per backend, alternating between the two
 with ``--gl both``) and by the CPU reference, and compared, by check's own
-:func:`phongref.validate.check.run_case` (warm frames: each render twice).  At each checkpoint the script prints the resident
+:func:`phongref.validate.cases.run_case` (warm frames: each render twice).  At each checkpoint the script prints the resident
 memory (VmRSS, and the peak ru_maxrss), the live GL objects of each context
 (:func:`gpu.render.gl_object_counts`) and the warm frame time of one fixed
 probe scene (128x128 Phong, median of 7) on each backend, so that drift is
@@ -37,7 +37,7 @@ from phongref.cpu_ref.scene_file import parse_scene
 from phongref.gpu import context
 from phongref.gpu import render as gpu_render
 from phongref.validate import compare
-from phongref.validate import check
+from phongref.validate import cases
 
 SIZES = [16 + 4 * k for k in range(47)] + [200]  # 48 sizes
 MESHES = ("dodecahedron", "cube", "icosphere:1", "icosphere:2")
@@ -68,7 +68,7 @@ def rss_kb() -> int:
 
 def check_one(scene, ctx) -> bool:
     """Render on both backends and compare, exactly as ``check`` does (in this process); True when it passes."""
-    return check.run_case(Path(scene.source), scene, ctx, pipeline.CpuOptions(), None, None,
+    return cases.run_case(Path(scene.source), scene, ctx, pipeline.CpuOptions(), None, None,
                           compare.DEFAULT_THRESHOLD).case.comparison.passed
 
 

@@ -180,7 +180,7 @@ def test_relative_and_threshold_options(tmp_path, capsys):
 
 
 def test_scene_bounds_derives_unless_a_relative_part_is_given():
-    from phongref.validate.check import scene_bounds
+    from phongref.validate.cases import scene_bounds
 
     scene = phongref.load_scene(SEED.format(ip=1000.0))
     assert scene_bounds(scene) == (bounds.derived(scene).relative, bounds.derived(scene).scale)

@@ -311,12 +311,12 @@ def test_the_batch_keeps_each_cases_metrics_not_its_images(tmp_path):
 
     from phongref.cpu_ref.pipeline import CpuOptions
     from phongref.cpu_ref.scene_file import load_scene
-    from phongref.validate import check
+    from phongref.validate import check, workers
 
     scenes = [load_scene(VECTORS / "seed_phong.toml").with_overrides(image={"width": s, "height": s})
               for s in (64, 256)]
-    jobs = [check.Job(i, Path(f"s{i}.toml"), s) for i, s in enumerate(scenes, 1)]
-    settings = check.Settings(None, CpuOptions(), None, None, compare.DEFAULT_THRESHOLD, 1, None, None, "--threads")
+    jobs = [workers.Job(i, Path(f"s{i}.toml"), s) for i, s in enumerate(scenes, 1)]
+    settings = workers.Settings(None, CpuOptions(), None, None, compare.DEFAULT_THRESHOLD, 1, None, None, "--threads")
     outcomes = check.run_jobs(jobs, settings, 1, None, "llvmpipe")
     sizes = [len(pickle.dumps(o)) for o in outcomes]
     assert all(o.case.comparison.passed and o.case.comparison.covered > 0 for o in outcomes)

@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from phongref.validate import check
+from phongref.validate import workers
 from test_faults import _cases, _endless_frag, _scenes, run
 
 CLUSTER = "local:2"
@@ -33,7 +33,7 @@ def test_a_case_that_fails_fails_on_the_cluster_too(tmp_path, capsys):
 
 def test_a_worker_killed_on_the_cluster_fails_its_case_and_the_batch_goes_on(tmp_path, capsys, monkeypatch):
     scenes = _scenes(tmp_path, 10, 10, 10)
-    monkeypatch.setenv(check.FAULT_ENV, "kill:2")  # the workers inherit it: case 2's kills itself
+    monkeypatch.setenv(workers.FAULT_ENV, "kill:2")  # the workers inherit it: case 2's kills itself
     code, out, err = run(capsys, "check", *scenes, "--json", "--cluster", CLUSTER)
     assert code == 1 and "Traceback" not in err, err
     first, second, third = _cases(out)

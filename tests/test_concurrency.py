@@ -18,7 +18,7 @@ import pytest
 
 from phongref.runtime import tempfiles
 from phongref.cpu_ref.output import Frame, read_image, write_image
-from phongref.validate import check, references
+from phongref.validate import references, report as html_report
 
 pytest_plugins = ["pytester"]
 
@@ -171,7 +171,7 @@ def test_a_run_killed_at_a_random_point_leaves_nothing_half_written_that_is_trus
         if refs.exists():
             _valid_references(refs)  # every reference that exists is whole
         if report.exists():  # a report is complete or absent, never partial
-            assert (report / "index.html").is_file() and (report / check.REPORT_MARK).is_file()
+            assert (report / "index.html").is_file() and (report / html_report.REPORT_MARK).is_file()
     # The next run ignores and removes whatever the killed ones left, and finishes.
     proc = _check(*scenes, "--references", refs, "--update", "--report", report)
     out, err = proc.communicate(timeout=300)

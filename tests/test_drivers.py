@@ -18,7 +18,7 @@ import pytest
 from phongref.cpu_ref import raster
 from phongref.cpu_ref.pipeline import CpuOptions
 from phongref.gpu import context
-from phongref.validate import check, compare
+from phongref.validate import cases, compare
 
 SCRIPTS = Path(__file__).parent.parent / "scripts"
 DRIVERS = [("softpipe", "egl"), ("softpipe", "osmesa"), ("llvmpipe", "egl"), ("llvmpipe", "osmesa")]
@@ -41,8 +41,8 @@ def test_the_reference_snaps_to_8_bits_unless_told():
 @pytest.mark.parametrize("reported, expected", [(4, 4), (8, 8), (12, raster.MAX_SUBPIXEL_BITS)])
 def test_check_snaps_the_reference_to_the_contexts_subpixel_bits(reported, expected):
     ctx = SimpleNamespace(info={"GL_SUBPIXEL_BITS": reported})
-    assert check.driver_options(CpuOptions(), ctx).subpixel_bits == expected
-    assert check.driver_options(CpuOptions(subpixel_bits=6), ctx).subpixel_bits == 6  # an explicit choice stays
+    assert cases.driver_options(CpuOptions(), ctx).subpixel_bits == expected
+    assert cases.driver_options(CpuOptions(subpixel_bits=6), ctx).subpixel_bits == 6  # an explicit choice stays
 
 
 def test_the_edge_margin_is_four_steps_of_the_drivers_grid():
@@ -51,7 +51,7 @@ def test_the_edge_margin_is_four_steps_of_the_drivers_grid():
 
 
 def test_check_reads_the_subpixel_bits_of_the_context_it_renders_with(gl_context):
-    options = check.driver_options(CpuOptions(), gl_context)
+    options = cases.driver_options(CpuOptions(), gl_context)
     assert options.snap_bits == min(gl_context.info["GL_SUBPIXEL_BITS"], raster.MAX_SUBPIXEL_BITS)
 
 

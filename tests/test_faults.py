@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from phongref.cli import main
+from phongref.cli import main, parse_timeout
 from phongref.runtime import tempfiles
-from phongref.validate import check, report as html_report
+from phongref.validate import check, report as html_report, workers
 
 SHADERS = Path(__file__).parent.parent / "shaders"
 SCENE = "[image]\nwidth = 24\nheight = 24\n[material]\nn = {n}\n[lights]\npoints = [{{ position = [0, 0, 3] }}]\n"
@@ -64,7 +64,7 @@ def _cases(out: str) -> list[dict]:
 @pytest.mark.parametrize("jobs", ["1", "2"])
 def test_a_worker_killed_fails_its_case_with_the_reason_and_the_batch_goes_on(jobs, tmp_path, capsys, monkeypatch):
     scenes = _scenes(tmp_path, 10, 10, 10)
-    monkeypatch.setenv(check.FAULT_ENV, "kill:2")  # the worker on case 2 sends itself SIGKILL
+    monkeypatch.setenv(workers.FAULT_ENV, "kill:2")  # the worker on case 2 sends itself SIGKILL
     code, out, err = run(capsys, "check", *scenes, "--json", "--jobs", jobs)
     assert code == 1 and "Traceback" not in err, err
     first, second, third = _cases(out)
@@ -81,7 +81,7 @@ def test_without_a_fault_every_case_passes_in_workers(tmp_path, capsys):
 
 def test_a_killed_case_is_listed_with_its_reason_in_the_summary_and_the_report(tmp_path, capsys, monkeypatch):
     scenes = _scenes(tmp_path, 10, 10)
-    monkeypatch.setenv(check.FAULT_ENV, "kill:1")
+    monkeypatch.setenv(workers.FAULT_ENV, "kill:1")
     code, out, err = run(capsys, "check", *scenes, "--report", tmp_path / "report", "--junit-xml", tmp_path / "j.xml")
     assert code == 1, err
     assert f"FAIL {scenes[0]} [phong/perspective/phong 24x24]: worker died: signal 9 (SIGKILL)" in out
@@ -111,14 +111,14 @@ def test_the_timeout_is_checked_before_anything_runs(tmp_path, capsys):
     for bad in ("-1", "nan", "inf"):
         code, out, err = run(capsys, "check", scene, "--timeout", bad)
         assert code == 2 and out == "" and err.startswith("phongref: --timeout: ") and err.count("\n") == 1, err
-    assert check.parse_timeout(None) == check.DEFAULT_TIMEOUT_S and check.parse_timeout(0.0) is None
+    assert parse_timeout(None) == check.DEFAULT_TIMEOUT_S and parse_timeout(0.0) is None
 
 
 # A GL context that fails mid-batch ------------------------------------------------
 
 def test_a_context_that_fails_is_recreated_once_and_said_so(tmp_path, capsys, monkeypatch):
     scenes = _scenes(tmp_path, 10, 10, 10)
-    monkeypatch.setenv(check.FAULT_ENV, "lose-context:2")
+    monkeypatch.setenv(workers.FAULT_ENV, "lose-context:2")
     code, out, err = run(capsys, "check", *scenes, "--json")
     assert code == 0, err
     assert [c["passed"] for c in _cases(out)] == [True] * 3
@@ -142,7 +142,7 @@ def test_a_report_replaces_the_earlier_one_whole(tmp_path, capsys):
     good, = _scenes(tmp_path / "good", 10)
     code, out, err = run(capsys, "check", good, "--report", report)
     assert code == 0, err
-    assert sorted(p.name for p in report.iterdir()) == [check.REPORT_MARK, "index.html"]  # no stale failure folder
+    assert sorted(p.name for p in report.iterdir()) == [html_report.REPORT_MARK, "index.html"]  # no stale failure folder
     assert "s1.toml" in (report / "index.html").read_text()
     assert [p.name for p in tmp_path.iterdir() if tempfiles.is_temporary(p.name)] == []
 

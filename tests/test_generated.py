@@ -26,7 +26,7 @@ from phongref.cpu_ref.scene_file import load_scene, parse_scene
 from phongref.gpu.render import render as gpu_render
 from phongref.seed.generated import MESHES, generated_scene, write_generated
 from phongref.seed.suite import INTERPOLATIONS, MODELS, to_toml
-from phongref.validate import check, compare
+from phongref.validate import cases, compare
 
 # Scenes at 64x64 run in pytest (about 0.1 s each); scripts/generated_suite.py runs 1,000 at 512x512.
 SUITE_COUNT = 150
@@ -51,7 +51,7 @@ def test_a_written_scene_loads_as_its_document():
 def test_check_passes_a_generated_suite_without_a_false_failure(gl_context, tmp_path):
     failed = []
     for path in write_generated(tmp_path, SUITE_COUNT, size=SUITE_SIZE):
-        case = check.run_case(path, load_scene(path), gl_context, pipeline.CpuOptions(), None, None,
+        case = cases.run_case(path, load_scene(path), gl_context, pipeline.CpuOptions(), None, None,
                               compare.DEFAULT_THRESHOLD).case
         if not case.comparison.passed:
             failed.append(f"{path.stem} [{case.variant}]: {'; '.join(case.comparison.reasons)}")
@@ -61,7 +61,7 @@ def test_check_passes_a_generated_suite_without_a_false_failure(gl_context, tmp_
 @pytest.mark.parametrize("index", [49, 50, 174, 407, 654, 690])
 def test_the_scenes_that_failed_by_one_pixel_pass(gl_context, index):
     scene = parse_scene(generated_scene(index, size=512), f"generated {index}")
-    result = check.run_case(Path(f"gen_{index}"), scene, gl_context, pipeline.CpuOptions(), None, None,
+    result = cases.run_case(Path(f"gen_{index}"), scene, gl_context, pipeline.CpuOptions(), None, None,
                             compare.DEFAULT_THRESHOLD)
     assert result.case.comparison.passed, result.case.comparison.reasons
 
@@ -185,12 +185,12 @@ def test_a_handed_over_pixel_with_a_wrong_value_still_fails():
 def _case(gl_context, index: int = 3, size: int = 64):
     scene = parse_scene(generated_scene(index, size=size), f"generated {index}")
     prepared = pipeline.prepare(scene)
-    options = check.driver_options(pipeline.CpuOptions(), gl_context)
-    return scene, gpu_render(prepared, gl_context), check.render_cpu(prepared, options)
+    options = cases.driver_options(pipeline.CpuOptions(), gl_context)
+    return scene, gpu_render(prepared, gl_context), cases.render_cpu(prepared, options)
 
 
 def _check(scene, gpu: Frame, cpu) -> compare.Comparison:
-    return check.compare_case(Path("generated"), scene, "gpu", gpu, 0.0, cpu, compare.DEFAULT_THRESHOLD).case.comparison
+    return cases.compare_case(Path("generated"), scene, "gpu", gpu, 0.0, cpu, compare.DEFAULT_THRESHOLD).case.comparison
 
 
 def test_check_fails_one_interior_pixel_off_by_two_thresholds(gl_context):

@@ -15,7 +15,7 @@ from phongref.cpu_ref.output import png_bytes, read_image
 from phongref.cpu_ref.pipeline import CpuOptions
 from phongref.cpu_ref.scene import Image, Scene
 from phongref.validate import compare
-from phongref.validate.check import run_case
+from phongref.validate.cases import run_case
 from phongref.validate.report import write_html_report
 
 SHADERS = Path(__file__).parent.parent / "shaders"

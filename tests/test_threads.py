@@ -15,7 +15,7 @@ from phongref.cpu_ref import pipeline, raster
 from phongref.runtime import threads
 from phongref.cpu_ref.pipeline import CpuOptions, prepare, render
 from phongref.cpu_ref.scene import Image, Model, Scene, Shading
-from phongref.validate import check
+from phongref.validate import workers
 
 pytest_plugins = ["pytester"]
 
@@ -145,10 +145,10 @@ def test_numba_threads_are_restored_after_a_render():
 
 def test_check_jobs_workers_use_one_thread_each(monkeypatch):
     monkeypatch.setenv(threads.ENV, str(threads.max_threads()))
-    settings = check.Settings(None, CpuOptions(), None, None, 1e-3, 1, None, threads=1,
+    settings = workers.Settings(None, CpuOptions(), None, None, 1e-3, 1, None, threads=1,
                               threads_source="check --jobs worker")
     try:
-        check._worker_setup(settings)  # what each worker process does first
+        workers.worker_setup(settings)  # what each worker process does first
         render(prepare(Scene(image=Image(32, 32))))
         assert threads.last_used().threads == 1
         assert threads.last_used().source == "check --jobs worker"

@@ -33,15 +33,13 @@ import socket
 import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
-from typing import TYPE_CHECKING, Sequence
+from typing import Sequence
 
 from phongref.runtime.errors import InputError
 from phongref.cpu_ref.output import replaced_atomically
 
 from .references import ReferenceResult, format_metrics
-
-if TYPE_CHECKING:  # check.py imports this module
-    from .check import Outcome
+from .results import Outcome
 
 SUITE = "phongref check"
 CLASSNAME = "phongref.check"

@@ -308,7 +308,7 @@ class ReferenceResult:
         return head + f"written (replaced a failing reference: {format_metrics(self.comparison)})"
 
     def as_json(self) -> dict:
-        """``{"path", "status"}`` and, when compared, the metrics of phongref.validate.check.Case.as_json."""
+        """``{"path", "status"}`` and, when compared, the metrics of phongref.validate.results.Case.as_json."""
         doc = {"path": str(self.path), "status": self.status}
         if self.comparison is not None:
             c = self.comparison

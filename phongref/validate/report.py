@@ -18,14 +18,22 @@ The GPU and CPU images are the contract's 8-bit PNG of the colour,
 clamp(RGB, 0, 1) with alpha; pixels no polygon covers show a blue checkerboard.
 The page's frame, style and script are package data
 (``phongref/validate/templates/report.html``, ``report.css``, ``report.js``).
+
+``check`` builds the report in a staging folder (:func:`staged_report`) that
+replaces the earlier report when the run ends; each case's worker writes its
+failure images and section there as soon as the case is done
+(:func:`write_case`).
 """
 
 from __future__ import annotations
 
 import base64
+import contextlib
 import functools
 import html
 import importlib.resources
+import os
+import re
 import shutil
 import tempfile
 from dataclasses import asdict
@@ -33,13 +41,13 @@ from pathlib import Path
 
 import numpy as np
 
-from phongref.cpu_ref.output import Frame, png_bytes, replaced_atomically, write_pixels
+from phongref.cpu_ref import provenance
+from phongref.cpu_ref.output import Frame, check_writable_folder, png_bytes, replaced_atomically, write_pixels
+from phongref.runtime import tempfiles
+from phongref.runtime.errors import InputError
 
-from . import compare
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:  # check.py imports this module
-    from .check import Case, CaseResult
+from . import compare, references
+from .results import Case, CaseResult
 
 METRICS = ("covered", "coverage_mismatch", "nonfinite", "max_abs", "max_at", "mean_abs", "rms", "psnr", "nfail",
            "gpu_ms", "cpu_ms")
@@ -241,3 +249,109 @@ def _data_uri(pixels: np.ndarray, channels: tuple[str, ...]) -> str:
     with tempfile.TemporaryDirectory() as tmp:
         path = write_pixels(pixels, channels, Path(tmp) / "image.png")
         return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
+
+
+# check's report folder ----------------------------------------------------------------
+
+REPORT_MARK = ".phongref-report"  # marks a folder as a report that a later run may replace
+
+
+@contextlib.contextmanager
+def staged_report(report: Path | None):
+    """A staging folder beside ``report`` (None: none), swapped in for it when the run succeeds.
+
+    An interrupted, killed or disk-full run leaves the earlier report as it
+    was (and its own staging folder, named by runtime.tempfiles' scheme, is
+    removed then, or by the next run); a finished run replaces the whole
+    folder, so no failure folder of an earlier run stays.  A folder that holds
+    anything but a phongref report is refused rather than replaced.
+    """
+    if report is None:
+        yield None
+        return
+    _check_report_target(report)
+    try:
+        report.parent.mkdir(parents=True, exist_ok=True)
+        tempfiles.remove_stale(report.parent)
+        staging = tempfiles.make_staging(report.parent, report.name)
+    except OSError as exc:
+        raise InputError(f"{report}: cannot create report folder: {exc.strerror}") from None
+    try:
+        yield staging
+        (staging / REPORT_MARK).touch()
+        _swap_in(staging, report)
+    except OSError as exc:  # a full disk, a folder that became unwritable: the earlier report stays
+        raise InputError(f"{report}: cannot write report: {exc.strerror or exc}") from None
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def _check_report_target(report: Path) -> None:
+    if report.exists() and not report.is_dir():
+        raise InputError(f"{report}: cannot create report folder: it is a file")
+    if report.is_dir():  # it is replaced at the end: refuse up front what could not be
+        check_writable_folder(report, "report folder")
+    if report.is_dir() and any(report.iterdir()) and not _is_report(report):
+        raise InputError(f"{report}: report folder holds files that are not a phongref report; "
+                         "give a new or empty folder")
+
+
+def _is_report(folder: Path) -> bool:
+    """A folder this command wrote (its mark, or an earlier version's index.html)."""
+    if (folder / REPORT_MARK).exists():
+        return True
+    try:
+        with open(folder / "index.html", encoding="utf-8", errors="replace") as page:
+            return "<h1>phongref check</h1>" in page.read(4096)  # the heading of templates/report.html
+    except OSError:
+        return False
+
+
+def _swap_in(staging: Path, report: Path) -> None:
+    """Put the staging folder in the report's place; the earlier report is removed after."""
+    old = report.parent / tempfiles.temporary_name(report.name) if report.exists() else None
+    try:
+        if old is not None:
+            os.rename(report, old)
+        try:
+            os.rename(staging, report)
+        except OSError:
+            if old is not None:  # the earlier report back in its place
+                os.rename(old, report)
+            raise
+    except OSError as exc:
+        raise InputError(f"{report}: cannot replace report folder: {exc.strerror}") from None
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def write_case(report: Path, index: int, result: CaseResult, ref: references.ReferenceResult | None,
+               thresholds: dict) -> None:
+    """A finished case's failure images and its section of the page, written at once."""
+    if not result.case.cpu_ok:
+        write_failure(report, index, result)
+    if ref is not None and ref.status == "failed":
+        write_reference_failure(report, index, result, ref)
+    write_section(report, index, result, thresholds)
+
+
+def write_failure(report: Path, index: int, result: CaseResult) -> Path:
+    """GPU and CPU images, the difference and its heat map of a failing case, in its own folder."""
+    case = result.case
+    folder = report / re.sub(r"[^\w.-]", "_", f"{index:03d}_{Path(case.scene).stem}_{case.shading}_{case.interpolation}")
+    attributes = {"gpu": result.gpu_attributes, "cpu": result.cpu_attributes,
+                  "diff": provenance.difference_attributes(result.gpu_attributes, "|gpu - cpu|")}
+    references.write_comparison_images(folder, result.diff, threshold=case.comparison.threshold,
+                                       attributes=attributes, gpu=result.gpu, cpu=result.cpu)
+    return folder
+
+
+def write_reference_failure(report: Path, index: int, result: CaseResult, ref: references.ReferenceResult) -> Path:
+    """GPU and stored reference images, the difference and its heat map of a failing stored reference."""
+    folder = report / f"{index:03d}_{Path(result.case.scene).stem}_reference"
+    attributes = {"gpu": result.gpu_attributes,
+                  "reference": {**references.stored_attributes(ref.path), "phongref:image": f"stored reference {ref.path}"},
+                  "diff": provenance.difference_attributes(result.gpu_attributes, "|gpu - reference|")}
+    references.write_comparison_images(folder, ref.diff, threshold=ref.comparison.threshold, attributes=attributes,
+                                       gpu=result.gpu, reference=ref.reference)
+    return folder

@@ -22,20 +22,44 @@ and watches them:
 
 Workers are started with the "spawn" method: a fresh interpreter, with
 nothing of the parent's GL context or threads.
+
+check's jobs
+------------
+A :class:`Job` is one case; :func:`worker_setup` gives each worker its GL
+context and thread settings (:class:`Settings`, sent once), and
+:func:`run_job` runs a case there (:func:`phongref.validate.cases.run_case`,
+its GPU frame bounded by the timeout, on a context replaced once when it
+fails), writes its failure images, stored reference and report section at
+once, and returns its :class:`~phongref.validate.results.Outcome`.
+:func:`faulted` is the Outcome of a case that could not finish.  For the
+tests, ``PHONGREF_TEST_FAULT`` (:data:`FAULT_ENV`) injects faults: ``kill:N``
+makes the worker on case N kill itself, ``lose-context:N`` fails its GL
+context once.
 """
 
 from __future__ import annotations
 
 import ctypes
+import dataclasses
+import math
 import multiprocessing
 import multiprocessing.connection
+import os
 import signal
 import time
 import traceback
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from phongref.cpu_ref import pipeline, provenance
+from phongref.cpu_ref.scene import Scene
+from phongref.runtime import threads
 from phongref.runtime.errors import InputError
+
+from phongref.gpu import context
+from . import cases, compare, references, report as html_report
+from .results import Case, Outcome
 
 # How long a worker asked to stop may take before it is killed.
 STOP_GRACE_S = 2.0
@@ -274,3 +298,138 @@ def _die_with_parent() -> None:
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
     except (OSError, AttributeError):
         pass
+
+
+# check's jobs ----------------------------------------------------------------------
+
+FAULT_ENV = "PHONGREF_TEST_FAULT"  # test-only fault injection, see _inject_fault
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What every case of a run shares; sent once to each worker.
+
+    report : Path or None   the report's staging folder: failure images and page sections go here
+    thresholds : dict       the run's thresholds, shown on the report's cases
+    """
+
+    gl: str | None
+    options: pipeline.CpuOptions
+    vert: Path | None
+    frag: Path | None
+    threshold: float
+    min_coverage: int
+    relative: float | None
+    threads: int | str | None
+    threads_source: str
+    update: bool = False
+    report: Path | None = None
+    thresholds: dict = field(default_factory=dict)
+    cpu_checked: bool = True  # False (--no-cpu): GPU frames stored without the CPU reference's say
+
+
+@dataclass(frozen=True)
+class Job:
+    """One case for a worker: its number (from 1), scene file, scene and stored reference's location."""
+
+    index: int
+    path: Path
+    scene: Scene
+    location: references.Location | None = None
+
+
+@dataclass
+class WorkerState:
+    """A worker's GL context (replaced once when it fails) and the run's settings."""
+
+    settings: Settings
+    ctx: object
+
+
+def worker_setup(settings: Settings) -> WorkerState:
+    """What each worker does first: its thread settings and its GL context."""
+    threads.set_threads(settings.threads, settings.threads_source)
+    return WorkerState(settings, context.get_context(settings.gl))
+
+
+def run_job(job: Job, state: WorkerState, reporter: Reporter) -> Outcome:
+    """One case in a worker: both renders, the comparisons, and at once its images and report section."""
+    s = state.settings
+    _inject_fault(job.index)
+
+    def gpu_frame(prepared: pipeline.PreparedScene):
+        reporter.timed(True)  # only the GPU work is bounded by --timeout: the CPU reference's cost is known
+        frame = _gpu_frame(job, prepared, state, reporter)
+        reporter.timed(False)
+        return frame
+
+    # the CPU reference snaps to the sub-pixel bits of the worker's driver
+    result = cases.run_case(job.path, job.scene, state.ctx, s.options, s.vert, s.frag, s.threshold,
+                            s.min_coverage, s.relative, gpu_frame=gpu_frame)
+    if not s.cpu_checked:
+        result = dataclasses.replace(result, case=dataclasses.replace(result.case, cpu_checked=False))
+    ref = None
+    if job.location is not None:
+        # An update records only GPU frames that agree with the CPU reference (all of them with --no-cpu).
+        ref = references.check_reference(result.gpu, job.location, result.edge, s.threshold,
+                                         update=s.update and result.case.cpu_ok,
+                                         attributes=provenance.reference_attributes(result.gpu_attributes,
+                                                                                    s.cpu_checked),
+                                         bounds=cases.scene_bounds(job.scene, s.relative))
+    if s.report is not None:
+        html_report.write_case(s.report, job.index, result, ref, s.thresholds)
+    return Outcome(result.case, ref and dataclasses.replace(ref, reference=None, diff=None))
+
+
+def _gpu_frame(job: Job, prepared: pipeline.PreparedScene, state: WorkerState, reporter: Reporter):
+    """The GPU frame and its warm time; a context that fails is replaced once and the case rendered again."""
+    import moderngl
+
+    try:
+        return _checked_render(job, prepared, state)
+    except moderngl.Error as exc:
+        reporter.note(f"{job.path}: the GL context failed ({_one_line(exc)}); created a new one, "
+                      "rendering the case again")
+    state.ctx = context.create_context(state.ctx.extra)
+    try:
+        return _checked_render(job, prepared, state, retry=True)
+    except moderngl.Error as exc:
+        raise Fault(f"the GL context failed twice: {_one_line(exc)}") from None
+
+
+def _checked_render(job: Job, prepared: pipeline.PreparedScene, state: WorkerState, retry: bool = False):
+    """A warm GPU frame, with the GL error state checked after it (GL_CONTEXT_LOST among others)."""
+    import moderngl
+
+    if not retry and os.environ.get(FAULT_ENV) == f"lose-context:{job.index}":
+        raise moderngl.Error(f"context lost (injected by {FAULT_ENV})")
+    s = state.settings
+    result = cases.warm_gpu_frame(prepared, state.ctx, s.vert, s.frag)
+    error = state.ctx.error
+    if error != "GL_NO_ERROR":
+        raise moderngl.Error(f"{error} after the frame")
+    return result
+
+
+def _inject_fault(index: int) -> None:
+    """Test-only: ``PHONGREF_TEST_FAULT=kill:N`` makes the worker on case N kill itself
+    (as the out-of-memory killer would), ``lose-context:N`` fails its GL context once."""
+    if os.environ.get(FAULT_ENV) == f"kill:{index}":
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _one_line(exc: BaseException) -> str:
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    return lines[0] if lines else type(exc).__name__
+
+
+def faulted(job: Job, reason: str, threshold: float, min_coverage: int, renderer: str) -> Outcome:
+    """The failing Outcome of a case that could not finish (its worker died or timed out)."""
+    W, H = job.scene.image.width, job.scene.image.height
+    nan = math.nan
+    comparison = compare.Comparison(W, H, covered=0, coverage_mismatch=0, nonfinite=0, max_abs=nan, mean_abs=nan,
+                                    rms=nan, psnr=nan, nfail=0, threshold=threshold, min_coverage=min_coverage,
+                                    fault=reason)
+    s = job.scene.shading
+    return Outcome(Case(scene=str(job.path), shading=s.model, interpolation=s.interpolation, renderer=renderer,
+                        comparison=comparison, gpu_ms=0.0, cpu_ms=0.0, specular=s.specular))

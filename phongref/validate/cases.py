@@ -1,0 +1,155 @@
+"""Running a ``phongref check`` case: render a scene on both backends and compare.
+
+:func:`run_case` renders one scene on the GPU (a warm, timed frame) and with
+the CPU reference, snapped to the context's sub-pixel bits
+(:func:`driver_options`), and compares them (:func:`compare_case`) under the
+scene's threshold (:func:`scene_bounds`).  check's workers run every case
+through it (:mod:`phongref.validate.workers`, which bound the GPU frame by
+``--timeout``); ``phongref watch`` and the pytest plugin use the steps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from phongref.cpu_ref import pipeline, provenance
+from phongref.cpu_ref.output import Frame
+from phongref.cpu_ref.programs import model_label
+from phongref.cpu_ref.scene import Scene
+
+from phongref.gpu import programs
+from phongref.gpu import render as gpu_render
+from . import bounds, compare
+from .results import Case, CaseResult
+
+
+def _timed_ms(fn, *args, **kwargs):
+    """(fn's result, its time in milliseconds)."""
+    start = time.perf_counter()
+    result = fn(*args, **kwargs)
+    return result, (time.perf_counter() - start) * 1e3
+
+
+def warm_gpu_frame(prepared: pipeline.PreparedScene, ctx, vert=None, frag=None) -> tuple[Frame, float]:
+    """(the GPU frame, its time in milliseconds): rendered once to warm up (shader compile,
+    allocations), then timed on a second render."""
+    gpu_render.render(prepared, ctx, vert=vert, frag=frag)
+    return _timed_ms(gpu_render.render, prepared, ctx, vert=vert, frag=frag)
+
+
+@dataclass(frozen=True)
+class CpuRender:
+    """The CPU reference's part of a case; made in a worker process with --jobs.
+
+    frame : Frame
+    edge : (H, W) bool   pixels within the edge margin (compare.edge_margin of the
+                         options' sub-pixel bits) of a drawn edge
+    ms : float           warm frame time
+    options : CpuOptions the switches it was rendered with
+    fragments : EdgeFragments   what nearby triangles give at the edge pixels
+    """
+
+    frame: Frame
+    edge: np.ndarray
+    ms: float
+    options: pipeline.CpuOptions = pipeline.CpuOptions()
+    fragments: pipeline.EdgeFragments | None = None
+
+
+def render_cpu(prepared: pipeline.PreparedScene, options: pipeline.CpuOptions) -> CpuRender:
+    """Render the CPU reference with its edge pixels and edge fragments, then time a warm frame.
+
+    The first render is the warm-up of the timed one: it runs every kernel the timed frame
+    runs (compiling them in a fresh process) and sizes the target's buffers."""
+    target = pipeline.RasterTarget()
+    margin = compare.edge_margin(options.snap_bits)
+    frame, geometry = pipeline.render_with_geometry(prepared, options, target=target, edge_margin=margin)
+    _, ms = _timed_ms(pipeline.render_with_geometry, prepared, options, target=target)
+    H, W = frame.alpha.shape
+    return CpuRender(frame, geometry.edge_pixels(H, W, margin), ms, options, geometry.edge_fragments)
+
+
+def driver_options(options: pipeline.CpuOptions, ctx) -> pipeline.CpuOptions:
+    """``options`` with the context's sub-pixel precision (GL_SUBPIXEL_BITS) unless they name
+    one, so that the CPU reference predicts the coverage of the driver being checked (at most
+    MAX_SUBPIXEL_BITS: a finer grid than that moves edges by less than the edge margin)."""
+    from phongref.cpu_ref.raster import MAX_SUBPIXEL_BITS
+
+    if options.subpixel_bits is not None:
+        return options
+    bits = min(int(ctx.info["GL_SUBPIXEL_BITS"]), MAX_SUBPIXEL_BITS)
+    return dataclasses.replace(options, subpixel_bits=bits)
+
+
+def scene_bounds(scene: Scene, relative: float | None = None) -> tuple[float, float]:
+    """(relative, scale) parts of a scene's threshold: derived from float32 rounding
+    (phongref.validate.bounds) when ``relative`` is None, else ``relative`` and no scale part."""
+    if relative is None:
+        b = bounds.derived(scene)
+        return b.relative, b.scale
+    return relative, 0.0
+
+
+def compare_case(path: Path, scene: Scene, renderer: str, gpu: Frame, gpu_ms: float, cpu: CpuRender,
+                 threshold: float, min_coverage: int = compare.DEFAULT_MIN_COVERAGE,
+                 vert: Path | None = None, frag: Path | None = None, relative: float | None = None) -> CaseResult:
+    """Compare a GPU frame with the CPU reference's render of the same scene.
+
+    ``relative`` None: the scene's derived float32 bound on top of ``threshold``;
+    a number: that relative part and no other (0: absolute only)."""
+    rel, scale = scene_bounds(scene, relative)
+    result, diff = compare.compare(gpu, cpu.frame, cpu.edge, threshold, min_coverage, relative=rel, scale=scale,
+                                   fragments=cpu.fragments)
+    case = Case(
+        scene=str(path),
+        shading=model_label(scene.shading.model),
+        interpolation=scene.shading.interpolation,
+        renderer=renderer,
+        comparison=result,
+        gpu_ms=gpu_ms,
+        cpu_ms=cpu.ms,
+        specular=scene.shading.specular,
+        vert=None if vert is None else str(vert),
+        frag=None if frag is None else str(frag),
+    )
+    gpu_attributes = provenance.attributes(scene, renderer, shader_sha256=programs.shader_digest(scene, vert, frag))
+    return CaseResult(case, gpu, cpu.frame, diff, cpu.edge, gpu_attributes,
+                      provenance.cpu_attributes(scene, cpu.options))
+
+
+GpuFrame = Callable[[pipeline.PreparedScene], tuple[Frame, float]]
+
+
+def run_case(path: Path, scene: Scene, ctx, options: pipeline.CpuOptions, vert, frag,
+             threshold: float, min_coverage: int = compare.DEFAULT_MIN_COVERAGE,
+             relative: float | None = None, gpu_frame: GpuFrame | None = None) -> CaseResult:
+    """Render one scene on both backends, in this process, and compare; the CPU reference
+    snaps to the context's sub-pixel bits.
+
+    Parameters
+    ----------
+    path : Path                 the scene's file, as the case names it
+    ctx : moderngl.Context      the GPU frame's context; its driver gives the sub-pixel bits and the renderer
+    options : CpuOptions        the CPU reference's switches
+    vert, frag : Path or None   user shader files
+    threshold, min_coverage, relative
+        as :func:`compare_case`
+    gpu_frame : prepared -> (Frame, ms), optional
+        makes the GPU frame on ``ctx``'s driver (default :func:`warm_gpu_frame` on ``ctx``);
+        check's workers bound it by ``--timeout`` and replace a context that fails
+    """
+    options = driver_options(options, ctx)
+    renderer = ctx.info["GL_RENDERER"]
+    prepared = pipeline.prepare(scene)  # one mesh and one set of matrices for both
+    if gpu_frame is None:
+        frame, gpu_ms = warm_gpu_frame(prepared, ctx, vert, frag)
+    else:
+        frame, gpu_ms = gpu_frame(prepared)
+    return compare_case(path, scene, renderer, frame, gpu_ms, render_cpu(prepared, options),
+                        threshold, min_coverage, vert, frag, relative)

@@ -1,0 +1,96 @@
+"""What a ``phongref check`` case gives: its metrics (:class:`Case`), with its images
+(:class:`CaseResult`), or with its stored reference's verdict (:class:`Outcome`).
+
+The summary, the JSON, JUnit XML (:mod:`phongref.validate.ci`) and the HTML
+report (:mod:`phongref.validate.report`) read these types; they are made by
+running cases (:mod:`phongref.validate.cases`) and by check's workers
+(:mod:`phongref.validate.workers`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from phongref.cpu_ref.output import Frame
+
+from . import compare
+from .references import ReferenceResult
+
+
+@dataclass(frozen=True)
+class Case:
+    """One scene's result, in the contract's JSON fields."""
+
+    scene: str
+    shading: str
+    interpolation: str
+    renderer: str
+    comparison: compare.Comparison
+    gpu_ms: float
+    cpu_ms: float
+    specular: str = "phong"
+    vert: str | None = None  # user shader files as given; None: the built-in stage
+    frag: str | None = None
+    cpu_checked: bool = True  # False (--no-cpu): the comparison is shown, not applied
+
+    @property
+    def cpu_ok(self) -> bool:
+        """Nothing against the case from the CPU side: it agreed, or was not checked."""
+        return not self.cpu_checked or self.comparison.passed
+
+    @property
+    def variant(self) -> str:
+        """The settings that tell cases of one scene apart, e.g. ``phong/perspective/phong 256x256``."""
+        c = self.comparison
+        shaders = "".join(f" {name}={path}" for name, path in (("vert", self.vert), ("frag", self.frag)) if path)
+        return f"{self.shading}/{self.interpolation}/{self.specular} {c.width}x{c.height}{shaders}"
+
+    def as_json(self) -> dict:
+        c = asdict(self.comparison)
+        doc = {"scene": self.scene, "shading": self.shading, "interpolation": self.interpolation,
+               "specular": self.specular, "vert": self.vert, "frag": self.frag, "renderer": self.renderer}
+        doc.update({k: c[k] for k in ("width", "height", "covered", "coverage_mismatch", "nonfinite")})
+        doc.update({k: _finite_or_none(c[k]) for k in ("max_abs", "mean_abs", "rms", "psnr")})
+        doc["max_at"] = self.comparison.max_at  # the worst pixel and channel, as idiff prints it
+        doc.update({k: c[k] for k in ("nfail", "threshold", "relative_threshold", "scale_threshold", "min_coverage")})
+        doc.update({"passed": self.comparison.passed, "reasons": self.comparison.reasons,
+                    "gpu_ms": round(self.gpu_ms, 3), "cpu_ms": round(self.cpu_ms, 3),
+                    "cpu_checked": self.cpu_checked})
+        return doc
+
+
+def _finite_or_none(x: float) -> float | None:
+    """JSON has no Inf or NaN: a non-finite metric is written as null."""
+    return x if math.isfinite(x) else None
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """A case with its images, for reports and stored references.
+
+    case : Case
+    gpu, cpu : Frame        the two renders
+    diff : (H, W) float32   |GPU - CPU| per pixel, the largest over R, G, B (inf where non-finite)
+    edge : (H, W) bool      the pixels given the edge allowance
+    gpu_attributes, cpu_attributes : dict
+        the two frames' provenance (cpu_ref.provenance), written into their files
+    """
+
+    case: Case
+    gpu: Frame
+    cpu: Frame
+    diff: np.ndarray
+    edge: np.ndarray
+    gpu_attributes: dict = field(default_factory=dict)
+    cpu_attributes: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """A finished case without its images: all that the summary, the JSON, JUnit and the report's index read."""
+
+    case: Case
+    reference: ReferenceResult | None = None
