@@ -16,12 +16,24 @@ pixelated``).
 
 The GPU and CPU images are the contract's 8-bit PNG of the colour,
 clamp(RGB, 0, 1) with alpha; pixels no polygon covers show a blue checkerboard.
+The page's frame, style and script are package data
+(``phongref/validate/templates/report.html``, ``report.css``, ``report.js``).
+
+``check`` builds the report in a staging folder (:func:`staged_report`) that
+replaces the earlier report when the run ends; each case's worker writes its
+failure images and section there as soon as the case is done
+(:func:`write_case`).
 """
 
 from __future__ import annotations
 
 import base64
+import contextlib
+import functools
 import html
+import importlib.resources
+import os
+import re
 import shutil
 import tempfile
 from dataclasses import asdict
@@ -29,13 +41,13 @@ from pathlib import Path
 
 import numpy as np
 
-from phongref.cpu_ref.output import Frame, png_bytes, replaced_atomically, write_pixels
+from phongref.cpu_ref import provenance
+from phongref.cpu_ref.output import Frame, check_writable_folder, png_bytes, replaced_atomically, write_pixels
+from phongref.runtime import tempfiles
+from phongref.runtime.errors import InputError
 
-from . import compare
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:  # check.py imports this module
-    from .check import Case, CaseResult
+from . import compare, references
+from .results import Case, CaseResult
 
 METRICS = ("covered", "coverage_mismatch", "nonfinite", "max_abs", "max_at", "mean_abs", "rms", "psnr", "nfail",
            "gpu_ms", "cpu_ms")
@@ -85,14 +97,14 @@ def write_index(report_dir: Path, cases: list[Case], thresholds: dict) -> Path:
     """
     report_dir = Path(report_dir)
     numbered = sorted(enumerate(cases, 1), key=lambda item: item[1].comparison.passed)  # stable: failures first
-    head, tail = _PAGE.format(
+    head, tail = _template("report.html").format(
         title=_e(_counts_text(cases)),
         counts=_counts_html(cases),
         thresholds=_dl("thresholds", thresholds),
         summary="".join(_summary_row(n, c) for n, c in numbered),
         cases=_CASES_MARK,
-        css=_CSS,
-        js=_JS,
+        css=_template("report.css"),
+        js=_template("report.js"),
     ).split(_CASES_MARK)
     sections = report_dir / SECTIONS
     try:
@@ -109,6 +121,13 @@ def write_index(report_dir: Path, cases: list[Case], thresholds: dict) -> Path:
 
 SECTIONS = ".sections"  # the cases' parts of the page, until it is written
 _CASES_MARK = "\0cases\0"
+TEMPLATES = "templates"  # the page's files, package data beside this module
+
+
+@functools.cache
+def _template(name: str) -> str:
+    """A file of the page (report.html, report.css, report.js), read once per process."""
+    return (importlib.resources.files(__package__) / TEMPLATES / name).read_text(encoding="utf-8")
 
 
 def _legend() -> str:
@@ -232,98 +251,107 @@ def _data_uri(pixels: np.ndarray, channels: tuple[str, ...]) -> str:
         return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
 
 
-_PAGE = """<!DOCTYPE html>
-<html lang="en">
-<head>
-<meta charset="utf-8">
-<meta name="viewport" content="width=device-width, initial-scale=1">
-<title>{title}</title>
-<style>{css}</style>
-</head>
-<body>
-<h1>phongref check</h1>
-<p class="counts">{counts}</p>
-{thresholds}
-<table class="summary">
-<thead><tr><th>#</th><th>result</th><th>scene</th><th>shading</th><th>size</th><th>max_abs</th><th>nfail</th>
-<th>coverage_mismatch</th><th>nonfinite</th><th>gpu_ms</th><th>cpu_ms</th></tr></thead>
-<tbody>{summary}</tbody>
-</table>
-{cases}
-<script>{js}</script>
-</body>
-</html>
-"""
+# check's report folder ----------------------------------------------------------------
 
-_CSS = """
-body { font: 14px/1.4 system-ui, sans-serif; margin: 16px 24px; color: #222; background: #fafafa; }
-h1 { margin: 0 0 4px; }
-h2 { font-size: 17px; margin: 0 0 4px; word-break: break-all; }
-.FAIL { --status: #c62828; } .PASS { --status: #2e7d32; }
-.counts .FAIL, .counts .PASS, tr td:nth-child(2) a { color: var(--status); font-weight: bold; }
-.summary { border-collapse: collapse; margin: 12px 0 24px; }
-.summary th, .summary td { padding: 2px 10px; border-bottom: 1px solid #ddd; text-align: right; }
-.summary td:nth-child(3) { text-align: left; word-break: break-all; }
-.case { border-left: 6px solid var(--status); background: #fff; padding: 12px 16px; margin: 0 0 24px; }
-.badge { background: var(--status); color: #fff; padding: 0 6px; border-radius: 3px; }
-.meta { margin: 0 0 8px; color: #555; }
-.reasons { margin: 0 0 8px; color: var(--status); font-weight: bold; }
-.values { display: flex; flex-wrap: wrap; gap: 4px 18px; margin: 4px 0; font-variant-numeric: tabular-nums; }
-.values div { display: flex; gap: 6px; } .values dt { color: #666; } .values dd { margin: 0; }
-.values .caption { font-weight: bold; min-width: 80px; }
-.images { display: flex; gap: 12px 24px; margin: 12px 0; }  /* large images shrink to stay side by side */
-figure { margin: 0; min-width: 0; } figcaption { color: #555; }
-img.px { image-rendering: pixelated; max-width: 100%; height: auto; display: block;
-  background: repeating-conic-gradient(#1c2a44 0 25%, #2c3f66 0 50%) 0 0 / 16px 16px; }
-.legend { position: relative; display: block; margin-top: 4px; }
-.legend img.px { width: 100%; height: 12px; }
-.legend i { position: absolute; top: -2px; bottom: -2px; border-left: 2px solid #0a0; }
-.ticks { position: relative; display: flex; justify-content: space-between; font-size: 12px; }
-.ticks .at { position: absolute; transform: translateX(-50%); white-space: nowrap; }
-.flip { outline-offset: 2px; } .flip .bar { margin: 4px 0; }
-.flip button { font: inherit; padding: 0 6px; } .flip button.on { font-weight: bold; }
-.flip .view { overflow: auto; max-width: 100%; cursor: pointer; }
-.flip .view img.px { max-width: none; }
-"""
+REPORT_MARK = ".phongref-report"  # marks a folder as a report that a later run may replace
 
-_JS = """
-"use strict";
-// Each flip view shows the GPU image; hovering it, clicking it, or pressing F
-// (anywhere on the page) shows the other one.
-const views = Array.from(document.querySelectorAll(".flip"));
-for (const view of views) {
-  const img = view.querySelector(".view img"), label = view.querySelector(".shown");
-  const src = {GPU: document.getElementById(view.dataset.gpu).src, CPU: document.getElementById(view.dataset.cpu).src};
-  let pinned = "GPU", hover = false;
-  view.show = () => {
-    const shown = (pinned === "GPU") !== hover ? "GPU" : "CPU";
-    img.src = src[shown]; img.dataset.shown = shown; label.textContent = shown;
-  };
-  view.flip = () => { pinned = pinned === "GPU" ? "CPU" : "GPU"; view.show(); };
-  const area = view.querySelector(".view");
-  area.addEventListener("mouseenter", () => { hover = true; view.show(); });
-  area.addEventListener("mouseleave", () => { hover = false; view.show(); });
-  area.addEventListener("click", view.flip);
-  for (const button of view.querySelectorAll("button")) {
-    button.addEventListener("click", () => {
-      img.style.width = img.naturalWidth * button.dataset.zoom + "px";
-      img.style.height = img.naturalHeight * button.dataset.zoom + "px";
-      for (const b of view.querySelectorAll("button")) b.classList.toggle("on", b === button);
-    });
-  }
-  view.show();
-}
-document.addEventListener("keydown", (event) => {
-  if (event.key === "f" || event.key === "F") views.forEach((view) => view.flip());
-});
-// Record each image's decoded size and place, so that headless checks can read
-// them with --dump-dom.
-window.addEventListener("load", () => {
-  for (const img of document.images) {
-    const r = img.getBoundingClientRect();
-    img.dataset.natural = img.naturalWidth + "x" + img.naturalHeight;
-    img.dataset.rect = [r.left + scrollX, r.top + scrollY, r.width, r.height].map(Math.round).join(",");
-  }
-  document.body.dataset.loaded = "true";
-});
-"""
+
+@contextlib.contextmanager
+def staged_report(report: Path | None):
+    """A staging folder beside ``report`` (None: none), swapped in for it when the run succeeds.
+
+    An interrupted, killed or disk-full run leaves the earlier report as it
+    was (and its own staging folder, named by runtime.tempfiles' scheme, is
+    removed then, or by the next run); a finished run replaces the whole
+    folder, so no failure folder of an earlier run stays.  A folder that holds
+    anything but a phongref report is refused rather than replaced.
+    """
+    if report is None:
+        yield None
+        return
+    _check_report_target(report)
+    try:
+        report.parent.mkdir(parents=True, exist_ok=True)
+        tempfiles.remove_stale(report.parent)
+        staging = tempfiles.make_staging(report.parent, report.name)
+    except OSError as exc:
+        raise InputError(f"{report}: cannot create report folder: {exc.strerror}") from None
+    try:
+        yield staging
+        (staging / REPORT_MARK).touch()
+        _swap_in(staging, report)
+    except OSError as exc:  # a full disk, a folder that became unwritable: the earlier report stays
+        raise InputError(f"{report}: cannot write report: {exc.strerror or exc}") from None
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def _check_report_target(report: Path) -> None:
+    if report.exists() and not report.is_dir():
+        raise InputError(f"{report}: cannot create report folder: it is a file")
+    if report.is_dir():  # it is replaced at the end: refuse up front what could not be
+        check_writable_folder(report, "report folder")
+    if report.is_dir() and any(report.iterdir()) and not _is_report(report):
+        raise InputError(f"{report}: report folder holds files that are not a phongref report; "
+                         "give a new or empty folder")
+
+
+def _is_report(folder: Path) -> bool:
+    """A folder this command wrote (its mark, or an earlier version's index.html)."""
+    if (folder / REPORT_MARK).exists():
+        return True
+    try:
+        with open(folder / "index.html", encoding="utf-8", errors="replace") as page:
+            return "<h1>phongref check</h1>" in page.read(4096)  # the heading of templates/report.html
+    except OSError:
+        return False
+
+
+def _swap_in(staging: Path, report: Path) -> None:
+    """Put the staging folder in the report's place; the earlier report is removed after."""
+    old = report.parent / tempfiles.temporary_name(report.name) if report.exists() else None
+    try:
+        if old is not None:
+            os.rename(report, old)
+        try:
+            os.rename(staging, report)
+        except OSError:
+            if old is not None:  # the earlier report back in its place
+                os.rename(old, report)
+            raise
+    except OSError as exc:
+        raise InputError(f"{report}: cannot replace report folder: {exc.strerror}") from None
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def write_case(report: Path, index: int, result: CaseResult, ref: references.ReferenceResult | None,
+               thresholds: dict) -> None:
+    """A finished case's failure images and its section of the page, written at once."""
+    if not result.case.cpu_ok:
+        write_failure(report, index, result)
+    if ref is not None and ref.status == "failed":
+        write_reference_failure(report, index, result, ref)
+    write_section(report, index, result, thresholds)
+
+
+def write_failure(report: Path, index: int, result: CaseResult) -> Path:
+    """GPU and CPU images, the difference and its heat map of a failing case, in its own folder."""
+    case = result.case
+    folder = report / re.sub(r"[^\w.-]", "_", f"{index:03d}_{Path(case.scene).stem}_{case.shading}_{case.interpolation}")
+    attributes = {"gpu": result.gpu_attributes, "cpu": result.cpu_attributes,
+                  "diff": provenance.difference_attributes(result.gpu_attributes, "|gpu - cpu|")}
+    references.write_comparison_images(folder, result.diff, threshold=case.comparison.threshold,
+                                       attributes=attributes, gpu=result.gpu, cpu=result.cpu)
+    return folder
+
+
+def write_reference_failure(report: Path, index: int, result: CaseResult, ref: references.ReferenceResult) -> Path:
+    """GPU and stored reference images, the difference and its heat map of a failing stored reference."""
+    folder = report / f"{index:03d}_{Path(result.case.scene).stem}_reference"
+    attributes = {"gpu": result.gpu_attributes,
+                  "reference": {**references.stored_attributes(ref.path), "phongref:image": f"stored reference {ref.path}"},
+                  "diff": provenance.difference_attributes(result.gpu_attributes, "|gpu - reference|")}
+    references.write_comparison_images(folder, ref.diff, threshold=ref.comparison.threshold, attributes=attributes,
+                                       gpu=result.gpu, reference=ref.reference)
+    return folder
