@@ -275,6 +275,7 @@ def test_the_fixture_refuses_an_image_over_the_cap_and_renders_one_under_it(pyte
 
 
 def test_a_frame_larger_than_the_memory_available_is_refused_with_the_numbers(capsys, scene, tmp_path, monkeypatch):
+    """Memory: the figure available is set to 100 MiB (``limits.available_memory`` replaced), whatever is free."""
     monkeypatch.setattr(limits, "available_memory", lambda: 100 * limits.MiB)
     need = 4096 * 4096 * limits.FRAME_BYTES_PER_PIXEL // limits.MiB
     err = refused(capsys, "render", scene, "--size", "4096x4096", "-o", tmp_path / "o.png")
@@ -290,7 +291,17 @@ def test_a_frame_larger_than_the_memory_available_is_refused_with_the_numbers(ca
     works(capsys, "render", scene, "--size", "64x64", "-o", tmp_path / "o.png")
 
 
+def test_frame_memory_reservation_is_the_figure_the_memory_check_sees(frame_memory):
+    """The ``frame_memory`` fixture (tests/conftest.py) sets what the check sees, not what the machine has."""
+    need = frame_memory(64, 64, frames=3)
+    assert need == 3 * limits.frame_bytes(64, 64) == limits.available_memory()
+    limits.check_frame_memory(64, 64, frames=3)
+    with pytest.raises(InputError, match="4 frames at once need"):
+        limits.check_frame_memory(64, 64, frames=4)
+
+
 def test_available_memory_is_read_from_the_system():
+    """Memory: reads the machine's figure, and holds for any amount free."""
     available = limits.available_memory()
     assert available is not None and 0 < available <= os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
 

@@ -89,6 +89,12 @@ def test_float32_stays_close_to_float64(name):
 @pytest.mark.parametrize("primitive", ["triangles", "polygons"])
 @pytest.mark.parametrize("precision, tol", [("float64", INCREMENTAL_TOL_F64), ("float32", INCREMENTAL_TOL_F32)])
 def test_incremental_evaluation_stays_close_to_direct(primitive, precision, tol):
+    """Incremental evaluation (x += 1/slope, I += dI) stays within its bound of direct evaluation.
+
+    Memory: sized to fit: two 1024x1024 frames at once (86 MiB each by the
+    estimate), below the memory lock's threshold (tests/conftest.py); the
+    pipeline renders them without the memory check.
+    """
     scene = load_scene(VECTORS / "seed_phong_screen.toml").with_overrides(image={"width": 1024, "height": 1024})
     prepared = prepare(scene)
     direct = render(prepared, CpuOptions(primitive=primitive, precision=precision))

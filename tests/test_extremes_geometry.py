@@ -38,8 +38,19 @@ def _params():
 
 
 @pytest.mark.parametrize("case, shading", _params())
-def test_extreme_scene_renders_alike_on_both_renderers(case, shading, gl_context):
-    m = measure(case.build(shading))
+def test_extreme_scene_renders_alike_on_both_renderers(case, shading, gl_context, frame_memory):
+    """Both renderers agree on the case, within check's bound and at edge pixels only.
+
+    Memory: the test takes a reservation (the ``frame_memory`` fixture,
+    tests/conftest.py) for two frames of the case's size, the GPU's image kept
+    while the CPU renders: the memory check sees that much available whatever
+    the machine has free, and "image 4096x4096" (2.7 GiB by the estimate; its
+    process peaked at 2.5 GiB resident) holds the memory lock, so no other
+    memory-heavy test runs beside it.
+    """
+    scene = case.build(shading)
+    frame_memory(scene.image.width, scene.image.height, frames=2)
+    m = measure(scene)
     _assert_finite(m.gpu, m.cpu)
     assert m.cpu.coverage.sum() > 0, "an empty frame proves nothing"
     assert m.result.passed, m.result.reasons
@@ -166,7 +177,13 @@ def test_check_refuses_a_scene_float32_cannot_represent_before_rendering(tmp_pat
 
 
 @pytest.mark.parametrize("shading", SHADINGS)
-def test_incremental_float32_over_8192_pixel_spans_stays_within_the_derived_bound(shading):
+def test_incremental_float32_over_8192_pixel_spans_stays_within_the_derived_bound(shading, frame_memory):
+    """Incremental float32 evaluation along 8192-pixel spans stays within the derived bound.
+
+    Memory: sized to fit (8192x2, 1.3 MiB by the estimate), and reserved
+    (``frame_memory``) so the memory check passes whatever is free.
+    """
+    frame_memory(8192, 2)
     scene = long_spans(shading)
     direct = phongref.render(scene, "cpu", precision="float32")
     incremental = phongref.render(scene, "cpu", precision="float32", evaluation="incremental")
