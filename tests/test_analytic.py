@@ -10,7 +10,7 @@ from phongref.cpu_ref import pipeline
 from phongref.cpu_ref.analytic import Ellipsoid, Sphere, render_exact, surface_of
 from phongref.runtime.errors import InputError
 from phongref.cpu_ref.solids import icosphere
-from tolerances import EXACT_TOL
+from tolerances import EXACT_TOL, WRONG_NORMALS_MIN_DIFF
 
 SIZE = 257  # odd: the centre pixel's ray is the view axis
 
@@ -67,7 +67,7 @@ def test_off_axis_pixels_equal_an_independent_mpmath_ray_cast(radii, pixel):
     exact = _exact(scene, Ellipsoid(radii))
     i, j = pixel
     assert exact.covered[j, i]
-    assert exact.rgb[j, i, 0] == pytest.approx(_hand_pixel(scene, radii, i, j), abs=1e-12)
+    assert exact.rgb[j, i, 0] == pytest.approx(_hand_pixel(scene, radii, i, j), abs=EXACT_TOL)
 
 
 def test_the_ellipsoids_normal_is_the_gradient_not_the_position():
@@ -77,7 +77,7 @@ def test_the_ellipsoids_normal_is_the_gradient_not_the_position():
     exact = _exact(scene, Ellipsoid((1.4, 0.6, 0.9)))
     wrong = _exact(scene, Sphere())  # a different surface, but the test is on the pixels both cover
     both = exact.covered & wrong.covered
-    assert np.abs(exact.rgb - wrong.rgb)[both].max() > 0.1
+    assert np.abs(exact.rgb - wrong.rgb)[both].max() > WRONG_NORMALS_MIN_DIFF
 
 
 def test_surfaces_of_the_built_in_meshes():

@@ -10,7 +10,7 @@ import pytest
 import phongref
 from phongref.api import Image
 from phongref.gpu.context import get_context
-from tolerances import EXACT_TOL
+from tolerances import EXACT_TOL, GPU_AGREEMENT_TOL
 
 SEED_TOML = "[image]\nwidth = 64\nheight = 48\n[lights]\npoints = [{ position = [0, 0, 2] }]\n"
 
@@ -84,7 +84,7 @@ def test_gpu_and_cpu_renders_compare_as_check_compares_them(scene_file):
     cpu = phongref.render(scene_file, "cpu", size=(96, 64))
     result = phongref.compare(gpu, cpu)
     assert isinstance(result, phongref.Comparison)
-    assert result.passed and result.covered == cpu.coverage.sum() > 0 and result.max_abs < 1e-4
+    assert result.passed and result.covered == cpu.coverage.sum() > 0 and result.max_abs < GPU_AGREEMENT_TOL
     assert gpu.renderer == get_context().info["GL_RENDERER"]
 
 

@@ -9,6 +9,7 @@ import pytest
 from phongref.cpu_ref.output import Frame, read_image
 from phongref.validate import compare, references
 from phongref.cli import main
+from tolerances import GPU_AGREEMENT_TOL, MEASURED_DIFF_REL, METRICS_F64_REL, SHIFT_SLACK
 
 VECTORS = Path(__file__).parent / "fixtures" / "vectors"
 SHADERS = Path(__file__).parent.parent / "shaders"
@@ -34,7 +35,7 @@ def test_check_passes_the_vectors_and_prints_the_contract_json(capsys):
         assert list(case) == CONTRACT_FIELDS
         assert "llvmpipe" in case["renderer"]
         assert case["covered"] > 0 and case["coverage_mismatch"] == 0 and case["nfail"] == 0
-        assert 0 < case["max_abs"] < 1e-4
+        assert 0 < case["max_abs"] < GPU_AGREEMENT_TOL
         at = case["max_at"]
         assert list(at) == ["x", "y", "channel"] and at["channel"] in ("R", "G", "B")
         assert 0 <= at["x"] < case["width"] and 0 <= at["y"] < case["height"]
@@ -70,7 +71,7 @@ def test_check_catches_a_wrong_shader_and_reports_it(make, tmp_path, capsys):
     code, out, err = run(capsys, "check", scene, "--frag", frag, "--json", "--report", report)
     assert code == 1, err
     case = json.loads(out)["cases"][0]
-    assert case["passed"] is False and case["nfail"] > 0 and case["max_abs"] > 1e-3
+    assert case["passed"] is False and case["nfail"] > 0 and case["max_abs"] > compare.DEFAULT_THRESHOLD
     assert (report / "index.html").is_file()
     folder, = (p for p in report.iterdir() if p.is_dir())
     assert sorted(p.name for p in folder.iterdir()) == COMPARISON_IMAGES
@@ -102,7 +103,7 @@ def test_check_fails_a_shader_whose_green_or_blue_is_wrong(name, tmp_path, capsy
     assert code == 1, err
     case = json.loads(out)["cases"][0]
     assert case["passed"] is False and case["nfail"] == case["covered"] > 0  # every covered pixel is off
-    assert case["coverage_mismatch"] == 0 and case["max_abs"] >= 0.01 - 1e-6
+    assert case["coverage_mismatch"] == 0 and case["max_abs"] >= 0.01 - SHIFT_SLACK
     assert case["max_at"]["channel"] == channel
 
 
@@ -130,7 +131,7 @@ def test_a_stored_reference_fails_a_frame_whose_green_or_blue_is_wrong(name, tmp
     reference = json.loads(out)["cases"][0]["reference"]
     assert reference["status"] == "failed" and reference["path"] == str(stored)
     assert reference["nfail"] > 0 and reference["max_at"]["channel"] == channel
-    assert reference["max_abs"] == pytest.approx(0.01, rel=1e-3)
+    assert reference["max_abs"] == pytest.approx(0.01, rel=MEASURED_DIFF_REL)
 
 
 def test_unusable_input_exits_2_before_anything_is_written(tmp_path, capsys):
@@ -175,12 +176,12 @@ def test_compare_fails_nan_and_interior_differences_but_allows_edge_shifts():
     no_edges = np.zeros((8, 8), bool)
 
     same, _ = compare.compare(_frame(values + 5e-4, covered), cpu, no_edges)
-    assert same.passed and same.max_abs == pytest.approx(5e-4, rel=1e-3)
+    assert same.passed and same.max_abs == pytest.approx(5e-4, rel=MEASURED_DIFF_REL)
 
     off = values.copy()
     off[3, 3] += 2e-3
     result, diff = compare.compare(_frame(off, covered), cpu, no_edges)
-    assert not result.passed and result.nfail == 1 and diff[3, 3] == pytest.approx(2e-3, rel=1e-3)
+    assert not result.passed and result.nfail == 1 and diff[3, 3] == pytest.approx(2e-3, rel=MEASURED_DIFF_REL)
     assert (result.max_x, result.max_y) == (3, 3)
 
     nan = values.copy()
@@ -212,10 +213,10 @@ def test_compare_fails_a_difference_in_any_one_channel_and_names_it(channel):
     off = rgb.copy()
     off[4, 3, channel] += 2e-3
     result, diff = compare.compare(_frame(off, covered), cpu, no_edges)
-    assert not result.passed and result.nfail == 1 and diff[4, 3] == pytest.approx(2e-3, rel=1e-3)
+    assert not result.passed and result.nfail == 1 and diff[4, 3] == pytest.approx(2e-3, rel=MEASURED_DIFF_REL)
     assert (result.max_x, result.max_y, result.max_channel) == (3, 4, "RGB"[channel])
     assert f"max_abs 0.002 at (3, 4, {'RGB'[channel]})" in references.format_metrics(result)
-    assert result.max_abs == pytest.approx(2e-3, rel=1e-3)
+    assert result.max_abs == pytest.approx(2e-3, rel=MEASURED_DIFF_REL)
     nan = rgb.copy()
     nan[3, 3, channel] = np.nan
     result, _ = compare.compare(_frame(nan, covered), cpu, no_edges)
@@ -247,8 +248,9 @@ def test_compare_metrics_are_per_channel_and_the_worst_pixel_is_null_when_nothin
     rgb = np.full((8, 8, 3), 0.5)
     off = rgb + [3e-4, 0.0, 0.0]  # R off by 3e-4 everywhere: mean over R, G, B is 1e-4
     result, _ = compare.compare(_frame(off, covered), _frame(rgb, covered), np.zeros((8, 8), bool))
-    assert result.passed and result.max_abs == pytest.approx(3e-4, rel=1e-3) and result.max_channel == "R"
-    assert result.mean_abs == pytest.approx(1e-4, rel=1e-3) and result.rms == pytest.approx(3e-4 / np.sqrt(3), rel=1e-3)
+    assert result.passed and result.max_abs == pytest.approx(3e-4, rel=MEASURED_DIFF_REL) and result.max_channel == "R"
+    assert result.mean_abs == pytest.approx(1e-4, rel=MEASURED_DIFF_REL)
+    assert result.rms == pytest.approx(3e-4 / np.sqrt(3), rel=MEASURED_DIFF_REL)
     same, _ = compare.compare(_frame(rgb, covered), _frame(rgb, covered), np.zeros((8, 8), bool))
     assert same.max_abs == 0 and covered[same.max_y, same.max_x]  # a covered pixel, not OpenImageIO's (0, 0)
     empty = np.zeros((8, 8), bool)
@@ -261,7 +263,7 @@ def test_both_headless_backends_agree_with_the_reference(gl, capsys):
     code, out, err = run(capsys, "check", VECTORS, "--json", "--gl", gl, "--shading", "phong")
     assert code == 0, err
     doc = json.loads(out)
-    assert all(case["passed"] and case["max_abs"] < 1e-4 for case in doc["cases"])
+    assert all(case["passed"] and case["max_abs"] < GPU_AGREEMENT_TOL for case in doc["cases"])
 
 
 def test_stored_references_are_missing_then_written_by_update_then_matched(tmp_path, capsys):
@@ -355,9 +357,9 @@ def test_compare_judges_a_frame_the_same_inside_a_larger_empty_one(at):
     strict, _ = compare.compare(_embedded(gpu, (40, 48), at), _embedded(cpu, (40, 48), at), np.zeros((40, 48), bool))
     assert strict.nfail == 2  # without the edge allowance the corner fails too
     for name in ("covered", "coverage_mismatch", "nonfinite", "max_abs", "mean_abs", "rms"):
-        assert getattr(big, name) == pytest.approx(getattr(small, name), rel=1e-12)
+        assert getattr(big, name) == pytest.approx(getattr(small, name), rel=METRICS_F64_REL)
     assert (big.max_x, big.max_y, big.max_channel) == (small.max_x + at[1], small.max_y + at[0], small.max_channel)
-    assert big.psnr == pytest.approx(small.psnr + 10 * np.log10(40 * 48 / 64), rel=1e-12)
+    assert big.psnr == pytest.approx(small.psnr + 10 * np.log10(40 * 48 / 64), rel=METRICS_F64_REL)
     assert np.array_equal(big_diff[at[0]:at[0] + 8, at[1]:at[1] + 8], small_diff)
     assert np.count_nonzero(big_diff) == np.count_nonzero(small_diff)
 

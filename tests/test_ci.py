@@ -13,6 +13,7 @@ import pytest
 from phongref.cli import main
 from phongref.cpu_ref.output import Frame, read_image, write_pixels
 from phongref.validate import ci, compare, legend
+from tolerances import GPU_AGREEMENT_TOL
 
 SHADERS = Path(__file__).parent.parent / "shaders"
 SMALL = "[image]\nwidth = 32\nheight = 32\n"
@@ -57,7 +58,7 @@ def _wrong_frag(tmp_path):
 def test_threshold_decides_the_cpu_comparison_and_is_reported(scenes, capsys):
     code, out, _ = run(capsys, "check", scenes["seen"], "--json")
     case = json.loads(out)["cases"][0]
-    assert code == 0 and case["threshold"] == compare.DEFAULT_THRESHOLD and 0 < case["max_abs"] < 1e-4
+    assert code == 0 and case["threshold"] == compare.DEFAULT_THRESHOLD and 0 < case["max_abs"] < GPU_AGREEMENT_TOL
     tight = case["max_abs"] / 4  # llvmpipe's float32 lighting is above this on some interior pixels
     code, out, _ = run(capsys, "check", scenes["seen"], "--json", "--threshold", tight)
     case = json.loads(out)["cases"][0]

@@ -8,6 +8,7 @@ import pytest
 
 from phongref.cpu_ref.output import read_image
 from phongref.cli import main
+from tolerances import GPU_AGREEMENT_TOL
 
 CUBE_OBJ = "v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n" \
     "f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n"
@@ -253,4 +254,4 @@ def test_gpu_render_writes_the_same_channels_as_cpu(tmp_path, capsys):
     gpu, gpu_channels = read_image(tmp_path / "gpu.exr")
     assert channels == gpu_channels and cpu.shape == gpu.shape
     assert np.array_equal(cpu[..., 3], gpu[..., 3])
-    assert np.abs(cpu[..., 0] - gpu[..., 0]).max() < 1e-4
+    assert np.abs(cpu[..., 0] - gpu[..., 0]).max() < GPU_AGREEMENT_TOL

@@ -11,9 +11,13 @@ from phongref.cpu_ref.pipeline import CpuOptions, prepare, render
 from phongref.cpu_ref.scene import Camera, Image, Model, Scene, Shading
 from phongref.cpu_ref.scene_file import load_scene
 from tolerances import (
+    AFFINE_FAN_F64_TOL,
+    EXACT_TOL,
     FLOAT32_TOL,
     INCREMENTAL_TOL_F32,
     INCREMENTAL_TOL_F64,
+    PENTAGON_FAN_MAX_DIFF,
+    PENTAGON_FAN_MEAN_DIFF,
     SNAP_PIXELS_MAX_FRACTION,
     SNAP_TOL,
     VECTOR_TOL,
@@ -50,7 +54,7 @@ def test_polygon_fill_equals_triangles_for_a_triangle_mesh():
     poly = render(prepared, CpuOptions(primitive="polygons"))
     assert np.array_equal(tri.covered, poly.covered)
     # Plane equations and the seed's scanline lerp are the same linear function.
-    assert np.abs(tri.rgb - poly.rgb).max() < 1e-12
+    assert np.abs(tri.rgb - poly.rgb).max() < EXACT_TOL
 
 
 def test_polygon_fill_differs_from_fan_triangles_on_pentagons():
@@ -60,9 +64,9 @@ def test_polygon_fill_differs_from_fan_triangles_on_pentagons():
     diff = np.abs(tri.rgb - poly.rgb)
     # Gouraud intensities are not linear over a pentagon, so the seed's
     # scanline interpolation and the fan disagree inside each face, by about a
-    # tenth at most on this scene (measured 0.099 at 256x256) and ~1e-2 on average.
-    assert 0.05 < diff.max() < 0.15
-    assert 1e-3 < diff[tri.covered].mean() < 3e-2
+    # tenth at most on this scene (measured 0.099 at 256x256) and 0.023 on average.
+    assert PENTAGON_FAN_MAX_DIFF[0] < diff.max() < PENTAGON_FAN_MAX_DIFF[1]
+    assert PENTAGON_FAN_MEAN_DIFF[0] < diff[tri.covered].mean() < PENTAGON_FAN_MEAN_DIFF[1]
 
 
 def test_polygon_fill_equals_triangles_where_attributes_are_affine():
@@ -71,7 +75,7 @@ def test_polygon_fill_equals_triangles_where_attributes_are_affine():
     # the same for the pentagon and its fan.
     tri = _render("seed_phong", primitive="triangles")
     poly = _render("seed_phong", primitive="polygons")
-    assert np.abs(tri.rgb - poly.rgb).max() < 1e-9
+    assert np.abs(tri.rgb - poly.rgb).max() < AFFINE_FAN_F64_TOL
 
 
 @pytest.mark.parametrize("name", ["seed_phong", "seed_gouraud", "tilted_two_lights"])

@@ -7,7 +7,7 @@ import pytest
 
 from phongref.cpu_ref.lighting import LightingUniforms, intensity
 from phongref.cpu_ref.scene import Lights, Material, PointLight, Scene, Shading
-from tolerances import EXACT_TOL
+from tolerances import EXACT_TOL, SIX_DECIMALS_TOL
 
 UP = np.array([[0.0, 0.0, 1.0]])
 ORIGIN = np.array([[0.0, 0.0, 0.0]])
@@ -79,7 +79,7 @@ def test_each_channel_is_lit_with_its_own_coefficients_and_intensities():
     assert u.channels == 3
     c = 1 / np.sqrt(2)
     expected = [0.2 + 0.5 * c + 0.5 * c**4, 0.2 + 0.5 * c, 0.25 * (0.25 * c + c**4)]
-    assert expected == pytest.approx([0.678553, 0.553553, 0.106694], abs=1e-6)
+    assert expected == pytest.approx([0.678553, 0.553553, 0.106694], abs=SIX_DECIMALS_TOL)
     I = intensity(ORIGIN, UP, u)
     assert I.shape == (1, 3)
     assert I[0] == pytest.approx(expected, abs=EXACT_TOL)

@@ -10,6 +10,7 @@ import phongref
 from phongref.cli import main
 from phongref.runtime.errors import InputError
 from phongref.gpu import context, programs
+from tolerances import GPU_AGREEMENT_TOL
 
 # The built-in programs' uniforms besides the per-light arrays, in float components:
 # u_eye, u_Ia, u_Ka, u_Kd, u_Ks (vec3) and u_n (float) where the equation runs, plus
@@ -60,7 +61,7 @@ def test_a_scene_at_the_limit_renders_and_agrees(model, tmp_path, capsys):
     code, out, err = run(capsys, "check", path, "--json")
     case = json.loads(out)["cases"][0]
     assert code == 0, out
-    assert case["covered"] > 100 and case["nfail"] == 0 and case["max_abs"] < 1e-4
+    assert case["covered"] > 100 and case["nfail"] == 0 and case["max_abs"] < GPU_AGREEMENT_TOL
 
 
 @pytest.mark.parametrize("lights", [None, 4096])

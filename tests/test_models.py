@@ -16,7 +16,7 @@ from phongref.cpu_ref.pipeline import CpuOptions, prepare, render, render_with_g
 from phongref.cpu_ref.scene import Scene
 from phongref.cpu_ref.scene_file import parse_scene
 from phongref.validate.compare import EDGE_MARGIN
-from tolerances import EXACT_TOL, FAR_LIGHT_TOL
+from tolerances import BENT_NORMALS_MIN_DIFF, EXACT_TOL, FAR_LIGHT_TOL
 
 SIZE = 96
 # Near and far given, so that a model rendered alone gets the same window depth.
@@ -132,7 +132,7 @@ def test_a_cube_with_face_normals_is_lit_flat_as_the_flat_model_lights_it(shadin
     assert np.abs(lit - flat.rgb[flat.covered]).max() < FAR_LIGHT_TOL
     if shading != "flat":  # averaged normals bend across each face: no longer one value
         smooth = render(prepare(parse_scene({**doc, "model": {**doc["model"], "normals": "averaged"}}, "<test>")))
-        assert np.abs(smooth.rgb[smooth.covered] - FACE_LIT).max() > 0.05
+        assert np.abs(smooth.rgb[smooth.covered] - FACE_LIT).max() > BENT_NORMALS_MIN_DIFF
 
 
 def test_a_model_behind_the_eye_draws_nothing_and_changes_nothing():

@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 import phongref
+from tolerances import GPU_AGREEMENT_TOL
 
 CHECKOUT = Path(__file__).resolve().parent.parent
 
@@ -141,7 +142,7 @@ def test_a_notebook_style_script_renders_and_compares_through_import_phongref_al
                          env=_env())
     assert out.returncode == 0, out.stderr
     passed, covered, max_abs = out.stdout.split()
-    assert passed == "True" and int(covered) > 0 and float(max_abs) < 1e-4
+    assert passed == "True" and int(covered) > 0 and float(max_abs) < GPU_AGREEMENT_TOL
 
 
 def test_the_plugin_entry_point_resolves_inside_phongref():

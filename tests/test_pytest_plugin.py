@@ -209,10 +209,12 @@ def test_the_fixture_takes_checks_scale_aware_rule(suite):
     suite.makepyfile(test_bright="""
         import pytest
 
+        from phongref.validate.compare import DEFAULT_THRESHOLD
+
         def test_derived_bound(phongref):
             checked = phongref.check("bright.toml")
             assert checked.cpu.relative_threshold > 0 and checked.cpu.scale_threshold > 0
-            assert checked.cpu.max_abs > 1e-3
+            assert checked.cpu.max_abs > DEFAULT_THRESHOLD
 
         def test_threshold_alone_is_absolute(phongref):
             with pytest.raises(AssertionError, match="pixels fail"):

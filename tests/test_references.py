@@ -13,6 +13,7 @@ from phongref.cpu_ref.scene import Scene
 from phongref.cpu_ref.scene_file import load_scene
 from phongref.validate import compare, references
 from phongref.gpu.render import render as gpu_render
+from tolerances import MEASURED_DIFF_REL, STORED_DIFF_REL
 
 VECTORS = Path(__file__).parent / "fixtures" / "vectors"
 LLVMPIPE = "llvmpipe (LLVM 15.0.6, 256 bits)"
@@ -98,7 +99,7 @@ def test_a_failing_reference_is_reported_and_kept_without_update(tmp_path):
     location, = references.locate_all(tmp_path, [("tiny", _scene())], LLVMPIPE, update=False)
     result = references.check_reference(_frame(), location, NO_EDGES)
     assert result.status == "failed" and not result.passed
-    assert result.comparison.nfail == 16 and result.comparison.max_abs == pytest.approx(0.1, rel=1e-5)
+    assert result.comparison.nfail == 16 and result.comparison.max_abs == pytest.approx(0.1, rel=STORED_DIFF_REL)
     assert "FAIL nfail 16 of 16 covered pixels" in result.describe() and "--update" in result.describe()
     assert result.path.read_bytes() == stored and result.path.stat().st_mtime_ns == mtime
     with pytest.raises(InputError, match="reference exists; pass --update"):
@@ -274,7 +275,7 @@ def test_an_altered_stored_reference_fails_on_exactly_the_altered_pixels(tmp_pat
     write_image(Frame(centre, stored.alpha, stored.depth), location.read)
     result = references.check_reference(gpu, location, edge)
     assert result.status == "failed" and result.comparison.nfail == 9
-    assert result.comparison.max_abs == pytest.approx(0.01, rel=1e-3)
+    assert result.comparison.max_abs == pytest.approx(0.01, rel=MEASURED_DIFF_REL)
     assert result.as_json()["status"] == "failed" and result.as_json()["nfail"] == 9
 
     heat = references.write_comparison_images(tmp_path / "report", result.diff, gpu=gpu, reference=result.reference)

@@ -19,6 +19,7 @@ from phongref.cpu_ref import programs
 from phongref.runtime.errors import InputError
 from phongref.cpu_ref.provenance import CHECKED_AGAINST, CHECKED_BY_CPU, NOT_CHECKED
 from phongref.validate.references import stored_attributes
+from tolerances import ON_A_LEVEL_TOL, TINT_GPU_TOL
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 SHADERS = Path(__file__).resolve().parent.parent / "shaders"
@@ -167,7 +168,7 @@ def test_uniforms_and_defines_reach_both_twins_with_their_types(capsys, tint):
     covered = phongref.render(scene, "cpu").coverage
     assert np.allclose(a[covered], b[covered]) and not np.allclose(a[covered], 0.0)
     c = phongref.render(scene, "gpu", uniforms={"u_invert": True}).rgb
-    assert np.allclose(c[covered], 1.0 - a[covered], atol=1e-6)
+    assert np.allclose(c[covered], 1.0 - a[covered], atol=TINT_GPU_TOL)
 
 
 def test_the_model_is_given_in_the_api_relative_to_the_current_folder(tint, monkeypatch):
@@ -433,7 +434,7 @@ def test_the_walkthrough_from_phong_frag_to_a_passing_check(capsys, tmp_path):
     # The bands are there: most pixels lie on one of the levels k / u_bands, not Phong's continuum.
     image = phongref.render(phongref.load_scene(tmp_path / "scene.toml", image={"width": 128, "height": 128}), "gpu")
     levels = image.rgb[image.coverage][:, 0] * 4.0
-    assert np.mean(np.abs(levels - np.round(levels)) < 1e-3) > 0.75
+    assert np.mean(np.abs(levels - np.round(levels)) < ON_A_LEVEL_TOL) > 0.75
 
 
 def test_a_cpu_render_of_a_built_in_model_refuses_uniforms_it_would_ignore(tmp_path, capsys):

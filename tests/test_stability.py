@@ -9,7 +9,8 @@ from phongref.cpu_ref.lighting import TINY, LightingUniforms, _log1m, intensity,
 from phongref.validate.bounds import specular_bound
 from phongref.cpu_ref.scene import Lights, Material, PointLight, Scene, Shading
 from phongref.gpu.programs import scene_defines
-from tolerances import DIFFUSE_F32_TOL, EXACT_TOL, FAR_LIGHT_TOL, FLOAT32_TOL
+from tolerances import (AMBIENT_ONLY_TOL, DIFFUSE_F32_TOL, EXACT_TOL, FAR_LIGHT_TOL, FLOAT32_TOL,
+                        LIGHT_BEYOND_TINY_TOL, NAIVE_F64_PER_N, OUTPUT_STEP_TOL, POINT_F32_TOL)
 
 UP = np.array([[0.0, 0.0, 1.0]])
 ORIGIN = np.array([[0.0, 0.0, 0.0]])
@@ -57,7 +58,7 @@ def test_stable_and_naive_forms_agree_in_float64_and_with_mpmath():
         exact = 0.2 + 0.5 + 0.5 * float(mpmath.cos(mpmath.asin(mpmath.mpf(eye[0]) / 5)) ** n)
         for ev in ("stable", "naive"):
             got = intensity(ORIGIN, UP, uniforms([(0.0, 0.0, 3.0)], eye=eye, specular_eval=ev, n=n))[0, 0]
-            assert got == pytest.approx(exact, abs=1e-12 if ev == "stable" else n * 1e-16 * 4)
+            assert got == pytest.approx(exact, abs=EXACT_TOL if ev == "stable" else n * NAIVE_F64_PER_N)
 
 
 @pytest.mark.parametrize("specular", ["phong", "blinn"])
@@ -78,7 +79,7 @@ def test_naive_specular_breaks_the_bound_on_the_zoomed_highlight(n, gl_context):
     assert worst(phongref.render(zoomed_highlight(n, "naive"), "gpu"), reference) > 10 * bound
     assert worst(phongref.render(zoomed_highlight(n, "naive"), "cpu", precision="float32"), reference) > 10 * bound
     # while the naive form is right in float64
-    assert worst(phongref.render(zoomed_highlight(n, "naive"), "cpu"), reference) <= 2e-7
+    assert worst(phongref.render(zoomed_highlight(n, "naive"), "cpu"), reference) <= OUTPUT_STEP_TOL
 
 
 def _around_the_highlight(n, eye, light, count, rng):
@@ -141,7 +142,7 @@ def test_a_light_at_1e20_gives_the_direction_of_its_position(ft):
     V = np.array([0.1, -0.2, 5.0]) / np.linalg.norm([0.1, -0.2, 5.0])
     hand = 0.2 + 0.5 * L[2] + 0.5 * (R @ V)
     got = intensity(np.array([[-0.1, 0.2, 0.0]], dtype=ft), UP.astype(ft), u)[0, 0]
-    assert got == pytest.approx(hand, abs=EXACT_TOL if ft is np.float64 else 16 * 6e-8)
+    assert got == pytest.approx(hand, abs=EXACT_TOL if ft is np.float64 else POINT_F32_TOL)
 
 
 @pytest.mark.parametrize("model", ["phong", "gouraud", "flat"])
@@ -164,7 +165,7 @@ def test_a_light_1e_6_off_a_face_centre_lights_it_along_the_normal(backend, gl_c
              "lights": {"points": [{"position": [0.0, 0.0, 1.000001]}]}, "shading": {"model": "flat"}}
     image = phongref.render(scene, backend)
     covered = image.rgba[..., :3][image.coverage]
-    assert covered.size and np.abs(covered - 1.2).max() <= 2e-7
+    assert covered.size and np.abs(covered - 1.2).max() <= OUTPUT_STEP_TOL
 
 
 # --- the undefined cases, defined --------------------------------------------------------
@@ -183,7 +184,7 @@ def test_a_light_within_tiny_of_the_point_contributes_nothing_and_one_beyond_doe
     inside = uniforms([(0.0, 0.0, 1.0 + 3.5 * TINY)], eye=(0.0, 0.0, 5.0))
     outside = uniforms([(0.0, 0.0, 1.0 + 8 * TINY)], eye=(0.0, 0.0, 5.0))
     assert intensity(P, UP, inside)[0, 0] == pytest.approx(0.2, abs=EXACT_TOL)
-    assert intensity(P, UP, outside)[0, 0] == pytest.approx(1.2, abs=1e-9)
+    assert intensity(P, UP, outside)[0, 0] == pytest.approx(1.2, abs=LIGHT_BEYOND_TINY_TOL)
 
 
 @pytest.mark.parametrize("normals", ["face", "averaged"])
@@ -201,7 +202,7 @@ def test_a_light_on_a_visible_vertex_gives_the_same_gouraud_image_on_both_render
     reference = phongref.render(lit, "cpu")
     assert worst(phongref.render(lit, "gpu"), reference) <= FLOAT32_TOL
     # every other vertex sees the light at N.L <= 0 (a convex mesh): the frame is ambient
-    assert np.abs(reference.rgba[..., :3][reference.coverage] - 0.2).max() <= 1e-6
+    assert np.abs(reference.rgba[..., :3][reference.coverage] - 0.2).max() <= AMBIENT_ONLY_TOL
 
 
 def test_the_eye_at_the_shaded_point_gives_no_specular():
@@ -246,7 +247,7 @@ def test_normals_that_cancel_in_the_interpolation_give_ambient_on_both_renderers
     middle = reference.coverage[:, 16]
     assert middle.sum() > 10
     for image in (reference, gpu):
-        assert np.abs(image.rgba[:, 16, :3][middle] - 0.2).max() <= 1e-6
+        assert np.abs(image.rgba[:, 16, :3][middle] - 0.2).max() <= AMBIENT_ONLY_TOL
     assert worst(gpu, reference) <= FLOAT32_TOL
 
 

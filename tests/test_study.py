@@ -15,6 +15,7 @@ from phongref.cpu_ref.analytic import Sphere, render_exact
 from phongref.runtime.errors import InputError
 from phongref.cpu_ref.output import Frame
 from phongref.study import metrics, plan, plot, sweep
+from tolerances import EXACT_TOL
 
 SIZE = 64
 
@@ -70,7 +71,7 @@ def test_the_exact_specular_term_on_the_view_axis_is_ks():
     scene = phongref.load_scene({"image": {"width": 65, "height": 65}, "model": {"mesh": "icosphere:0"}})
     spec = render_exact(pipeline.prepare(scene), Sphere(), "specular")
     # N = L = V = R at (0, 0, 1): (R.V)^n = 1, Ip = 1, Ks = 0.5; Ka and Kd play no part
-    assert spec.rgb[32, 32, 0] == pytest.approx(0.5, abs=1e-12)
+    assert spec.rgb[32, 32, 0] == pytest.approx(0.5, abs=EXACT_TOL)
     with pytest.raises(ValueError, match="terms"):
         render_exact(pipeline.prepare(scene), Sphere(), "diffuse")
 
