@@ -224,12 +224,9 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
     (which the compiler must assume they alias) the grey frame's kernel
     measured 2x slower.
 
-    Defined values (README "Conventions"): a light at the shaded point
-    (|light - P| <= TINY * the points' magnitude relative to the eye, L = 0/0)
-    contributes nothing, and so does a light in the tangent plane
-    (N.(light - P) <= TINY * that magnitude); the eye at the point gives no specular; a zero N gives N.L = 0,
-    so no diffuse and no specular; n = 0 gives 1 where R.V > 0 (the limit
-    n -> 0+), 0 where R.V <= 0.
+    Defined values: docs/conventions.md.  A light at the shaded point or in its
+    tangent plane contributes nothing, the eye at the point gives no specular, a
+    zero N no diffuse and no specular, and n = 0 gives 1 where R.V > 0.
 
     Only what the scene uses, as the GLSL's defines (each term is 0 either way,
     so the values are the same): specular_on False (Ks 0 in every channel, GLSL

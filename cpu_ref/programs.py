@@ -25,12 +25,11 @@ and two stages over whole batches (numpy, numba optional):
 ``fragment(varyings, u) -> colour (N, channels)``.  ``u`` is the
 :class:`Uniforms`: the transforms, ``u.lighting`` and the model's own uniforms
 as attributes (``u.u_bands``), each in the frame's precision;
-``self.defines`` holds every define the GLSL program is compiled with
-(``NUM_LIGHTS``, ``INTERP``, the terms the scene does not use: ``NO_DIFFUSE``,
-``NO_SPECULAR``, ``AMBIENT_ONLY``, then the scene's and ``-D``'s), as strings;
-a twin may read them as its GLSL does (``Phong`` interpolates no normal under
-``AMBIENT_ONLY``).  :func:`intensity` skips the zero terms by itself, from the
-lighting uniforms.
+``self.defines`` holds every define the GLSL program is compiled with (the
+renderer's, listed in :mod:`phongref.gpu.programs`, then the scene's and
+``-D``'s), as strings; a twin may read them as its GLSL does (``Phong``
+interpolates no normal under ``AMBIENT_ONLY``).  :func:`intensity` skips the
+zero terms by itself, from the lighting uniforms.
 
 Colour: the GLSL programs' colours are ``vec3`` (R, G, B).  A built-in
 program (``grey = True``) built for a grey scene (``channels = 1``, see
@@ -325,7 +324,7 @@ def model_label(model: str) -> str:
 def scene_defines(scene: Scene) -> tuple[tuple[str, str], ...]:
     """The defines that specialize a program for a scene, as (name, value) pairs: the
     renderer's (light count, interpolation, specular form, the terms the scene does not
-    use: NO_DIFFUSE, NO_SPECULAR, AMBIENT_ONLY), then the scene's own."""
+    use; each documented in :mod:`phongref.gpu.programs`), then the scene's own."""
     defines = [
         ("NUM_LIGHTS", str(len(scene.lights.points))),
         ("INTERP", INTERPOLATION_QUALIFIERS[scene.shading.interpolation]),

@@ -13,7 +13,10 @@ GLSL 330 core.  A file starts with its ``#version`` line; the loader inserts
 its ``#define``\\ s right after it, followed by ``#line`` so that compiler
 messages keep the file's own line numbers.
 
-Defines, set from the scene:
+Defines, set from the scene (this is the one documented list: the GLSL files,
+:mod:`cpu_ref.programs` and the docs point here; the names are
+``cpu_ref.scene.BUILTIN_DEFINES``, the values
+``cpu_ref.programs.scene_defines``):
 
 - ``NUM_LIGHTS``: the number of point lights, 0 or more (no arrays when 0).
 - ``SPECULAR_BLINN``: defined when ``specular = "blinn"``: (N.H)^n instead of (R.V)^n.

@@ -8,21 +8,13 @@
 // applied per channel: Ia, Ka, Kd, Ks and Ip_i are RGB; N.L_i and the specular
 // power are computed once per light.
 //
-// Specialized by the loader's defines:
-//   NUM_LIGHTS       number of point lights (0 is allowed: ambient only)
-//   SPECULAR_BLINN   defined: (N.H)^n, the seed's equation 1.7, H = normalize(L + V)
-//   SPECULAR_NAIVE   defined: the seed's pow(max(R.V, 0), n); otherwise the stable
-//                    form exp(n * log(1 - d)), d = 1 - R.V formed as |R - V|^2 / 2
-//   NO_SPECULAR      defined when Ks is 0 in every channel of every model: no R (or H), no power
-//   NO_DIFFUSE       defined when Kd is 0 in every channel of every model: no Kd*(N.L) term
-//   AMBIENT_ONLY     defined with no lights, or with both of the above: I = Ia*Ka, no
-//                    per-light loop, no V, and N is not read
+// Specialized by the loader's defines (the light count, the specular form, the
+// terms the scene does not use), each listed with its meaning in gpu/programs.py's
+// module docstring, "Interface of a program".
 //
-// Defined values (README "Conventions"): a light at the shaded point
-// (|light - P| <= TINY * the points' magnitude relative to the eye, L = 0/0)
-// contributes nothing, and so does a light in the tangent plane
-// (N.(light - P) <= TINY * that magnitude); the eye at the point gives no specular; a zero N (interpolated normals that
-// cancel) gives no diffuse and no specular; n = 0 gives 1 where R.V > 0.
+// Defined values: docs/conventions.md.  A light at the shaded point or in its
+// tangent plane contributes nothing, the eye at the point gives no specular, a
+// zero N no diffuse and no specular, and n = 0 gives 1 where R.V > 0.
 
 uniform vec3 u_eye;  // eye position, world space
 #if NUM_LIGHTS > 0

@@ -81,6 +81,16 @@ def test_defines_follow_the_version_line_then_line_restores_numbering():
     assert lines[5:] == package_file("gouraud.frag").lines[1:]
 
 
+def test_the_renderers_defines_are_documented_in_one_list_and_it_is_the_codes():
+    """gpu/programs.py's docstring lists every define the renderer sets, and only those
+    (cpu_ref.scene.BUILTIN_DEFINES): the other places that mention them point there."""
+    from phongref.cpu_ref.scene import BUILTIN_DEFINES
+    from phongref.gpu import programs
+
+    block = programs.__doc__.split("Defines, set from the scene", 1)[1].split("\n\n``#include", 1)[0]
+    assert set(re.findall(r"^- ``([A-Z_]+)``", block, re.M)) == set(BUILTIN_DEFINES)
+
+
 def test_include_is_wrapped_in_line_directives_naming_the_file():
     source = expand(package_file("phong.frag"), scene_defines(_scene()))
     lines = source.text.splitlines()
