@@ -54,7 +54,7 @@ from typing import Any, Callable, Sequence
 
 from phongref.cpu_ref import pipeline, provenance
 from phongref.cpu_ref.scene import Scene
-from phongref.runtime import threads
+from phongref.runtime import signals, threads
 from phongref.runtime.errors import InputError
 
 from phongref.gpu import context
@@ -199,12 +199,16 @@ class _Worker:
             target=_worker_main, args=(child, setup, work, settings), daemon=True)
         # SIGINT and SIGTERM wait until the new process has its start-up data: interrupted
         # between the two, it would print the bootstrap's traceback (EOFError) after we are gone.
-        # The child inherits the mask and lifts it in _worker_main.
+        # The mask keeps them from this thread, and the child inherits it and lifts it in
+        # _worker_main; a signal another thread of ours takes (OpenImageIO's, numba's) still
+        # runs the Python handler here, in the main thread, so the handler holds it too.
         previous = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+        signals.hold_signals()
         try:
             process.start()
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+            signals.release_signals()  # raises for a signal held meanwhile, the child started
         child.close()
         return cls(process, parent)
 
