@@ -77,8 +77,9 @@ Varyings of the built-in programs, the names the CPU reference's programs use:
 ``vec3 v_normal`` (Phong, world space).
 
 Output: ``out vec4 frag_color = vec4(rgb, 1.0)``.  The renderer reads R, G and
-B, all three compared with the CPU reference, and coverage from alpha, so
-alpha must be 1.
+B, all three compared with the CPU reference, and coverage from alpha
+(> 0.5); alpha is compared too, against the CPU twin's, which is 1 (a twin
+has no alpha output), so alpha must be 1.
 
 A program may declare uniforms of its own (``float``, ``int``, ``bool``,
 ``vec2``..``vec4``), set from the scene's ``[uniforms]`` and ``-u``; one that

@@ -14,9 +14,9 @@ from tolerances import GPU_AGREEMENT_TOL, MEASURED_DIFF_REL, METRICS_F64_REL, SH
 VECTORS = Path(__file__).parent / "fixtures" / "vectors"
 SHADERS = Path(__file__).parent.parent / "shaders"
 CONTRACT_FIELDS = ["scene", "shading", "interpolation", "specular", "vert", "frag", "renderer", "width", "height",
-                   "covered", "coverage_mismatch", "nonfinite", "max_abs", "mean_abs", "rms", "psnr", "max_at",
-                   "nfail", "threshold", "relative_threshold", "scale_threshold", "min_coverage", "passed", "reasons",
-                   "gpu_ms", "cpu_ms", "cpu_checked"]
+                   "covered", "coverage_mismatch", "alpha_mismatch", "nonfinite", "max_abs", "mean_abs", "rms", "psnr",
+                   "max_at", "nfail", "threshold", "relative_threshold", "scale_threshold", "min_coverage", "passed",
+                   "reasons", "gpu_ms", "cpu_ms", "cpu_checked"]
 COMPARISON_IMAGES = ["cpu.exr", "cpu.png", "diff.exr", "diff_heat.png", "diff_legend.png", "gpu.exr", "gpu.png"]
 
 
@@ -373,3 +373,101 @@ def test_compare_counts_a_non_finite_pixel_nothing_covers():
     result, diff = compare.compare(Frame(rgb, cpu.alpha, cpu.depth), cpu, np.zeros((16, 16), bool))
     assert result.nonfinite == 1 and not result.passed and diff[13, 14] == np.inf
     assert compare.compare(cpu, cpu, np.zeros((16, 16), bool))[0].passed
+
+
+def _block(gpu_alpha=None):
+    """A CPU frame covering a 4x4 block of an 8x8 image, and the GPU's: the same, its alpha
+    replaced by ``gpu_alpha`` where covered."""
+    covered = np.zeros((8, 8), bool)
+    covered[2:6, 2:6] = True
+    cpu = _frame(np.linspace(0.2, 0.8, 64).reshape(8, 8), covered)
+    alpha = np.array(cpu.alpha)
+    if gpu_alpha is not None:
+        alpha[covered] = gpu_alpha
+    return Frame(cpu.rgb, alpha, cpu.depth), cpu
+
+
+@pytest.mark.parametrize("alpha", [0.6, 1e30, 1.0 + 2e-3])
+def test_compare_fails_a_covered_pixel_whose_alpha_is_off(alpha):
+    gpu, cpu = _block(alpha)
+    result, _ = compare.compare(gpu, cpu, np.zeros((8, 8), bool))
+    assert not result.passed and result.coverage_mismatch == 0 and result.nonfinite == 0
+    assert result.alpha_mismatch == result.nfail == 16
+    assert "16 pixels: alpha differs from the CPU's by more than 0.001" in result.reasons
+    assert (result.max_x, result.max_y, result.max_channel) == (2, 2, "A")  # the first pixel that fails
+
+
+def test_compare_passes_an_alpha_within_the_threshold_even_on_edge_pixels():
+    gpu, cpu = _block(1.0 - 5e-4)
+    assert compare.compare(gpu, cpu, np.ones((8, 8), bool))[0].passed
+    gpu, cpu = _block(0.6)  # the edge allowance does not excuse alpha
+    assert compare.compare(gpu, cpu, np.ones((8, 8), bool))[0].alpha_mismatch == 16
+
+
+@pytest.mark.parametrize("value", [np.inf, np.nan])
+def test_a_non_finite_alpha_fails_as_non_finite(value):
+    gpu, cpu = _block()
+    alpha = np.array(gpu.alpha)
+    alpha[3, 4] = value  # NaN also leaves the pixel uncovered
+    result, diff = compare.compare(Frame(gpu.rgb, alpha, gpu.depth), cpu, np.zeros((8, 8), bool))
+    assert not result.passed and result.nonfinite == 1 and result.alpha_mismatch == 0
+    assert result.max_abs == np.inf and (result.max_x, result.max_y, result.max_channel) == (4, 3, "A")
+    assert diff[3, 4] == np.inf and "1 pixels are NaN or Inf" in result.reasons
+
+
+def test_an_all_nan_gpu_image_reports_max_abs_inf_written_as_null():
+    import phongref
+    from phongref.validate.results import Case
+
+    cpu = np.full((8, 8, 3), 0.5, np.float32)
+    result = phongref.compare(np.full((8, 8, 4), np.nan, np.float32), cpu)
+    assert not result.passed and result.nonfinite == 64
+    assert result.max_abs == np.inf and (result.max_x, result.max_y, result.max_channel) == (0, 0, "R")
+    case = Case("s.toml", "phong", "perspective", "llvmpipe", result, 1.0, 1.0)
+    doc = json.loads(json.dumps(case.as_json(), allow_nan=False))  # JSON has no inf: null
+    assert doc["max_abs"] is None and doc["nonfinite"] == 64 and doc["max_at"] == {"x": 0, "y": 0, "channel": "R"}
+    same = phongref.compare(cpu, cpu)
+    assert same.passed and same.max_abs == 0
+
+
+def test_a_coverage_only_failure_names_a_pixel_that_fails_coverage():
+    gpu, cpu = _block()
+    rgb, alpha = np.array(gpu.rgb), np.array(gpu.alpha)
+    rgb[5, 5] += 5e-4  # the largest difference, a pixel that passes
+    alpha[3, 4] = 0.0  # an interior pixel the GPU misses
+    result, _ = compare.compare(Frame(rgb, alpha, gpu.depth), cpu, np.zeros((8, 8), bool))
+    assert not result.passed and result.nfail == result.coverage_mismatch == 1
+    assert result.max_abs == pytest.approx(5e-4, rel=MEASURED_DIFF_REL)
+    assert (result.max_x, result.max_y, result.max_channel) == (4, 3, "A")
+    rgb[4, 2] += 2e-3  # a pixel failing on its colour as well: the worst pixel is where max_abs is
+    result, _ = compare.compare(Frame(rgb, alpha, gpu.depth), cpu, np.zeros((8, 8), bool))
+    assert result.nfail == 2 and (result.max_x, result.max_y, result.max_channel) == (2, 4, "R")
+
+
+ALPHA_OUTPUTS = {"0.6": "frag_color = vec4(I, 0.6);", "inf": "frag_color = vec4(I, uintBitsToFloat(0x7f800000u));"}
+
+
+@pytest.mark.parametrize("name", ALPHA_OUTPUTS)
+def test_check_fails_a_shader_whose_alpha_is_not_one(name, tmp_path, capsys):
+    frag = _wrong_frag(tmp_path, "alpha.frag", (PHONG_OUTPUT, ALPHA_OUTPUTS[name]))
+    code, out, err = run(capsys, "check", _scene_96(tmp_path), "--frag", frag, "--json")
+    assert code == 1, err
+    case = json.loads(out)["cases"][0]
+    assert case["passed"] is False and case["coverage_mismatch"] == 0 and case["max_at"]["channel"] == "A"
+    if name == "inf":
+        assert case["nonfinite"] == case["covered"] > 0 and case["max_abs"] is None and case["alpha_mismatch"] == 0
+    else:
+        assert case["alpha_mismatch"] == case["nfail"] == case["covered"] > 0 and case["nonfinite"] == 0
+        assert f"{case['covered']} pixels: alpha differs from the CPU's by more than" in "; ".join(case["reasons"])
+    explicit = _wrong_frag(tmp_path, "alpha_one.frag", (PHONG_OUTPUT, "frag_color = vec4(I, 0.5 + 0.5);"))
+    code, out, err = run(capsys, "check", _scene_96(tmp_path), "--frag", explicit, "--json")
+    assert code == 0 and json.loads(out)["cases"][0]["alpha_mismatch"] == 0, err
+
+
+def test_update_refuses_to_store_a_frame_with_a_non_finite_alpha(tmp_path, capsys):
+    frag = _wrong_frag(tmp_path, "alpha.frag", (PHONG_OUTPUT, ALPHA_OUTPUTS["inf"]))
+    scene, refs = _scene_96(tmp_path), tmp_path / "refs"
+    code, out, err = run(capsys, "check", scene, "--frag", frag, "--references", refs, "--update", "--no-cpu")
+    assert code == 2 and err.count("\n") == 1, err
+    assert "cannot write reference:" in err and "are NaN or Inf (in A); a reference must be finite" in err
+    assert list(refs.iterdir()) == []

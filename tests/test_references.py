@@ -284,3 +284,16 @@ def test_an_altered_stored_reference_fails_on_exactly_the_altered_pixels(tmp_pat
                                                              "gpu.png", "reference.exr", "reference.png"]
     # The CPU frame of the same scene matches the GPU's stored frame within the threshold too.
     assert references.compare_to_reference(cpu, stored, edge)[0].passed
+
+
+@pytest.mark.parametrize("channel", ["R", "A", "Z"])
+def test_update_refuses_a_frame_with_nan_or_inf_in_any_channel(tmp_path, channel):
+    frame = _frame()
+    rgb, alpha, depth = np.array(frame.rgb), np.array(frame.alpha), np.array(frame.depth)
+    {"R": rgb[..., 0], "A": alpha, "Z": depth}[channel][2, 3] = np.inf
+    location, = references.locate_all(tmp_path, [("tiny", _scene())], LLVMPIPE, update=True)
+    with pytest.raises(InputError, match=rf"cannot write reference: 1 pixels of the frame are NaN or Inf \(in {channel}\)"):
+        references.check_reference(Frame(rgb, alpha, depth), location, NO_EDGES, update=True)
+    assert list(tmp_path.iterdir()) == []  # nothing written, no temporary left
+    written = references.check_reference(frame, location, NO_EDGES, update=True)  # the finite frame is stored
+    assert written.status == "written" and written.path.is_file()

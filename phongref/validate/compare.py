@@ -7,9 +7,19 @@ channel differs by more than the threshold.  Metrics come from OpenImageIO's
 the pixel and channel where it is, as ``idiff`` prints them); what it misses
 is added here:
 
-- non-finite values (NaN, Inf) in any channel always fail: OpenImageIO does
-  not count them;
-- coverage (alpha) is compared on its own;
+- non-finite values (NaN, Inf) in any channel, A included, always fail:
+  OpenImageIO does not count them.  ``max_abs`` is then inf, at the first
+  such pixel (row by row from the top) and its first non-finite channel;
+- coverage is alpha > 0.5, compared on its own;
+- alpha is compared like a channel where both images cover the pixel: the
+  built-in programs write 1 there, and a CPU twin, which has no alpha
+  output, gives 1 for every fragment; a GPU alpha that differs from the
+  CPU's by more than the pixel's threshold fails (the edge allowance does
+  not excuse it: which primitive owns an edge pixel does not change its
+  alpha);
+- a failing case whose failing pixels all fail on coverage or alpha names
+  the first of them (row by row from the top), channel "A", as its worst
+  pixel: the largest R, G, B difference would be a pixel that passes;
 - pixels are classified in the spirit of the CTS rasterization verifier.  An
   *edge* pixel has its centre within :func:`edge_margin` pixels (4 steps of
   the driver's sub-pixel grid) of an edge of a drawn primitive: its
@@ -77,23 +87,24 @@ class Comparison:
     width: int
     height: int
     covered: int  # pixels the CPU reference covers
-    coverage_mismatch: int  # pixels whose alpha differs
-    nonfinite: int  # NaN or Inf in either image
-    max_abs: float  # over pixels both cover and their three channels
+    coverage_mismatch: int  # pixels covered (alpha > 0.5) in one image only
+    nonfinite: int  # NaN or Inf in either image, in R, G, B or A
+    max_abs: float  # over pixels both cover and their three channels; inf when a pixel is not finite
     mean_abs: float  # per channel and covered pixel
     rms: float
     psnr: float
     nfail: int  # pixels that fail after the edge allowance
     threshold: float
-    max_x: int | None = None  # where max_abs is: column, row (0 at the top) and
-    max_y: int | None = None  # channel ("R", "G" or "B"); None when no pixel
-    max_channel: str | None = None  # is covered by both
+    max_x: int | None = None  # the worst pixel, where max_abs is: column, row (0 at the top) and
+    max_y: int | None = None  # channel ("R", "G" or "B"; "A" for a pixel that fails on coverage or
+    max_channel: str | None = None  # alpha, or whose alpha is not finite); None when no pixel is covered by both
     min_coverage: int = DEFAULT_MIN_COVERAGE  # fewer covered pixels fail the case; 0: no such rule
     # The scale-aware parts (phongref.validate.bounds): a pixel and channel fails above
     # threshold + scale_threshold + relative_threshold * |CPU value|; 0 and 0: absolute only.
     relative_threshold: float = 0.0
     scale_threshold: float = 0.0
     fault: str | None = None  # why the case could not be rendered (its worker died, timed out); it fails
+    alpha_mismatch: int = 0  # pixels both cover whose alpha differs by more than the threshold
 
     @property
     def rule(self) -> str:
@@ -115,7 +126,9 @@ class Comparison:
             reasons.append(f"the CPU reference covers {self.covered} pixels, fewer than the minimum "
                            f"{self.min_coverage}: an empty frame proves nothing")
         if self.nfail:
-            reasons.append(f"{self.nfail} pixels fail (|difference| > {self.rule} or coverage differs)")
+            reasons.append(f"{self.nfail} pixels fail (|difference| > {self.rule}, or coverage or alpha differs)")
+        if self.alpha_mismatch:
+            reasons.append(f"{self.alpha_mismatch} pixels: alpha differs from the CPU's by more than {self.rule}")
         if self.nonfinite:
             reasons.append(f"{self.nonfinite} pixels are NaN or Inf")
         return reasons
@@ -198,7 +211,7 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
 
     Parameters
     ----------
-    gpu, cpu : Frame     rgb (H, W, 3) each
+    gpu, cpu : Frame     rgb (H, W, 3) and alpha (H, W) each
     edge : (H, W) bool   edge pixels (row 0 at the top), from WindowGeometry.edge_pixels
     threshold : float    absolute difference allowed in each channel
     min_coverage : int   the case fails when ``cpu`` covers fewer pixels (0: never)
@@ -225,19 +238,25 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
     """
     H, W = cpu.alpha.shape
     gc, cc = gpu.covered, cpu.covered
-    nonfinite = ~(_finite_pixels(gpu.rgb) & _finite_pixels(cpu.rgb))
+    nonfinite = ~(_finite_pixels(gpu.rgb) & _finite_pixels(cpu.rgb) & np.isfinite(gpu.alpha) & np.isfinite(cpu.alpha))
     diff = np.zeros((H, W), np.float32)
     box = _box(gc | cc | nonfinite | edge)
-    nfail, metrics = 0, (0.0, 0.0, 0.0, float("inf"), None, None, None)
+    nfail, alpha_mismatch, metrics = 0, 0, (0.0, 0.0, 0.0, float("inf"), None, None, None)
     if box is not None:
         (y0, y1), (x0, x1) = box
         at = (slice(y0, y1), slice(x0, x1))
-        parts = _rules(np.asarray(gpu.rgb[at], np.float64), gc[at], np.asarray(cpu.rgb[at], np.float64), cc[at],
+        rules = _rules(np.asarray(gpu.rgb[at], np.float64), np.asarray(gpu.alpha[at], np.float64), gc[at],
+                       np.asarray(cpu.rgb[at], np.float64), np.asarray(cpu.alpha[at], np.float64), cc[at],
                        nonfinite[at], edge[at], threshold + scale, relative, _fragments_within(fragments, box))
-        diff[at], nfail = parts
+        diff[at] = rules.diff
+        nfail, alpha_mismatch = int(np.count_nonzero(rules.failed)), int(np.count_nonzero(rules.alpha_off))
         metrics = _metrics(gpu.rgb[at], cpu.rgb[at], gc[at] & cc[at] & ~nonfinite[at], threshold, H * W)
         if metrics[4] is not None:
             metrics = (*metrics[:4], metrics[4] + x0, metrics[5] + y0, metrics[6])
+        worst = _worst_failing(gpu, cpu, nonfinite[at], rules, (y0, x0))
+        if worst is not None:
+            x, y, channel, not_finite = worst
+            metrics = (float("inf") if not_finite else metrics[0], *metrics[1:4], x, y, channel)
     max_abs, mean_abs, rms, psnr, max_x, max_y, max_channel = metrics
     comparison = Comparison(
         width=W,
@@ -249,7 +268,8 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
         mean_abs=float(mean_abs),
         rms=float(rms),
         psnr=float(psnr),
-        nfail=int(nfail),
+        nfail=nfail,
+        alpha_mismatch=alpha_mismatch,
         threshold=threshold,
         min_coverage=min_coverage,
         relative_threshold=float(relative),
@@ -311,11 +331,28 @@ def _fragments_within(fragments, box):
     return SimpleNamespace(rows=rows[inside] - y0, cols=cols[inside] - x0, rgb=np.asarray(fragments.rgb)[inside])
 
 
-def _rules(g: np.ndarray, gc: np.ndarray, c: np.ndarray, cc: np.ndarray, nonfinite: np.ndarray, edge: np.ndarray,
-           floor: float, relative: float, fragments) -> tuple[np.ndarray, int]:
-    """The per-pixel rules: (the (h, w) float32 difference, the number of failing pixels).
+@dataclass(frozen=True)
+class _PixelRules:
+    """What the per-pixel rules give, over the rectangle they ran on.
 
-    g, c : (h, w, 3) float64; gc, cc, nonfinite, edge : (h, w) bool; floor : threshold + scale
+    diff : (h, w) float32   the largest |difference| over R, G and B (inf where not finite)
+    failed : (h, w) bool    the pixels that fail after the edge allowance, alpha's rule included
+    alpha_off : (h, w) bool the pixels both cover, finite, whose alpha is off by more than the threshold
+    rgb_off : (h, w) bool   the failing pixels both cover, finite, with a channel of R, G, B off
+    """
+
+    diff: np.ndarray
+    failed: np.ndarray
+    alpha_off: np.ndarray
+    rgb_off: np.ndarray
+
+
+def _rules(g: np.ndarray, ga: np.ndarray, gc: np.ndarray, c: np.ndarray, ca: np.ndarray, cc: np.ndarray,
+           nonfinite: np.ndarray, edge: np.ndarray, floor: float, relative: float, fragments) -> _PixelRules:
+    """The per-pixel rules.
+
+    g, c : (h, w, 3) float64; ga, ca : (h, w) float64 alpha; gc, cc, nonfinite, edge : (h, w) bool;
+    floor : threshold + scale
     """
     both = gc & cc
     # Where only one covers, the difference is that image's value against 0.
@@ -323,7 +360,11 @@ def _rules(g: np.ndarray, gc: np.ndarray, c: np.ndarray, cc: np.ndarray, nonfini
     diff = np.where(nonfinite, np.inf, np.where(gc | cc, _largest_channel(channel_diff), 0.0))
     with np.errstate(invalid="ignore", over="ignore"):
         allowed = floor + relative * np.abs(np.where(np.isfinite(c), c, 0.0)) if relative else floor
-        strict_ok = (gc == cc) & (~both | _every_channel(channel_diff <= allowed)) & ~nonfinite
+        rgb_ok = _every_channel(channel_diff <= allowed)
+        strict_ok = (gc == cc) & (~both | rgb_ok) & ~nonfinite
+        # A non-finite alpha counts as non-finite, not here.
+        alpha_allowed = floor + relative * np.abs(np.where(np.isfinite(ca), ca, 0.0)) if relative else floor
+        alpha_off = both & ~nonfinite & (np.abs(ga - ca) > alpha_allowed)
     failed = ~strict_ok
     ys, xs = np.nonzero(edge)  # the neighbourhood rule, on the edge pixels only
     with np.errstate(invalid="ignore", over="ignore"):
@@ -333,7 +374,30 @@ def _rules(g: np.ndarray, gc: np.ndarray, c: np.ndarray, cc: np.ndarray, nonfini
             edge_ok |= _fragment_match(g, gc, c, cc, floor, relative, ys, xs, fragments)
         edge_ok &= ~nonfinite[ys, xs]
     failed[ys, xs] &= ~edge_ok
-    return diff.astype(np.float32), int(np.count_nonzero(failed))
+    rgb_off = failed & both & ~rgb_ok & ~nonfinite
+    failed |= alpha_off  # after the edge allowance, which does not excuse it
+    return _PixelRules(diff.astype(np.float32), failed, alpha_off, rgb_off)
+
+
+def _worst_failing(gpu: Frame, cpu: Frame, nonfinite: np.ndarray, rules: _PixelRules,
+                   origin: tuple[int, int]) -> tuple[int, int, str, bool] | None:
+    """(x, y, channel, non-finite) of the worst pixel where the largest R, G, B difference
+    would name a pixel that passes or hide a non-finite one; None where it names the worst.
+
+    A non-finite pixel is the worst (max_abs is then inf): the first one, row by row from the
+    top, and its first non-finite channel, the GPU's before the CPU's.  A case whose failing
+    pixels all fail on coverage or alpha names the first of them, channel "A".  ``nonfinite``
+    and ``rules`` cover the rectangle whose top-left pixel is ``origin`` (row, column).
+    """
+    if nonfinite.any():
+        y, x = (int(v) + o for v, o in zip(np.argwhere(nonfinite)[0], origin))
+        values = [(name, v) for frame in (gpu, cpu)
+                  for name, v in zip(("R", "G", "B", "A"), (*frame.rgb[y, x], frame.alpha[y, x]))]
+        return x, y, next(name for name, v in values if not np.isfinite(v)), True
+    if rules.failed.any() and not rules.rgb_off.any():
+        y, x = (int(v) + o for v, o in zip(np.argwhere(rules.failed)[0], origin))
+        return x, y, "A", False
+    return None
 
 
 def _metrics(g: np.ndarray, c: np.ndarray, finite_both: np.ndarray, threshold: float, frame_pixels: int):

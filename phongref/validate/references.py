@@ -15,8 +15,9 @@ line can override::
 so that ``--shading gouraud`` or ``--size 64x64`` looks for a reference of its
 own instead of failing against another setting's.  A reference holds the
 contract's float32 channels R, G, B, A, Z as ``phongref render`` writes them;
-R, G, B (all three, by the rules of ``check``) and A (coverage) are compared,
-Z is kept for inspection.
+R, G, B (all three, by the rules of ``check``) and A (coverage, and alpha
+where both cover) are compared, Z is kept for inspection; a frame with NaN
+or Inf in any channel is never written.
 
 Variant folders
 ---------------
@@ -249,14 +250,24 @@ def update_reference(path: str | Path, frame: Frame, overwrite: bool,
     """Write a frame as a reference (EXR R, G, B, A, Z), atomically, with its provenance
     ``attributes`` (cpu_ref.provenance) in the header.
 
+    A frame with NaN or Inf in any channel is refused: a reference records
+    what a frame must be, and no frame compares equal to a non-finite value.
+
     Raises
     ------
     InputError
-        The file exists and ``overwrite`` is false, or it cannot be written.
+        The file exists and ``overwrite`` is false, the frame is not finite,
+        or it cannot be written.
     """
     path = Path(path)
     if path.exists() and not overwrite:
         raise InputError(f"{path}: reference exists; pass --update to replace it")
+    pixels = frame.rgbaz()
+    finite = np.isfinite(pixels)
+    if not finite.all():
+        channels = ",".join(name for k, name in enumerate(REQUIRED_CHANNELS) if not finite[..., k].all())
+        raise InputError(f"{path}: cannot write reference: {np.count_nonzero(~finite.all(axis=-1))} pixels of the "
+                         f"frame are NaN or Inf (in {channels}); a reference must be finite")
     try:
         return write_image(frame, path, attributes)
     except OSError as exc:
@@ -312,7 +323,8 @@ class ReferenceResult:
         doc = {"path": str(self.path), "status": self.status}
         if self.comparison is not None:
             c = self.comparison
-            doc.update({"coverage_mismatch": c.coverage_mismatch, "nonfinite": c.nonfinite})
+            doc.update({"coverage_mismatch": c.coverage_mismatch, "alpha_mismatch": c.alpha_mismatch,
+                        "nonfinite": c.nonfinite})
             # JSON has no Inf or NaN: a non-finite metric is written as null, as in the cases.
             doc.update({k: v if math.isfinite(v) else None for k, v in
                         (("max_abs", c.max_abs), ("mean_abs", c.mean_abs), ("rms", c.rms), ("psnr", c.psnr))})

@@ -52,7 +52,8 @@ class Case:
         c = asdict(self.comparison)
         doc = {"scene": self.scene, "shading": self.shading, "interpolation": self.interpolation,
                "specular": self.specular, "vert": self.vert, "frag": self.frag, "renderer": self.renderer}
-        doc.update({k: c[k] for k in ("width", "height", "covered", "coverage_mismatch", "nonfinite")})
+        doc.update({k: c[k] for k in ("width", "height", "covered", "coverage_mismatch", "alpha_mismatch",
+                                      "nonfinite")})
         doc.update({k: _finite_or_none(c[k]) for k in ("max_abs", "mean_abs", "rms", "psnr")})
         doc["max_at"] = self.comparison.max_at  # the worst pixel and channel, as idiff prints it
         doc.update({k: c[k] for k in ("nfail", "threshold", "relative_threshold", "scale_threshold", "min_coverage")})
