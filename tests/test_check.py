@@ -397,6 +397,16 @@ def test_compare_fails_a_covered_pixel_whose_alpha_is_off(alpha):
     assert (result.max_x, result.max_y, result.max_channel) == (2, 2, "A")  # the first pixel that fails
 
 
+def test_the_lighting_bound_and_relative_allowance_do_not_widen_alpha():
+    # A light of Ip = 1000 or n = 1e6 widens R, G and B's allowance; alpha is a constant the
+    # shader writes, so 2e-3 off fails all the same, and 5e-4 off passes.
+    gpu, cpu = _block(1.0 + 2e-3)
+    result, _ = compare.compare(gpu, cpu, np.zeros((8, 8), bool), scale=0.05, relative=0.5)
+    assert result.alpha_mismatch == result.nfail == 16 and "more than 0.001" in " ".join(result.reasons)
+    gpu, cpu = _block(1.0 - 5e-4)
+    assert compare.compare(gpu, cpu, np.zeros((8, 8), bool), scale=0.05, relative=0.5)[0].passed
+
+
 def test_compare_passes_an_alpha_within_the_threshold_even_on_edge_pixels():
     gpu, cpu = _block(1.0 - 5e-4)
     assert compare.compare(gpu, cpu, np.ones((8, 8), bool))[0].passed

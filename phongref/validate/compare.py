@@ -14,9 +14,11 @@ is added here:
 - alpha is compared like a channel where both images cover the pixel: the
   built-in programs write 1 there, and a CPU twin, which has no alpha
   output, gives 1 for every fragment; a GPU alpha that differs from the
-  CPU's by more than the pixel's threshold fails (the edge allowance does
-  not excuse it: which primitive owns an edge pixel does not change its
-  alpha);
+  CPU's by more than the threshold's floor (``--threshold``, 1e-3 by
+  default) fails: the float32 bound of the lighting equation, which widens
+  R, G and B's allowance, has no part in alpha, and neither does
+  ``--relative``; the edge allowance does not excuse it either (which
+  primitive owns an edge pixel does not change its alpha);
 - a failing case whose failing pixels all fail on coverage or alpha names
   the first of them (row by row from the top), channel "A", as its worst
   pixel: the largest R, G, B difference would be a pixel that passes;
@@ -104,7 +106,7 @@ class Comparison:
     relative_threshold: float = 0.0
     scale_threshold: float = 0.0
     fault: str | None = None  # why the case could not be rendered (its worker died, timed out); it fails
-    alpha_mismatch: int = 0  # pixels both cover whose alpha differs by more than the threshold
+    alpha_mismatch: int = 0  # pixels both cover whose alpha differs by more than the threshold's floor
 
     @property
     def rule(self) -> str:
@@ -128,7 +130,7 @@ class Comparison:
         if self.nfail:
             reasons.append(f"{self.nfail} pixels fail (|difference| > {self.rule}, or coverage or alpha differs)")
         if self.alpha_mismatch:
-            reasons.append(f"{self.alpha_mismatch} pixels: alpha differs from the CPU's by more than {self.rule}")
+            reasons.append(f"{self.alpha_mismatch} pixels: alpha differs from the CPU's by more than {self.threshold:g}")
         if self.nonfinite:
             reasons.append(f"{self.nonfinite} pixels are NaN or Inf")
         return reasons
@@ -247,7 +249,8 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
         at = (slice(y0, y1), slice(x0, x1))
         rules = _rules(np.asarray(gpu.rgb[at], np.float64), np.asarray(gpu.alpha[at], np.float64), gc[at],
                        np.asarray(cpu.rgb[at], np.float64), np.asarray(cpu.alpha[at], np.float64), cc[at],
-                       nonfinite[at], edge[at], threshold + scale, relative, _fragments_within(fragments, box))
+                       nonfinite[at], edge[at], threshold + scale, relative, _fragments_within(fragments, box),
+                       alpha_floor=threshold)
         diff[at] = rules.diff
         nfail, alpha_mismatch = int(np.count_nonzero(rules.failed)), int(np.count_nonzero(rules.alpha_off))
         metrics = _metrics(gpu.rgb[at], cpu.rgb[at], gc[at] & cc[at] & ~nonfinite[at], threshold, H * W)
@@ -348,11 +351,13 @@ class _PixelRules:
 
 
 def _rules(g: np.ndarray, ga: np.ndarray, gc: np.ndarray, c: np.ndarray, ca: np.ndarray, cc: np.ndarray,
-           nonfinite: np.ndarray, edge: np.ndarray, floor: float, relative: float, fragments) -> _PixelRules:
+           nonfinite: np.ndarray, edge: np.ndarray, floor: float, relative: float, fragments, *,
+           alpha_floor: float) -> _PixelRules:
     """The per-pixel rules.
 
     g, c : (h, w, 3) float64; ga, ca : (h, w) float64 alpha; gc, cc, nonfinite, edge : (h, w) bool;
-    floor : threshold + scale
+    floor : threshold + scale, for R, G, B; alpha_floor : the threshold alone, for A (the lighting's
+    float32 bound has no part in a value the shader writes as a constant)
     """
     both = gc & cc
     # Where only one covers, the difference is that image's value against 0.
@@ -363,8 +368,7 @@ def _rules(g: np.ndarray, ga: np.ndarray, gc: np.ndarray, c: np.ndarray, ca: np.
         rgb_ok = _every_channel(channel_diff <= allowed)
         strict_ok = (gc == cc) & (~both | rgb_ok) & ~nonfinite
         # A non-finite alpha counts as non-finite, not here.
-        alpha_allowed = floor + relative * np.abs(np.where(np.isfinite(ca), ca, 0.0)) if relative else floor
-        alpha_off = both & ~nonfinite & (np.abs(ga - ca) > alpha_allowed)
+        alpha_off = both & ~nonfinite & (np.abs(ga - ca) > alpha_floor)
     failed = ~strict_ok
     ys, xs = np.nonzero(edge)  # the neighbourhood rule, on the edge pixels only
     with np.errstate(invalid="ignore", over="ignore"):
