@@ -18,6 +18,7 @@ time.
 from __future__ import annotations
 
 import ast
+import re
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
@@ -271,3 +272,11 @@ def test_no_module_uses_another_modules_private_names():
     # another module needs is public, and named as such where it is defined.
     found = [f"{name}, {use}" for name in sorted(MODULES) for use in _private_uses(name)]
     assert not found, "private names used from another module:\n" + "\n".join(found)
+
+
+def test_the_api_reference_documents_every_module():
+    # docs/api.md is where a reader finds a module: one added without an entry there is missing
+    # from the documentation site (and a removed one breaks its build).
+    api = Path(__file__).resolve().parent.parent / "docs" / "api.md"
+    documented = set(re.findall(r"automodule:: (\S+)", api.read_text()))
+    assert sorted(set(MODULES) - documented) == []

@@ -25,7 +25,7 @@ import numpy as np
 from phongref.cpu_ref.pipeline import CpuOptions
 from phongref.cpu_ref.scene import SPECULAR_EVALS
 from phongref.cpu_ref.scene_file import load_scene
-from phongref.gpu import context
+from study import driver
 from phongref.validate import cases, compare
 from phongref.validate.results import CaseResult
 from phongref.seed.suite import CASES, INTERPOLATIONS, MODELS, write_suite
@@ -34,17 +34,10 @@ from phongref.seed.suite import CASES, INTERPOLATIONS, MODELS, write_suite
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", type=int, default=128)
-    parser.add_argument("--gl", default="egl", choices=("egl", "osmesa"))
-    parser.add_argument("--driver", choices=context.GALLIUM_DRIVERS,
-                        help="Mesa gallium driver (default: GALLIUM_DRIVER, or Mesa's choice)")
-    parser.add_argument("--json", type=Path, help="also write every case's metrics here")
-    parser.add_argument("--subpixel-bits", type=int, metavar="N",
-                        help="snap the CPU reference to N bits instead of the context's GL_SUBPIXEL_BITS")
+    driver.add_arguments(parser)
     parser.add_argument("--specular-eval", choices=SPECULAR_EVALS, help="override every case's [shading] specular_eval")
     args = parser.parse_args()
-    if args.driver:
-        context.select_gallium_driver(args.driver)
-    ctx = context.get_context(args.gl)
+    ctx = driver.chosen_context(args)
     with tempfile.TemporaryDirectory() as tmp:
         paths = write_suite(Path(tmp), args.size)
         scenes = [load_scene(p) for p in paths]

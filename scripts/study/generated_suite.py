@@ -27,7 +27,7 @@ from pathlib import Path
 from phongref.runtime.allocator import reuse_freed_memory
 from phongref.cpu_ref.pipeline import CpuOptions
 from phongref.cpu_ref.scene_file import load_scene
-from phongref.gpu import context
+from study import driver
 from phongref.seed.generated import write_generated
 from phongref.validate import compare
 from phongref.validate.cases import driver_options, run_case
@@ -44,17 +44,10 @@ def main() -> int:
     parser.add_argument("--size", type=int, default=512)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--start", type=int, default=0)
-    parser.add_argument("--gl", default="egl", choices=("egl", "osmesa"))
-    parser.add_argument("--driver", choices=context.GALLIUM_DRIVERS,
-                        help="Mesa gallium driver (default: GALLIUM_DRIVER, or Mesa's choice)")
-    parser.add_argument("--json", type=Path, help="also write every case's metrics here")
-    parser.add_argument("--subpixel-bits", type=int, metavar="N",
-                        help="snap the CPU reference to N bits instead of the context's GL_SUBPIXEL_BITS")
+    driver.add_arguments(parser)
     args = parser.parse_args()
     reuse_freed_memory()
-    if args.driver:
-        context.select_gallium_driver(args.driver)
-    ctx = context.get_context(args.gl)
+    ctx = driver.chosen_context(args)
     options = driver_options(CpuOptions(subpixel_bits=args.subpixel_bits), ctx)
     bits = options.snap_bits
     print(f"GL_RENDERER: {ctx.info['GL_RENDERER']} via {args.gl}; GL_SUBPIXEL_BITS {ctx.info['GL_SUBPIXEL_BITS']} "
