@@ -1,13 +1,16 @@
 """The README's "Speed against accuracy" numbers: run ``phongref tradeoff``, then read its JSON.
 
-    .venv/bin/python -P scripts study tradeoff [--sizes 256,512,1024] [--out DIR]
+    .venv/bin/python -P scripts study tradeoff [--sizes 256,512,1024] [--out DIR] [--json FILE]
     .venv/bin/python -P scripts study tradeoff --from DIR/tradeoff.json
 
 The first form runs the whole sweep (every shading model, icosphere level 0
 to 7, backend and precision, interpolation and lighting set-up at the given
 sizes) into DIR/tradeoff.json and DIR/tradeoff.png (default ./tradeoff-out),
-then prints the conclusions; ``--from`` prints them from a stored run.  The
-conclusions, per lighting set-up (exponent) and size:
+then prints the conclusions; ``--from`` prints them from a stored run (either
+file).  ``--json FILE`` also writes the sweep's JSON with the benchmarks'
+header (the machine, its load average at the start and the end, the GL
+renderer, the options, the times): the documentation's tables are generated
+from such a file.  The conclusions, per lighting set-up (exponent) and size:
 
 - how many triangles Gouraud needs to match Phong's RMS error at each level
   (interpolated in log-log between Gouraud's levels), and its frame time
@@ -26,6 +29,8 @@ import math
 from pathlib import Path
 
 from phongref import cli
+from study.record import Record
+from bench import harness
 
 
 def _index(records):
@@ -117,15 +122,22 @@ def main() -> int:
     parser.add_argument("--sizes", default="256,512,1024")
     parser.add_argument("--out", type=Path, default=Path("tradeoff-out"))
     parser.add_argument("--from", dest="source", type=Path, help="read a stored run instead of measuring")
+    parser.add_argument("--json", type=Path, metavar="FILE",
+                        help="also write the sweep's JSON here, with the machine, its load and the GL renderer")
     args = parser.parse_args()
+    if args.json is not None and args.source is not None:
+        parser.error("--json records a measured run: it does not go with --from")
     source = args.source
     if source is None:
+        record = Record("tradeoff", args, args.json)
         args.out.mkdir(parents=True, exist_ok=True)
         source = args.out / "tradeoff.json"
         code = cli.main(["tradeoff", "--sizes", args.sizes, "--json", str(source),
                          "--plot", str(args.out / "tradeoff.png")])
         if code:
             return code
+        if args.json is not None:
+            record.write(json.loads(source.read_text()), harness.gl_renderer())
     records = json.loads(source.read_text())["records"]
     for title, lines in (("Gouraud's triangles for Phong's RMS error (perspective)", gouraud_against_phong(records)),
                          ("float32 against float64: largest relative change of the error",
