@@ -5,7 +5,16 @@ or heading anchor fails the build: the site's substitute for a link check,
 which cannot reach the network.
 """
 
+import sys
+from pathlib import Path
+
 import phongref
+
+# docs/_ext: the measured-tables extension; scripts/ (last, so that it shadows
+# nothing): the study scripts whose own functions the extension computes with.
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE / "_ext"))
+sys.path.append(str(HERE.parent / "scripts"))
 
 project = "phongref"
 author = "phongref contributors"
@@ -16,11 +25,14 @@ extensions = [
     "myst_parser",
     "sphinx.ext.autodoc",
     "sphinx.ext.napoleon",
+    "measured",  # docs/_ext/measured.py: tables and numbers from docs/measured/*.json
 ]
 source_suffix = {".md": "markdown"}
 root_doc = "index"
-# _generated: the pictures (and the report page) scripts/docs renders
-exclude_patterns = ["_build", "_generated"]
+# _generated: the pictures (and the report page) scripts/docs renders;
+# measured: the scripts' JSON the measured tables are generated from
+exclude_patterns = ["_build", "_generated", "measured"]
+measured_folder = "measured"
 
 # [text](page.md#a-heading) links are checked against headings down to this level.
 myst_heading_anchors = 4
