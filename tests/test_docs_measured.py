@@ -8,6 +8,7 @@ extra) a build that names a missing key to failing.
 
 from __future__ import annotations
 
+import io
 import json
 import sys
 from pathlib import Path
@@ -130,12 +131,14 @@ def _site(tmp_path: Path, page: str) -> Path:
     return src
 
 
-def _build(src: Path, out: Path):
+def _build(src: Path, out: Path) -> tuple[int, str]:
+    """Build the site (warnings not turned into errors); its exit status and what it warned."""
     from sphinx.application import Sphinx
 
-    app = Sphinx(str(src), str(src), str(out), str(out / ".doctrees"), "html", status=None, warning=None,
-                 warningiserror=True)
+    warnings = io.StringIO()
+    app = Sphinx(str(src), str(src), str(out), str(out / ".doctrees"), "html", status=None, warning=warnings)
     app.build()
+    return app.statuscode, warnings.getvalue()
 
 
 TABLE = """# Page
@@ -154,11 +157,10 @@ Falls {measured}`tradeoff:fall size=64 high=2 fmt=.1f`x, by {measured-run}`trade
 def test_a_page_shows_the_table_and_numbers_and_a_missing_key_fails_the_build(tmp_path):
     pytest.importorskip("sphinx")
     pytest.importorskip("myst_parser")
-    from sphinx.errors import ExtensionError
 
-    _build(_site(tmp_path / "good", TABLE % "rms"), tmp_path / "good" / "out")
+    assert _build(_site(tmp_path / "good", TABLE % "rms"), tmp_path / "good" / "out") == (0, "")
     html = (tmp_path / "good" / "out" / "index.html").read_text()
     assert "icosphere:2" in html and "2.00e-02" in html and ">2.0 to 4.0</span>x, by" in html
     assert "load average 1.50 at the start and 2.50 at the end" in html
-    with pytest.raises(ExtensionError, match="no key 'rmse'"):
-        _build(_site(tmp_path / "bad", TABLE % "rmse"), tmp_path / "bad" / "out")
+    status, warnings = _build(_site(tmp_path / "bad", TABLE % "rmse"), tmp_path / "bad" / "out")
+    assert status == 1 and "index.md:3: ERROR: measured-table tradeoff: no key 'rmse'" in warnings

@@ -31,7 +31,8 @@ a :meth:`str.format` string over the row with the specs of
 with ``fmt=SPEC`` for the number (default ``2sig``).  ``measured-run``: the
 run's command line, date, machine, load average and GL renderer, from the
 file's header.  A file, view, quantity, parameter or key that does not exist
-fails the build (an error, whatever ``-W`` says).
+is an error at its page and line, and fails the build (exit status 1,
+whatever ``-W`` says) once every page has been read.
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ from pathlib import Path
 
 from docutils import nodes
 from docutils.parsers.rst import directives
-from sphinx.errors import ExtensionError
+from sphinx.util import logging
 from sphinx.util.docutils import SphinxDirective, SphinxRole
 
 from measured_data import (CELLS, MeasuredError, MissingValue, Run, format_value, load, parse_params,
@@ -58,9 +59,14 @@ def _load(env, name: str) -> Run:
     return run
 
 
-def _fail(where_: str, exc: Exception):
-    """Stop the build: a page asks for measurements that do not exist."""
-    return ExtensionError(f"{where_}: {exc}")
+logger = logging.getLogger(__name__)
+
+
+def _fail(env, location, what: str, exc: Exception) -> None:
+    """Report a reference the measurements do not have, at its page and line; the build then fails."""
+    logger.error(f"{what}: {exc}", location=location)
+    env.measured_errors = getattr(env, "measured_errors", {})
+    env.measured_errors.setdefault(env.docname, []).append(f"{what}: {exc}")
 
 
 class MeasuredTable(SphinxDirective):
@@ -73,14 +79,14 @@ class MeasuredTable(SphinxDirective):
 
     def run(self) -> list[nodes.Node]:
         name = self.arguments[0]
-        location = f"{self.get_location()}: measured-table {name}"
         try:
             run = _load(self.env, name)
             rows = self._rows(run)
             columns = self._columns()
             cells = [[self._cell(fmt, row) for _, fmt in columns] for row in rows]
         except MeasuredError as exc:
-            raise _fail(location, exc) from None
+            _fail(self.env, self.get_location(), f"measured-table {name}", exc)
+            return []
         return [self._table([header for header, _ in columns], cells, set(self.options.get("wrap", [])))]
 
     def _rows(self, run: Run) -> list[dict]:
@@ -146,7 +152,8 @@ class MeasuredValue(SphinxRole):
             spec = str(params.pop("fmt", "2sig"))
             text = format_value(quantity_value(_load(self.env, name), what, params), spec)
         except (MeasuredError, ValueError, TypeError) as exc:
-            raise _fail(f"{self.get_location()}: measured `{self.text}`", exc) from None
+            _fail(self.env, self.get_location(), f"measured `{self.text}`", exc)
+            return [nodes.problematic(self.rawtext, self.rawtext)], []
         return [nodes.inline(self.rawtext, text, classes=["measured"])], []
 
 
@@ -186,8 +193,26 @@ class MeasuredRun(SphinxRole):
         try:
             run = _load(self.env, self.text.strip())
         except MeasuredError as exc:
-            raise _fail(f"{self.get_location()}: measured-run `{self.text}`", exc) from None
+            _fail(self.env, self.get_location(), f"measured-run `{self.text}`", exc)
+            return [nodes.problematic(self.rawtext, self.rawtext)], []
         return [nodes.literal(self.rawtext, command_line(run)), nodes.Text(" " + provenance(run))], []
+
+
+def _purge(app, env, docname) -> None:
+    getattr(env, "measured_errors", {}).pop(docname, None)
+
+
+def _merge(app, env, docnames, other) -> None:
+    env.measured_errors = {**getattr(env, "measured_errors", {}), **getattr(other, "measured_errors", {})}
+
+
+def _fail_the_build(app, exception) -> None:
+    """Every page read: a reference that did not resolve makes the build's exit status 1."""
+    errors = getattr(app.env, "measured_errors", {}) if exception is None else {}
+    count = sum(len(found) for found in errors.values())
+    if count:
+        logger.error(f"{count} measured reference(s) in {', '.join(sorted(errors))} do not resolve (above)")
+        app.statuscode = 1
 
 
 def _static_files(app) -> None:
@@ -197,6 +222,9 @@ def _static_files(app) -> None:
 def setup(app):
     app.add_config_value("measured_folder", "measured", "env")
     app.connect("builder-inited", _static_files)
+    app.connect("env-purge-doc", _purge)
+    app.connect("env-merge-info", _merge)
+    app.connect("build-finished", _fail_the_build)
     app.add_css_file("measured.css")
     app.add_directive("measured-table", MeasuredTable)
     app.add_role("measured", MeasuredValue())
