@@ -2,8 +2,8 @@
 
 The pages' tables and the numbers their prose quotes are generated from
 docs/measured/*.json at build time; these tests hold the reading and the
-computing to small hand-made runs, and (where Sphinx is installed, the docs
-extra) a build that names a missing key to failing.
+computing to small hand-made runs, and a build that names a missing key to
+failing (Sphinx and MyST are in the test extra).
 """
 
 from __future__ import annotations
@@ -155,9 +155,6 @@ Falls {measured}`tradeoff:fall size=64 high=2 fmt=.1f`x, by {measured-run}`trade
 
 
 def test_a_page_shows_the_table_and_numbers_and_a_missing_key_fails_the_build(tmp_path):
-    pytest.importorskip("sphinx")
-    pytest.importorskip("myst_parser")
-
     assert _build(_site(tmp_path / "good", TABLE % "rms"), tmp_path / "good" / "out") == (0, "")
     html = (tmp_path / "good" / "out" / "index.html").read_text()
     assert "icosphere:2" in html and "2.00e-02" in html and ">2.0 to 4.0</span>x, by" in html
