@@ -312,7 +312,7 @@ class Phongref:
                          (end - middle) * 1e3, gpu.provenance(), cpu.provenance())
 
     def _against_cpu(self, label: str, scene: Scene, r: _Rendered, threshold: float, min_coverage: int,
-                     vert, frag, bounds: tuple[float, float] = (0.0, 0.0)):
+                     vert, frag, bounds: tuple = (0.0, 0.0)):
         """The Comparison, and the failure's line (None when it passed); kept for the report."""
         from phongref.cpu_ref.programs import model_label
         from phongref.cpu_ref.provenance import difference_attributes
@@ -337,7 +337,7 @@ class Phongref:
                         f"{format_metrics(result)}; diff image {heat}")
 
     def _against_reference(self, label: str, r: _Rendered, location: Location, threshold: float,
-                           cpu_result: Comparison | None, bounds: tuple[float, float] = (0.0, 0.0)):
+                           cpu_result: Comparison | None, bounds: tuple = (0.0, 0.0)):
         """The ReferenceResult, and the failure's line (None when matched or written).
 
         An update writes only a trusted frame: one the CPU reference accepted

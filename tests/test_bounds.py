@@ -49,9 +49,9 @@ def test_the_derived_bound_follows_the_counted_ulps():
     expected = (10 + 6 + 4 + 1) * u + 100 * (133.5 * u + 2.0**-21 * math.log(2))
     assert b.relative == pytest.approx(expected, rel=1e-12)
     assert 8e-4 < b.relative < 8.5e-4  # below a quarter of an 8-bit step, relative
-    assert b.scale < 1e-5  # at Ip = 1 the floor 1e-3 rules
+    assert max(b.scale) < 1e-5  # at Ip = 1 the floor 1e-3 rules
     bright = bounds.derived(phongref.load_scene(SEED.format(ip=1000.0), shading={"specular_eval": "naive"}))
-    assert bright.relative == b.relative and bright.scale == pytest.approx(1000 * b.scale)
+    assert bright.relative == b.relative and bright.scale == pytest.approx([1000 * s for s in b.scale])
     # More lights, a longer sum; Blinn's base is shorter than R.V's; the exponent amplifies.
     assert bounds.derived(scene.with_overrides(material={"n": 1000})).relative > 9 * b.relative
     assert bounds.derived(scene.with_overrides(shading={"specular": "blinn"})).relative < b.relative
@@ -64,13 +64,13 @@ def test_the_stable_forms_bound_is_absolute_and_grows_as_the_root_of_n():
     scene = phongref.load_scene(SEED.format(ip=1.0))  # stable, the default
     b = bounds.derived(scene)
     assert b.relative == pytest.approx((10 + 6 + 4 + 1) * u, rel=1e-12)
-    assert b.scale == pytest.approx(0.5 * bounds.DOT + 0.5 * specular_bound(100.0), rel=1e-12)
+    assert b.scale == pytest.approx([0.5 * bounds.DOT + 0.5 * specular_bound(100.0)] * 3, rel=1e-12)
     steep = bounds.derived(scene.with_overrides(material={"n": 1e6}))
     assert steep.relative == b.relative  # no exponent amplification
-    assert steep.scale / b.scale == pytest.approx(
+    assert steep.scale[0] / b.scale[0] == pytest.approx(
         (0.5 * bounds.DOT + 0.5 * specular_bound(1e6)) / (0.5 * bounds.DOT + 0.5 * specular_bound(100.0)))
     naive = bounds.derived(scene.with_overrides(material={"n": 1e6}, shading={"specular_eval": "naive"}))
-    assert naive.relative > 0.5 > 100 * steep.scale  # the naive bound passes nearly anything there
+    assert naive.relative > 0.5 > 100 * max(steep.scale)  # the naive bound passes nearly anything there
 
 
 @pytest.mark.parametrize("specular_eval", ["naive", "stable"])
@@ -82,7 +82,8 @@ def test_a_bright_scene_passes_on_rounding_alone(ip, specular_eval, tmp_path, ca
     case = json.loads(out)["cases"][0]
     b = bounds.derived(phongref.load_scene(scene))
     assert case["threshold"] == compare.DEFAULT_THRESHOLD
-    assert case["relative_threshold"] == b.relative and case["scale_threshold"] == b.scale
+    assert case["relative_threshold"] == b.relative and case["scale_threshold"] == max(b.scale)
+    assert case["scale_threshold_rgb"] == list(b.scale)
     # Above the floor, the scale-aware parts are what pass it: the seed's naive
     # pow at Ip = 1000 (the reported false failure, measured max 0.012) and
     # either form at Ip = 1e6; the stable form at Ip = 1000 stays under the
@@ -92,7 +93,7 @@ def test_a_bright_scene_passes_on_rounding_alone(ip, specular_eval, tmp_path, ca
     # The absolute rule alone then fails it: the floor is not enough at this scale.
     code, out, err = run(capsys, "check", scene, "--json", "--threshold", "1e-3")
     case = json.loads(out)["cases"][0]
-    assert case["relative_threshold"] == 0 and case["scale_threshold"] == 0
+    assert case["relative_threshold"] == 0 and case["scale_threshold"] == 0 and case["scale_threshold_rgb"] == [0] * 3
     assert (code == 1 and case["nfail"] > 0) == above_floor
 
 
@@ -122,7 +123,7 @@ def _exact_and_injected(scene, factor):
     b = bounds.derived(scene)
     y, x = np.unravel_index(np.argmax(rgb[..., 0] * cpu.frame.covered), rgb.shape[:2])
     value = rgb[y, x, 0]
-    rgb[y, x, 0] += compare.DEFAULT_THRESHOLD + b.scale + factor * b.relative * abs(value)
+    rgb[y, x, 0] += compare.DEFAULT_THRESHOLD + b.scale[0] + factor * b.relative * abs(value)
     f = cpu.frame
     return cpu, Frame(rgb, f.alpha, f.depth), b, value
 
@@ -184,7 +185,7 @@ def test_scene_bounds_derives_unless_a_relative_part_is_given():
 
     scene = phongref.load_scene(SEED.format(ip=1000.0))
     assert scene_bounds(scene) == (bounds.derived(scene).relative, bounds.derived(scene).scale)
-    assert scene_bounds(scene, 1e-4) == (1e-4, 0.0)
+    assert scene_bounds(scene, 1e-4) == (1e-4, (0.0, 0.0, 0.0))
 
 
 def test_the_summary_notes_a_bound_too_wide_to_check_much(tmp_path, capsys):
@@ -199,3 +200,64 @@ def test_the_summary_notes_a_bound_too_wide_to_check_much(tmp_path, capsys):
     assert code == 0 and "NOTE" not in out
     code, out, err = run(capsys, "check", _scene(tmp_path, 1000))
     assert "NOTE" not in out
+
+
+# A light bright in red only: red's float32 bound is 1000 times green's and blue's.
+RED_LIGHT = ("[image]\nwidth = 96\nheight = 96\n[material]\nka = 0.2\nkd = 0.5\nks = 0.5\nn = 100\n"
+             "[lights]\npoints = [{ position = [0, 0, 20], ip = [1000, 1, 1] }]\n")
+
+
+def test_the_scale_part_is_each_channels_own():
+    from phongref.validate.bounds import specular_bound
+
+    grey = bounds.derived(phongref.load_scene(SEED.format(ip=1.0)))
+    one = 0.5 * bounds.DOT + 0.5 * specular_bound(100.0)  # the one number of a grey scene, as before
+    assert grey.scale[0] == grey.scale[1] == grey.scale[2] == pytest.approx(one, rel=1e-15)
+    red = bounds.derived(phongref.load_scene(RED_LIGHT))
+    assert red.relative == grey.relative
+    assert red.scale[1] == red.scale[2] == grey.scale[0]  # green and blue keep Ip = 1's part
+    assert red.scale[0] == pytest.approx(1000 * grey.scale[0], rel=1e-12)
+    # Each channel's own Kd and Ks too: a material without green's specular term.
+    plain = bounds.derived(phongref.load_scene(SEED.format(ip=1.0), material={"ks": [0.5, 0.0, 0.5]}))
+    assert plain.scale[1] == pytest.approx(0.5 * bounds.DOT, rel=1e-12) and plain.scale[0] == grey.scale[0]
+
+
+def test_a_red_light_passes_the_correct_shader(tmp_path, capsys):
+    scene = tmp_path / "red.toml"
+    scene.write_text(RED_LIGHT)
+    code, out, err = run(capsys, "check", scene, "--json", "--report", tmp_path / "report")
+    case = json.loads(out)["cases"][0]
+    assert code == 0 and case["nfail"] == 0, out
+    b = bounds.derived(phongref.load_scene(RED_LIGHT))
+    assert case["scale_threshold_rgb"] == list(b.scale) and case["scale_threshold"] == b.scale[0]
+    page = (tmp_path / "report" / "index.html").read_text()
+    assert "<dt>scale_threshold_rgb</dt><dd>0.00635, 6.35e-06, 6.35e-06</dd>" in page
+
+
+def test_a_red_light_does_not_widen_greens_threshold(tmp_path, capsys):
+    """Green 0.006 too bright: red's bound (6.4e-3) would pass it, green's own (6.4e-6) does not."""
+    scene = tmp_path / "red.toml"
+    scene.write_text(RED_LIGHT)
+    frag = _frag(tmp_path, "frag_color = vec4(I + vec3(0.0, 0.006, 0.0), 1.0);")
+    code, out, err = run(capsys, "check", scene, "--frag", frag, "--json")
+    case = json.loads(out)["cases"][0]
+    assert code == 1 and case["nfail"] > 0.99 * case["covered"], out
+    assert case["max_at"]["channel"] == "G"
+    assert "(R 0.0064, G 6.4e-06, B 6.4e-06)" in case["reasons"][0]
+    code, out, err = run(capsys, "check", scene, "--frag", frag)
+    assert code == 1 and "(R 0.0064, G 6.4e-06, B 6.4e-06)" in out
+
+
+def test_the_rule_prints_one_scale_part_where_the_channels_agree():
+    gpu, cpu, edge = _flat(1.0, 1.0)
+    assert compare.compare(gpu, cpu, edge, 1e-3, relative=1e-6, scale=(5.2e-6,) * 3)[0].rule == \
+        "0.001 + 5.2e-06 + 1e-06 * |CPU|"
+    result = compare.compare(gpu, cpu, edge, 1e-3, relative=1e-6, scale=(5.2e-3, 5.2e-6, 0.0))[0]
+    assert result.rule == "0.001 + (R 0.0052, G 5.2e-06, B 0) + 1e-06 * |CPU|"
+    assert result.scale_threshold == 5.2e-3
+    # Each channel's own part: 0.004 off passes in red, fails in green.
+    for channel, passes in ((0, True), (1, False)):
+        off = np.array(gpu.rgb)
+        off[..., channel] += 0.004
+        moved = Frame(off, gpu.alpha, gpu.depth)
+        assert compare.compare(moved, cpu, edge, 1e-3, scale=(5.2e-3, 5.2e-6, 0.0))[0].passed is passes

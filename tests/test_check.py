@@ -15,8 +15,8 @@ VECTORS = Path(__file__).parent / "fixtures" / "vectors"
 SHADERS = Path(__file__).parent.parent / "shaders"
 CONTRACT_FIELDS = ["scene", "shading", "interpolation", "specular", "vert", "frag", "renderer", "width", "height",
                    "covered", "coverage_mismatch", "alpha_mismatch", "nonfinite", "max_abs", "mean_abs", "rms", "psnr",
-                   "max_at", "nfail", "threshold", "relative_threshold", "scale_threshold", "min_coverage", "passed",
-                   "reasons", "gpu_ms", "cpu_ms", "cpu_checked"]
+                   "max_at", "nfail", "threshold", "relative_threshold", "scale_threshold", "scale_threshold_rgb",
+                   "min_coverage", "passed", "reasons", "gpu_ms", "cpu_ms", "cpu_checked"]
 COMPARISON_IMAGES = ["cpu.exr", "cpu.png", "diff.exr", "diff_heat.png", "diff_legend.png", "gpu.exr", "gpu.png"]
 
 

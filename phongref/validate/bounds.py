@@ -44,9 +44,11 @@ relative part, on the CPU value of the pixel and channel,
 
 (interpolation, exp2's constant, the products, the sum over L lights; then
 the exponent's amplification), and an absolute part from the scene's
-intensities, for the cancellations, largest over R, G and B:
+intensities, for the cancellations, one per channel c of R, G and B, from
+that channel's own intensities and coefficients (a light bright in red
+widens red's allowance only):
 
-    scale_threshold = max_c sum_i Ip_i,c * (|Kd_c| * DOT + |Ks_c| * (SPECULAR_BASE + 2.5u))
+    scale_threshold_c = sum_i Ip_i,c * (|Kd_c| * DOT + |Ks_c| * (SPECULAR_BASE + 2.5u))
 
 At the seed's n = 100 the relative part is 8.3e-4 (below a quarter of an
 8-bit step relative), at Ip = 1 the absolute part is 5e-6: a scene lit at
@@ -64,7 +66,7 @@ from the same rules).  Then the relative part keeps only interpolation,
 exp's constant, the products and the sum, u * (10 + 6 + 4 + L), and the
 specular's whole error goes into the absolute part:
 
-    scale_threshold = max_c sum_i Ip_i,c * (|Kd_c| * DOT + |Ks_c| * B(n))
+    scale_threshold_c = sum_i Ip_i,c * (|Kd_c| * DOT + |Ks_c| * B(n))
 
 For the seed's scene (Ks 0.5, Ip 1) at n = 100 that is 1.3e-6 relative and
 6.4e-6 absolute; at n = 1e6 still 1.3e-6 relative and 5.0e-4 absolute, where
@@ -100,10 +102,7 @@ class Bounds:
     """The derived parts of a scene's threshold."""
 
     relative: float  # times |CPU value| of the pixel and channel
-    scale: float  # absolute, from the lights' intensities
-
-    def tolerance(self, floor: float) -> str:
-        return f"{floor:g} + {self.scale:.2g} + {self.relative:.2g} * |CPU|"
+    scale: tuple[float, float, float]  # absolute, per channel (R, G, B), from the lights' intensities
 
 
 def specular_bound(n: float) -> float:
@@ -141,6 +140,6 @@ def derived(scene: Scene) -> Bounds:
         specular = float(specular_bound(n))  # absolute, on the specular factor
     kd = [max(abs(rgb(m.kd)[c]) for m in materials) for c in range(3)]
     ks = [max(abs(rgb(m.ks)[c]) for m in materials) for c in range(3)]
-    scale = max(sum(abs(rgb(p.ip)[c]) for p in lights) * (kd[c] * DOT + ks[c] * specular)
-                for c in range(3)) if lights else 0.0
-    return Bounds(relative=float(relative), scale=float(scale))
+    scale = tuple(float(sum(abs(rgb(p.ip)[c]) for p in lights) * (kd[c] * DOT + ks[c] * specular))
+                  for c in range(3))
+    return Bounds(relative=float(relative), scale=scale)

@@ -87,13 +87,14 @@ def driver_options(options: pipeline.CpuOptions, ctx) -> pipeline.CpuOptions:
     return dataclasses.replace(options, subpixel_bits=bits)
 
 
-def scene_bounds(scene: Scene, relative: float | None = None) -> tuple[float, float]:
-    """(relative, scale) parts of a scene's threshold: derived from float32 rounding
-    (phongref.validate.bounds) when ``relative`` is None, else ``relative`` and no scale part."""
+def scene_bounds(scene: Scene, relative: float | None = None) -> tuple[float, tuple[float, float, float]]:
+    """(relative, scale) parts of a scene's threshold, scale per channel (R, G, B): derived from
+    float32 rounding (phongref.validate.bounds) when ``relative`` is None, else ``relative`` and no
+    scale part."""
     if relative is None:
         b = bounds.derived(scene)
         return b.relative, b.scale
-    return relative, 0.0
+    return relative, (0.0, 0.0, 0.0)
 
 
 def compare_case(path: Path, scene: Scene, renderer: str, gpu: Frame, gpu_ms: float, cpu: CpuRender,

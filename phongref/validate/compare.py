@@ -1,11 +1,13 @@
 """Pixel-by-pixel comparison of a GPU frame against the CPU reference.
 
 Every rule applies to all three channels, R, G and B: a pixel fails when any
-channel differs by more than the threshold.  Metrics come from OpenImageIO's
-``ImageBufAlgo.compare`` on the three channels of the pixels both images cover
-(mean and RMS per channel and pixel, the maximum over channels and pixels with
-the pixel and channel where it is, as ``idiff`` prints them); what it misses
-is added here:
+channel differs by more than that channel's threshold (the floor and the
+relative part are the same for the three; the float32 bound's scale part,
+from the lights' intensities, is each channel's own).  Metrics come from
+OpenImageIO's ``ImageBufAlgo.compare`` on the three channels of the pixels
+both images cover (mean and RMS per channel and pixel, the maximum over
+channels and pixels with the pixel and channel where it is, as ``idiff``
+prints them); what it misses is added here:
 
 - non-finite values (NaN, Inf) in any channel, A included, always fail:
   OpenImageIO does not count them.  ``max_abs`` is then inf, at the first
@@ -101,19 +103,27 @@ class Comparison:
     max_y: int | None = None  # channel ("R", "G" or "B"; "A" for a pixel that fails on coverage or
     max_channel: str | None = None  # alpha, or whose alpha is not finite); None when no pixel is covered by both
     min_coverage: int = DEFAULT_MIN_COVERAGE  # fewer covered pixels fail the case; 0: no such rule
-    # The scale-aware parts (phongref.validate.bounds): a pixel and channel fails above
-    # threshold + scale_threshold + relative_threshold * |CPU value|; 0 and 0: absolute only.
+    # The scale-aware parts (phongref.validate.bounds): a pixel and channel c fails above
+    # threshold + scale_threshold_rgb[c] + relative_threshold * |CPU value|; 0s: absolute only.
     relative_threshold: float = 0.0
-    scale_threshold: float = 0.0
+    scale_threshold_rgb: tuple[float, float, float] = (0.0, 0.0, 0.0)
     fault: str | None = None  # why the case could not be rendered (its worker died, timed out); it fails
     alpha_mismatch: int = 0  # pixels both cover whose alpha differs by more than the threshold's floor
 
     @property
+    def scale_threshold(self) -> float:
+        """The largest of the three channels' scale parts (what one number can say of them)."""
+        return max(self.scale_threshold_rgb)
+
+    @property
     def rule(self) -> str:
-        """The threshold in words, e.g. ``0.001 + 5.2e-06 + 0.00083 * |CPU|``, or ``0.001``."""
+        """The threshold in words, e.g. ``0.001 + 5.2e-06 + 0.00083 * |CPU|``, or ``0.001``; a scale
+        part that differs between channels as ``(R 0.0052, G 5.2e-06, B 5.2e-06)``."""
         parts = [f"{self.threshold:g}"]
         if self.scale_threshold:
-            parts.append(f"{self.scale_threshold:.2g}")
+            shown = [f"{v:.2g}" for v in self.scale_threshold_rgb]
+            parts.append(shown[0] if len(set(shown)) == 1 else
+                         "(" + ", ".join(f"{name} {v}" for name, v in zip(CHANNELS, shown)) + ")")
         if self.relative_threshold:
             parts.append(f"{self.relative_threshold:.2g} * |CPU|")
         return " + ".join(parts)
@@ -161,14 +171,14 @@ def _oiio_compare(a: np.ndarray, b: np.ndarray, threshold: float):
 
 
 def _neighbourhood_match(value: np.ndarray, covered: np.ndarray, other: np.ndarray, other_covered: np.ndarray,
-                         threshold: float, ys: np.ndarray, xs: np.ndarray, relative: float = 0.0,
+                         threshold, ys: np.ndarray, xs: np.ndarray, relative: float = 0.0,
                          value_is_reference: bool = False) -> np.ndarray:
     """(N,) bool for the pixels (ys, xs): some pixel in the other image's 3x3
     neighbourhood has the same coverage and, where covered, every channel within
     the threshold.  Pixels outside the image never match.
 
     value, other : (H, W, 3) float; covered, other_covered : (H, W) bool; ys, xs : (N,) int
-    threshold : absolute part; relative : times |reference value|, the reference
+    threshold : absolute part, (3,) one per channel or one for the three; relative : times |reference value|, the reference
     being ``value`` when value_is_reference, else ``other``
     """
     H, W = covered.shape
@@ -186,12 +196,13 @@ def _neighbourhood_match(value: np.ndarray, covered: np.ndarray, other: np.ndarr
     return match
 
 
-def _fragment_match(g: np.ndarray, gc: np.ndarray, c: np.ndarray, cc: np.ndarray, floor: float, relative: float,
+def _fragment_match(g: np.ndarray, gc: np.ndarray, c: np.ndarray, cc: np.ndarray, floor, relative: float,
                     ys: np.ndarray, xs: np.ndarray, fragments) -> np.ndarray:
     """(N,) bool for the edge pixels (ys, xs): the GPU leaves it uncovered, or every channel is
     within the threshold of the CPU's own value there or of one of the edge fragments there.
 
-    g, c : (H, W, 3) float; gc, cc : (H, W) bool; fragments : EdgeFragments (rows, cols, rgb)
+    g, c : (H, W, 3) float; gc, cc : (H, W) bool; floor : (3,) per channel, or one number;
+    fragments : EdgeFragments (rows, cols, rgb)
     """
     def close(value, reference):
         reference = np.where(np.isfinite(reference), reference, 0.0)
@@ -208,7 +219,7 @@ def _fragment_match(g: np.ndarray, gc: np.ndarray, c: np.ndarray, cc: np.ndarray
 
 def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT_THRESHOLD,
             min_coverage: int = DEFAULT_MIN_COVERAGE, relative: float = 0.0,
-            scale: float = 0.0, fragments=None) -> tuple[Comparison, np.ndarray]:
+            scale: float | tuple[float, float, float] = 0.0, fragments=None) -> tuple[Comparison, np.ndarray]:
     """Compare two frames of the same size.
 
     Parameters
@@ -217,9 +228,11 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
     edge : (H, W) bool   edge pixels (row 0 at the top), from WindowGeometry.edge_pixels
     threshold : float    absolute difference allowed in each channel
     min_coverage : int   the case fails when ``cpu`` covers fewer pixels (0: never)
-    relative, scale : float
-        the scale-aware parts (:mod:`phongref.validate.bounds`): a channel fails
-        above threshold + scale + relative * |cpu value|; 0, 0: absolute only
+    relative : float
+    scale : float or (R, G, B)
+        the scale-aware parts (:mod:`phongref.validate.bounds`): channel c fails
+        above threshold + scale[c] + relative * |cpu value|; one number: the
+        same for the three; 0, 0: absolute only
     fragments : EdgeFragments, optional
         the CPU reference's edge fragments (``render_with_geometry(...,
         edge_margin=...)`` with the margin ``edge`` was made with): an edge
@@ -240,6 +253,7 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
     """
     H, W = cpu.alpha.shape
     gc, cc = gpu.covered, cpu.covered
+    scale = per_channel(scale)
     nonfinite = ~(_finite_pixels(gpu.rgb) & _finite_pixels(cpu.rgb) & np.isfinite(gpu.alpha) & np.isfinite(cpu.alpha))
     diff = np.zeros((H, W), np.float32)
     box = _box(gc | cc | nonfinite | edge)
@@ -249,7 +263,7 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
         at = (slice(y0, y1), slice(x0, x1))
         rules = _rules(np.asarray(gpu.rgb[at], np.float64), np.asarray(gpu.alpha[at], np.float64), gc[at],
                        np.asarray(cpu.rgb[at], np.float64), np.asarray(cpu.alpha[at], np.float64), cc[at],
-                       nonfinite[at], edge[at], threshold + scale, relative, _fragments_within(fragments, box),
+                       nonfinite[at], edge[at], threshold + np.asarray(scale), relative, _fragments_within(fragments, box),
                        alpha_floor=threshold)
         diff[at] = rules.diff
         nfail, alpha_mismatch = int(np.count_nonzero(rules.failed)), int(np.count_nonzero(rules.alpha_off))
@@ -276,12 +290,18 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
         threshold=threshold,
         min_coverage=min_coverage,
         relative_threshold=float(relative),
-        scale_threshold=float(scale),
+        scale_threshold_rgb=scale,
         max_x=max_x,
         max_y=max_y,
         max_channel=max_channel,
     )
     return comparison, diff
+
+
+def per_channel(scale: float | tuple[float, float, float]) -> tuple[float, float, float]:
+    """The scale part as (R, G, B): one number is the same for the three channels."""
+    values = np.broadcast_to(np.asarray(scale, np.float64), (3,))
+    return tuple(float(v) for v in values)
 
 
 # Per-pixel reductions over the channels, written out channel by channel: numpy's reductions
@@ -351,13 +371,13 @@ class _PixelRules:
 
 
 def _rules(g: np.ndarray, ga: np.ndarray, gc: np.ndarray, c: np.ndarray, ca: np.ndarray, cc: np.ndarray,
-           nonfinite: np.ndarray, edge: np.ndarray, floor: float, relative: float, fragments, *,
+           nonfinite: np.ndarray, edge: np.ndarray, floor: np.ndarray, relative: float, fragments, *,
            alpha_floor: float) -> _PixelRules:
     """The per-pixel rules.
 
     g, c : (h, w, 3) float64; ga, ca : (h, w) float64 alpha; gc, cc, nonfinite, edge : (h, w) bool;
-    floor : threshold + scale, for R, G, B; alpha_floor : the threshold alone, for A (the lighting's
-    float32 bound has no part in a value the shader writes as a constant)
+    floor : (3,) threshold + scale, for R, G, B, each channel its own; alpha_floor : the threshold
+    alone, for A (the lighting's float32 bound has no part in a value the shader writes as a constant)
     """
     both = gc & cc
     # Where only one covers, the difference is that image's value against 0.

@@ -228,7 +228,7 @@ def load_reference(path: str | Path, expected_size: tuple[int, int]) -> Frame:
 
 def compare_to_reference(gpu: Frame, reference: Frame, edge: np.ndarray,
                          threshold: float = compare.DEFAULT_THRESHOLD, relative: float = 0.0,
-                         scale: float = 0.0) -> tuple[compare.Comparison, np.ndarray]:
+                         scale: float | tuple[float, float, float] = 0.0) -> tuple[compare.Comparison, np.ndarray]:
     """Compare a GPU frame with a stored reference, by the rules of phongref.validate.compare.
 
     The reference plays the CPU frame's role: ``covered`` counts its pixels,
@@ -336,7 +336,7 @@ class ReferenceResult:
 def check_reference(gpu: Frame, location: Location, edge: np.ndarray,
                     threshold: float = compare.DEFAULT_THRESHOLD, update: bool = False,
                     attributes: dict[str, str] | None = None,
-                    bounds: tuple[float, float] = (0.0, 0.0)) -> ReferenceResult:
+                    bounds: tuple = (0.0, 0.0)) -> ReferenceResult:
     """Compare a GPU frame with its stored reference; with ``update``, write it where missing or failing.
 
     The decision to write is taken again under the folder's lock
@@ -353,7 +353,8 @@ def check_reference(gpu: Frame, location: Location, edge: np.ndarray,
     threshold : float
     update : bool                write a missing or failing reference (the GPU frame)
     attributes : dict            the GPU frame's provenance, written into a new reference
-    bounds : (relative, scale)   the scale-aware threshold parts (0, 0: absolute only)
+    bounds : (relative, scale)   the scale-aware threshold parts, scale one number or (R, G, B)
+                                 (0, 0: absolute only)
 
     Raises
     ------
@@ -388,7 +389,7 @@ def folder_lock(folder: str | Path):
 
 
 def _compare_stored(gpu: Frame, location: Location, edge: np.ndarray, threshold: float,
-                    relative: float = 0.0, scale: float = 0.0) -> ReferenceResult:
+                    relative: float = 0.0, scale: float | tuple[float, float, float] = 0.0) -> ReferenceResult:
     """Status "missing", "matched" or "failed"; nothing written."""
     if not location.read.exists():
         return ReferenceResult(location.read, "missing")

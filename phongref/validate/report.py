@@ -165,6 +165,12 @@ def _dl(caption: str, values: dict) -> str:
     return f'<dl class="values"><div class="caption">{caption}</div>{items}</dl>'
 
 
+def _scale_rgb(c: compare.Comparison) -> dict:
+    """``{"scale_threshold_rgb": "r, g, b"}`` where the channels' scale parts differ, else nothing."""
+    r, g, b = c.scale_threshold_rgb
+    return {} if r == g == b else {"scale_threshold_rgb": ", ".join(_fmt(v) for v in (r, g, b))}
+
+
 def _summary_row(number: int, case: Case) -> str:
     c = case.comparison
     cells = [f'<a href="#case-{number}">{_status(case)}</a>', f'<a href="#case-{number}">{_e(case.scene)}</a>',
@@ -196,7 +202,7 @@ def _case_section(number: int, result: CaseResult, thresholds: dict, legend: str
 {_reasons(c)}
 {_dl("metrics", {k: values[k] for k in METRICS})}
 {_dl("thresholds", {**thresholds, "threshold": c.threshold, "relative_threshold": c.relative_threshold,
-                    "scale_threshold": c.scale_threshold, "min_coverage": c.min_coverage})}
+                    "scale_threshold": c.scale_threshold, **_scale_rgb(c), "min_coverage": c.min_coverage})}
 <div class="images">
 <figure style="flex: 0 1 {w}px"><img id="gpu-{number}" class="px" src="{gpu}" width="{w}" height="{h}" alt="GPU">
 <figcaption>GPU</figcaption></figure>

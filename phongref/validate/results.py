@@ -56,7 +56,10 @@ class Case:
                                       "nonfinite")})
         doc.update({k: _finite_or_none(c[k]) for k in ("max_abs", "mean_abs", "rms", "psnr")})
         doc["max_at"] = self.comparison.max_at  # the worst pixel and channel, as idiff prints it
-        doc.update({k: c[k] for k in ("nfail", "threshold", "relative_threshold", "scale_threshold", "min_coverage")})
+        doc.update({k: c[k] for k in ("nfail", "threshold", "relative_threshold")})
+        # scale_threshold: the largest channel's, as one number; scale_threshold_rgb: each channel's own.
+        doc.update({"scale_threshold": self.comparison.scale_threshold,
+                    "scale_threshold_rgb": list(self.comparison.scale_threshold_rgb), "min_coverage": c["min_coverage"]})
         doc.update({"passed": self.comparison.passed, "reasons": self.comparison.reasons,
                     "gpu_ms": round(self.gpu_ms, 3), "cpu_ms": round(self.cpu_ms, 3),
                     "cpu_checked": self.cpu_checked})

@@ -87,7 +87,7 @@ def _neighbourhood_rule_passes(result: CaseResult) -> bool:
     """Whether the case passes check's rules without the edge fragments (the rule before them)."""
     c = result.case.comparison
     again, _ = compare.compare(result.gpu, result.cpu, result.edge, c.threshold, c.min_coverage,
-                               relative=c.relative_threshold, scale=c.scale_threshold)
+                               relative=c.relative_threshold, scale=c.scale_threshold_rgb)
     return again.passed
 
 
