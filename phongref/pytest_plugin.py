@@ -52,6 +52,13 @@ path of the diff heat map, written with the two frames (EXR) and the raw
 difference under the test's ``tmp_path`` (or ``--phongref-report DIR``).  A
 missing stored reference fails too, unless ``--phongref-update`` is given.
 
+A check whose float32 bound is too wide to prove much
+(:attr:`phongref.validate.results.Case.notes`: the naive ``pow(R.V, n)`` at
+a large n, the stable form at a huge one) says so, without changing whether
+it passes: each note is a ``NOTE`` line in the terminal summary's
+``phongref`` section, a line of the failure's message when the check fails,
+and the user property ``phongref.note``.
+
 Each check records its settings and metrics with ``record_property``
 (``phongref.scene``, ``phongref.shading``, ... ``phongref.max_abs``,
 ``phongref.nfail``, ``phongref.passed``, ``phongref.reference_status``), so
@@ -112,6 +119,9 @@ REPORT_OPTION = "--phongref-report"
 # The user property of a check that wrote a stored reference (its describe() line).  It travels
 # with the test's report, so the controller of a pytest-xdist run sees what each worker wrote.
 WRITTEN_PROPERTY = "phongref.reference_written"
+# The user property of each note of a check whose float32 bound is too wide to prove much
+# (phongref.validate.results.Case.notes), "<scene> (<settings>): <note>"; it travels as the one above.
+NOTE_PROPERTY = "phongref.note"
 _RESULTS = pytest.StashKey[list]()  # CaseResult of every check against the CPU reference, for the report
 _PAGE = pytest.StashKey[Path]()  # the report written
 
@@ -151,9 +161,12 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus) -> None:
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config: pytest.Config) -> None:
     written = written_references(terminalreporter.stats)
+    notes = reported(terminalreporter.stats, NOTE_PROPERTY)
     page = config.stash.get(_PAGE, None)
-    if written or page:
+    if written or notes or page:
         terminalreporter.section("phongref")
+    for note in notes:
+        terminalreporter.write_line(f"NOTE {note}")
     if written:
         terminalreporter.write_line(f"{len(written)} stored reference(s) written:")
         for line in written:
@@ -165,9 +178,15 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config: pytest.Config)
 def written_references(stats: dict[str, list]) -> list[str]:
     """The references written this session, from the tests' reports (this process's or, under
     pytest-xdist, the workers'), in the order the tests were reported."""
+    return reported(stats, WRITTEN_PROPERTY)
+
+
+def reported(stats: dict[str, list], prop: str) -> list[str]:
+    """The values of the user property ``prop`` in the tests' reports (this process's or, under
+    pytest-xdist, the workers'), in the order the tests were reported."""
     reports = sorted((r for rs in stats.values() for r in rs if getattr(r, "when", None) == "call"),
                      key=lambda r: getattr(r, "start", 0.0))
-    return [value for r in reports for name, value in getattr(r, "user_properties", ()) if name == WRITTEN_PROPERTY]
+    return [value for r in reports for name, value in getattr(r, "user_properties", ()) if name == prop]
 
 
 @dataclass(frozen=True)
@@ -316,7 +335,7 @@ class Phongref:
         """The Comparison, and the failure's line (None when it passed); kept for the report."""
         from phongref.cpu_ref.programs import model_label
         from phongref.cpu_ref.provenance import difference_attributes
-        from phongref.validate.results import Case, CaseResult
+        from phongref.validate.results import Case, CaseResult, cpu_peak
         from phongref.validate.compare import compare
         from phongref.validate.references import format_metrics
 
@@ -325,16 +344,19 @@ class Phongref:
         s = scene.shading
         case = Case(scene=str(scene.source), shading=model_label(s.model), interpolation=s.interpolation, renderer=r.renderer,
                     comparison=result, gpu_ms=r.gpu_ms, cpu_ms=r.cpu_ms, specular=s.specular,
-                    vert=None if vert is None else str(vert), frag=None if frag is None else str(frag))
+                    vert=None if vert is None else str(vert), frag=None if frag is None else str(frag),
+                    cpu_peak=cpu_peak(r.cpu))
         self._request.config.stash[_RESULTS].append(
             CaseResult(case, r.gpu, r.cpu, diff, r.edge, r.gpu_attributes, r.cpu_attributes))
+        notes = [f"{label}: {note}" for note in case.notes]
+        self._request.node.user_properties.extend((NOTE_PROPERTY, note) for note in notes)
         if result.passed:
             return result, None
         attributes = {"gpu": r.gpu_attributes, "cpu": r.cpu_attributes,
                       "diff": difference_attributes(r.gpu_attributes, "|gpu - cpu|")}
         heat = self._images("cpu", diff, threshold, attributes, gpu=r.gpu, cpu=r.cpu)
-        return result, (f"GPU and CPU reference disagree on {label}: {'; '.join(result.reasons)}: "
-                        f"{format_metrics(result)}; diff image {heat}")
+        return result, "\n".join([f"GPU and CPU reference disagree on {label}: {'; '.join(result.reasons)}: "
+                                   f"{format_metrics(result)}; diff image {heat}", *(f"NOTE {n}" for n in notes)])
 
     def _against_reference(self, label: str, r: _Rendered, location: Location, threshold: float,
                            cpu_result: Comparison | None, bounds: tuple = (0.0, 0.0)):

@@ -16,7 +16,7 @@ SHADERS = Path(__file__).parent.parent / "shaders"
 CONTRACT_FIELDS = ["scene", "shading", "interpolation", "specular", "vert", "frag", "renderer", "width", "height",
                    "covered", "coverage_mismatch", "alpha_mismatch", "nonfinite", "max_abs", "mean_abs", "rms", "psnr",
                    "max_at", "nfail", "threshold", "relative_threshold", "scale_threshold", "scale_threshold_rgb",
-                   "min_coverage", "passed", "reasons", "gpu_ms", "cpu_ms", "cpu_checked"]
+                   "min_coverage", "passed", "reasons", "gpu_ms", "cpu_ms", "cpu_checked", "notes"]
 COMPARISON_IMAGES = ["cpu.exr", "cpu.png", "diff.exr", "diff_heat.png", "diff_legend.png", "gpu.exr", "gpu.png"]
 
 

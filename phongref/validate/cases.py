@@ -26,7 +26,7 @@ from phongref.cpu_ref.scene import Scene
 from phongref.gpu import programs
 from phongref.gpu import render as gpu_render
 from . import bounds, compare
-from .results import Case, CaseResult
+from .results import Case, CaseResult, cpu_peak
 
 
 def _timed_ms(fn, *args, **kwargs):
@@ -118,6 +118,7 @@ def compare_case(path: Path, scene: Scene, renderer: str, gpu: Frame, gpu_ms: fl
         specular=scene.shading.specular,
         vert=None if vert is None else str(vert),
         frag=None if frag is None else str(frag),
+        cpu_peak=cpu_peak(cpu.frame),
     )
     gpu_attributes = provenance.attributes(scene, renderer, shader_sha256=programs.shader_digest(scene, vert, frag))
     return CaseResult(case, gpu, cpu.frame, diff, cpu.edge, gpu_attributes,

@@ -165,19 +165,12 @@ def summary_table(cases: list[Case], threshold: float = compare.DEFAULT_THRESHOL
     if quiet:
         lines = []
     lines += [f"FAIL {c.scene} [{c.variant}]: {'; '.join(c.comparison.reasons)}" for c in ordered if not c.comparison.passed]
-    # A derived bound this wide checks little: say so (float32 pow(s, n) at a large n).
-    lines += [f"NOTE {c.scene} [{c.variant}]: the float32 bound allows {c.comparison.relative_threshold:.2g} relative "
-              f"(threshold {c.comparison.rule}): this check cannot tell errors below it"
-              for c in ordered if c.comparison.relative_threshold >= WIDE_RELATIVE]
+    lines += [f"NOTE {c.scene} [{c.variant}]: {note}" for c in ordered for note in c.notes]
     failed = sum(not c.comparison.passed for c in cases)
     coverage = f"min coverage {min_coverage} px" if min_coverage else "empty frames allowed"
     rule = threshold_rule(threshold, relative)
     lines.append(f"check: {len(cases) - failed} passed, {failed} failed (threshold {rule}, {coverage})")
     return "\n".join(lines)
-
-
-# A relative part from this size up is noted in the summary: 1% is about 2.5 8-bit steps at full scale.
-WIDE_RELATIVE = 0.01
 
 
 def threshold_rule(threshold: float, relative: float | None) -> str:

@@ -8,14 +8,18 @@ One ``<testsuite name="phongref check">`` with one ``<testcase>`` per case:
 of the case's two warm frame times in seconds.  Each testcase carries its
 metrics as ``<property>`` elements; a failing one has a ``<failure>`` whose
 ``message`` is its first line (the rules broken and the metrics) and whose
-text adds the stored reference's verdict.  The file is written atomically, and
+text adds the stored reference's verdict.  A case whose float32 bound is too
+wide to prove much (:attr:`~phongref.validate.results.Case.notes`) has one
+``<property name="note">`` per note and the notes in ``<system-out>``.  The file is written atomically, and
 its path is checked before anything is rendered (:func:`check_junit_path`).
 
 GitHub Actions annotations
 --------------------------
-When ``GITHUB_ACTIONS=true``, one workflow command per failing case::
+When ``GITHUB_ACTIONS=true``, one workflow command per failing case, and a
+warning per note of a case whose bound is too wide to prove much::
 
     ::error file=scenes/seed.toml,title=phongref check::phong/perspective/phong 256x256: ...
+    ::warning file=scenes/sharp.toml,title=phongref check::phong/perspective/phong 256x256: the float32 bound ...
 
 on stdout (on stderr with ``--json``, which keeps stdout one JSON document;
 the runner reads workflow commands from both).  The file is the scene path,
@@ -105,12 +109,14 @@ def junit_xml(results: Sequence[Outcome], references: Sequence[ReferenceResult |
                   "gpu_ms": case.gpu_ms, "cpu_ms": case.cpu_ms}
         if ref is not None:
             values.update({"reference": str(ref.path), "reference_status": ref.status})
-        for name, value in values.items():
+        for name, value in [*values.items(), *(("note", note) for note in case.notes)]:
             ET.SubElement(properties, "property", {"name": name, "value": _safe(_text(value))})
         lines = failure_lines(result, ref)
         if lines:
             failure = ET.SubElement(testcase, "failure", {"message": _safe(lines[0]), "type": CLASSNAME})
             failure.text = _safe("\n".join([f"{case_name(result)}", *lines]))
+        if case.notes:
+            ET.SubElement(testcase, "system-out").text = _safe("\n".join(f"NOTE {note}" for note in case.notes))
     ET.indent(root)
     return ET.tostring(root, encoding="unicode", xml_declaration=True) + "\n"
 
@@ -139,14 +145,18 @@ def escape_property(text: str) -> str:
 
 def github_annotations(results: Sequence[Outcome], references: Sequence[ReferenceResult | None],
                        workspace: str | None = None) -> list[str]:
-    """One ``::error file=...,title=phongref check::...`` line per failing case."""
+    """One ``::error file=...,title=phongref check::...`` line per failing case, then one
+    ``::warning`` line per note (a bound too wide to prove much) of each case."""
     lines = []
     for result, ref in zip(results, references):
+        file = escape_property(_workspace_relative(result.case.scene, workspace))
         why = failure_lines(result, ref)
         if why:
             message = f"{result.case.variant}: " + "\n".join(why)
-            file = _workspace_relative(result.case.scene, workspace)
-            lines.append(f"::error file={escape_property(file)},title={escape_property(SUITE)}::{escape_data(message)}")
+            lines.append(f"::error file={file},title={escape_property(SUITE)}::{escape_data(message)}")
+        for note in result.case.notes:
+            message = f"{result.case.variant}: {note}"
+            lines.append(f"::warning file={file},title={escape_property(SUITE)}::{escape_data(message)}")
     return lines
 
 

@@ -5,7 +5,8 @@ lossless full-size PNG ``data:`` URIs, the CSS and the script are inline, and
 no fonts or scripts are fetched.  Failing cases come first, then passing ones,
 each in the order given.  Per case the page shows the settings (shading,
 interpolation, specular, size, renderer, the user shaders or "built-in"), why
-a failing case failed (``Comparison.reasons``), the contract's metrics and
+a failing case failed (``Comparison.reasons``), a note where its float32 bound
+is too wide to prove much (``Case.notes``), the contract's metrics and
 the thresholds (``threshold``, ``min_coverage``), the GPU image, the CPU
 reference and the heat map of |GPU - CPU| (the largest difference over R, G and
 B) side by side (magnified by a whole
@@ -200,6 +201,7 @@ def _case_section(number: int, result: CaseResult, thresholds: dict, legend: str
  &middot; {c.width}&times;{c.height} &middot; {_e(case.renderer)}</p>
 <p class="meta">vert {_e(case.vert or "built-in")} &middot; frag {_e(case.frag or "built-in")}</p>
 {_reasons(c)}
+{_notes(case)}
 {_dl("metrics", {k: values[k] for k in METRICS})}
 {_dl("thresholds", {**thresholds, "threshold": c.threshold, "relative_threshold": c.relative_threshold,
                     "scale_threshold": c.scale_threshold, **_scale_rgb(c), "min_coverage": c.min_coverage})}
@@ -231,6 +233,13 @@ def _fault_section(number: int, case: Case) -> str:
  &middot; {case.comparison.width}&times;{case.comparison.height} &middot; {_e(case.renderer)}</p>
 {_reasons(case.comparison)}
 </section>"""
+
+
+def _notes(case: Case) -> str:
+    """The case's notes (results.Case.notes: a bound too wide to prove much), as a list; nothing when none."""
+    if not case.notes:
+        return ""
+    return '<ul class="notes">' + "".join(f"<li>NOTE {_e(n)}</li>" for n in case.notes) + "</ul>"
 
 
 def _reasons(c: compare.Comparison) -> str:

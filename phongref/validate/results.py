@@ -35,6 +35,12 @@ class Case:
     vert: str | None = None  # user shader files as given; None: the built-in stage
     frag: str | None = None
     cpu_checked: bool = True  # False (--no-cpu): the comparison is shown, not applied
+    cpu_peak: float = 0.0  # the CPU reference's largest R, G or B value where it covers (cpu_peak)
+
+    @property
+    def notes(self) -> list[str]:
+        """The case's :func:`wide_bound_notes`; none when the CPU comparison is not applied."""
+        return wide_bound_notes(self.comparison, self.cpu_peak) if self.cpu_checked else []
 
     @property
     def cpu_ok(self) -> bool:
@@ -62,8 +68,48 @@ class Case:
                     "scale_threshold_rgb": list(self.comparison.scale_threshold_rgb), "min_coverage": c["min_coverage"]})
         doc.update({"passed": self.comparison.passed, "reasons": self.comparison.reasons,
                     "gpu_ms": round(self.gpu_ms, 3), "cpu_ms": round(self.cpu_ms, 3),
-                    "cpu_checked": self.cpu_checked})
+                    "cpu_checked": self.cpu_checked, "notes": self.notes})
         return doc
+
+
+# A relative part from this size up is noted: 1% is about 2.5 8-bit steps at full scale.
+WIDE_RELATIVE = 0.01
+# A scale (absolute) part from this fraction of the frame's full scale up is noted: one 8-bit
+# step.  Full scale is 1, or the frame's brightest CPU value where that is brighter (an HDR
+# frame exposed to its peak), so that a scene lit at Ip = 1000, whose values and bound are
+# both about 1000 times the seed's, is judged as the seed is, and a dark or empty frame
+# against an 8-bit step of the output.
+WIDE_SCALE = 1.0 / 256
+
+
+def cpu_peak(frame: Frame) -> float:
+    """The largest finite R, G or B value of ``frame`` where it covers a pixel (0 when none)."""
+    rgb = np.asarray(frame.rgb, np.float64)[np.asarray(frame.covered)]
+    rgb = rgb[np.isfinite(rgb)]
+    return float(rgb.max()) if rgb.size else 0.0
+
+
+def wide_bound_notes(comparison: compare.Comparison, peak: float) -> list[str]:
+    """Why a case's float32 bound is too wide for its check to prove much, one line per part; empty when not.
+
+    The relative part (times |CPU|) is noted from :data:`WIDE_RELATIVE` up: the naive
+    ``pow(R.V, n)`` at a large n.  The scale part (absolute) is noted from
+    :data:`WIDE_SCALE` times the frame's full scale, max(1, ``peak``) with ``peak`` the
+    frame's brightest CPU value (:func:`cpu_peak`), up: the stable form's sqrt(n) growth
+    at a huge n, where a black frame passes.  The notes do not change whether the case
+    passes.
+    """
+    notes = []
+    relative = float(comparison.relative_threshold)
+    scale = float(comparison.scale_threshold)  # the largest channel's: the widest part the check allows
+    tail = f"(threshold {comparison.rule}): this check cannot tell errors below it"
+    if relative >= WIDE_RELATIVE:
+        notes.append(f"the float32 bound allows {relative:.2g} relative {tail}")
+    if scale >= WIDE_SCALE * max(1.0, peak):
+        against = ("an 8-bit step is 0.0039" if peak <= 1.0
+                   else f"{scale / peak:.2g} times the frame's brightest CPU value {peak:.3g}")
+        notes.append(f"the float32 bound allows {scale:.2g} absolute ({against}) {tail}")
+    return notes
 
 
 def _finite_or_none(x: float) -> float | None:
