@@ -118,7 +118,10 @@ def test_the_pytest_plugin_notes_a_wide_bound_without_changing_the_verdict(scene
     failure = [t for t in lines if t.startswith("E ")]
     assert any("GPU and CPU reference disagree" in t for t in failure)
     assert any(t.startswith("E ") and "NOTE " in t and " relative " in t for t in failure)
-    summary = lines[max(i for i, t in enumerate(lines) if t.startswith("=") and " phongref " in t):]
+    start = max(i for i, t in enumerate(lines) if t.startswith("=") and " phongref " in t) + 1
+    # The phongref section alone, up to the next heading: under CI=true pytest's short summary
+    # prints a failure's message whole, and its NOTE line with it.
+    summary = lines[start:next(i for i in range(start, len(lines)) if lines[i].startswith("="))]
     notes = [t for t in summary if t.startswith("NOTE ")]
     assert len(notes) == 2 and not any(str(scenes["seed"]) in t for t in notes)
     assert any(str(scenes["stable"]) in t and " absolute (" in t for t in notes)
