@@ -17,6 +17,7 @@ import statistics
 
 from measured_data import ANY, MeasuredError, quantity, view
 from phongref.seed import suite
+from phongref.study import plot
 from study.tradeoff import triangles_to_match
 
 # -- every run with the benchmarks' header ------------------------------------------------------
@@ -66,9 +67,10 @@ def _index(doc):
             for r in doc["records"]}
 
 
-def _record(doc, surface, lighting, size, interpolation, model, level, backend):
+def _record(index, surface, lighting, size, interpolation, model, level, backend):
+    """The record of one setting, from :func:`_index` of the sweep (built once per view)."""
     key = (surface, lighting, size, interpolation, model, level, backend)
-    found = _index(doc).get(key)
+    found = index.get(key)
     if found is None:
         raise MeasuredError(f"the sweep has no record {key}")
     return found
@@ -84,7 +86,8 @@ def _n(doc, lighting):
 
 def _getter(doc, surface, lighting, size, interpolation):
     """``get(model, level, backend)``: the record of one setting."""
-    return lambda model, k, backend: _record(doc, surface, lighting, size, interpolation, model, k, backend)
+    index = _index(doc)
+    return lambda model, k, backend: _record(index, surface, lighting, size, interpolation, model, k, backend)
 
 
 def _gouraud_reaching(doc, get, level, errors):
@@ -153,13 +156,8 @@ def gouraud_cost(doc, backend="gpu", interpolation="perspective", errors="cpu-fl
 
 
 def pareto_front(records, metric="rms"):
-    """The records no other beats on both time and error (faster and at most as large an error)."""
-    front, best = [], math.inf
-    for r in sorted(records, key=lambda r: (r["ms"], r[metric])):
-        if r[metric] < best:
-            front.append(r)
-            best = r[metric]
-    return front
+    """The records no other beats on both time and error, by increasing time (the plot's rule)."""
+    return [records[i] for i in plot.pareto([(r["ms"], r[metric]) for r in records])]
 
 
 @view(*TRADEOFF, "pareto")
@@ -184,12 +182,12 @@ def pareto(doc, rms_below=1e-3, interpolation="perspective", surface="sphere"):
 def screen_against_perspective(doc, backend="cpu-float64", surface="sphere"):
     """Per level: screen-linear over perspective-correct RMS error, (lowest, highest) over every
     lighting set-up and size, for Phong (``phong``) and Gouraud (``gouraud``)."""
-    rows = []
+    rows, index = [], _index(doc)
     for level in _levels(doc):
         row = {"level": level}
         for model in ("phong", "gouraud"):
-            ratios = [_record(doc, surface, lighting, size, "screen", model, level, backend)["rms"]
-                      / _record(doc, surface, lighting, size, "perspective", model, level, backend)["rms"]
+            ratios = [_record(index, surface, lighting, size, "screen", model, level, backend)["rms"]
+                      / _record(index, surface, lighting, size, "perspective", model, level, backend)["rms"]
                       for lighting in _lightings(doc) for size in _sizes(doc)]
             row[model] = (min(ratios), max(ratios))
         rows.append(row)
@@ -214,8 +212,9 @@ def tradeoff_fall(doc, model="phong", lighting="all", size=512, low=0, high=7, i
 def tradeoff_max_ratio(doc, model="gouraud", over="phong", lighting="all", size=512, key="max",
                        interpolation="perspective", backend="cpu-float64", surface="sphere"):
     """(smallest, largest) ratio of ``model``'s error ``key`` to ``over``'s at the same level."""
-    ratios = [_record(doc, surface, name, s, interpolation, model, k, backend)[key]
-              / _record(doc, surface, name, s, interpolation, over, k, backend)[key]
+    index = _index(doc)
+    ratios = [_record(index, surface, name, s, interpolation, model, k, backend)[key]
+              / _record(index, surface, name, s, interpolation, over, k, backend)[key]
               for name in _lightings(doc, lighting) for s in _sizes(doc, size) for k in _levels(doc)]
     return min(ratios), max(ratios)
 
@@ -224,14 +223,15 @@ def tradeoff_max_ratio(doc, model="gouraud", over="phong", lighting="all", size=
 def tradeoff_value(doc, key, model, level, lighting, size, backend="cpu-float64", interpolation="perspective",
                    surface="sphere"):
     """One record's field (``ms`` is in milliseconds)."""
-    return _record(doc, surface, lighting, size, interpolation, model, level, backend)[key]
+    return _record(_index(doc), surface, lighting, size, interpolation, model, level, backend)[key]
 
 
 @quantity(*TRADEOFF, "range")
 def tradeoff_range(doc, key, model, level, lighting="all", size="all", backend="cpu-float64",
                    interpolation="perspective", surface="sphere"):
     """(lowest, highest) of a field over the lighting set-ups and sizes chosen."""
-    values = [_record(doc, surface, name, s, interpolation, model, level, backend)[key]
+    index = _index(doc)
+    values = [_record(index, surface, name, s, interpolation, model, level, backend)[key]
               for name in _lightings(doc, lighting) for s in _sizes(doc, size)]
     return min(values), max(values)
 
@@ -240,8 +240,9 @@ def tradeoff_range(doc, key, model, level, lighting="all", size="all", backend="
 def tradeoff_ratio(doc, model, level, over_model, over_level, lighting, size, backend="gpu", key="ms",
                    interpolation="perspective", surface="sphere"):
     """One record's field over another's of the same setting and backend."""
-    a = _record(doc, surface, lighting, size, interpolation, model, level, backend)[key]
-    b = _record(doc, surface, lighting, size, interpolation, over_model, over_level, backend)[key]
+    index = _index(doc)
+    a = _record(index, surface, lighting, size, interpolation, model, level, backend)[key]
+    b = _record(index, surface, lighting, size, interpolation, over_model, over_level, backend)[key]
     return a / b
 
 
@@ -279,10 +280,10 @@ def level_reaching(doc, value, model="phong", low=4, high=7, interpolation="pers
     makes to any configuration's max error (the GPU's or the CPU reference's, against float64)."""
     if value == "float32":
         value = max(float32_change(doc, backend, "max", 0) for backend in ("gpu", "cpu-float32"))
-    levels = []
+    levels, index = [], _index(doc)
     for name in _lightings(doc):
         for s in _sizes(doc):
-            first, last = (_record(doc, surface, name, s, interpolation, model, k, backend)["rms"] for k in (low, high))
+            first, last = (_record(index, surface, name, s, interpolation, model, k, backend)["rms"] for k in (low, high))
             fall = (first / last) ** (1 / (high - low))
             levels.append(high + math.log(last / value) / math.log(fall))
     return min(levels), max(levels)

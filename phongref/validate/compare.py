@@ -416,7 +416,7 @@ def _worst_failing(gpu: Frame, cpu: Frame, nonfinite: np.ndarray, rules: _PixelR
     if nonfinite.any():
         y, x = (int(v) + o for v, o in zip(np.argwhere(nonfinite)[0], origin))
         values = [(name, v) for frame in (gpu, cpu)
-                  for name, v in zip(("R", "G", "B", "A"), (*frame.rgb[y, x], frame.alpha[y, x]))]
+                  for name, v in zip((*CHANNELS, "A"), (*frame.rgb[y, x], frame.alpha[y, x]))]
         return x, y, next(name for name, v in values if not np.isfinite(v)), True
     if rules.failed.any() and not rules.rgb_off.any():
         y, x = (int(v) + o for v, o in zip(np.argwhere(rules.failed)[0], origin))
