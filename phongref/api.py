@@ -348,7 +348,8 @@ def _frame(image: Image):
 
 def compare(a: Image | np.ndarray, b: Image | np.ndarray, *, threshold: float | None = None,
             relative: float | None = None, edges: np.ndarray | None = None,
-            scene: Scene | str | Path | Mapping[str, Any] | None = None) -> Comparison:
+            scene: Scene | str | Path | Mapping[str, Any] | None = None, bound: np.ndarray | None = None,
+            unverifiable_above: float | None = None, allow_unverified: bool = False) -> Comparison:
     """Compare two images pixel by pixel with the rules of ``phongref check``.
 
     Parameters
@@ -376,11 +377,22 @@ def compare(a: Image | np.ndarray, b: Image | np.ndarray, *, threshold: float | 
         fragments there; for plain arrays with no scene, the pixels whose 3x3
         neighbourhood in either image mixes covered and uncovered ones
         (silhouettes only).
+    bound : (H, W, 3) float, optional
+        The allowance on top of ``threshold`` per pixel and channel (b's
+        float32 bound, >= 0), replacing the default (the frame's own bound
+        image where ``b`` carries one, else the scene's derived frame-level
+        bound or ``relative``).
+    unverifiable_above : float, optional
+        A pixel ``b`` covers is unverifiable where the bound in some channel
+        exceeds this times max(1, |b|) (default 1/256, as ``check``).
+    allow_unverified : bool
+        Count unverifiable pixels without making the verdict UNVERIFIED.
 
     Returns
     -------
     Comparison
-        ``passed``, and the metrics ``check`` reports.
+        ``verdict`` ("PASS", "FAIL" or "UNVERIFIED"), ``passed`` (the verdict
+        is PASS), ``unverified``, and the metrics ``check`` reports.
     """
     import numpy as np
 
@@ -407,7 +419,12 @@ def compare(a: Image | np.ndarray, b: Image | np.ndarray, *, threshold: float | 
 
         derived = bounds.derived(known)
         relative, scale = derived.relative, derived.scale
-    return rules.compare(fa, fb, edges, threshold, relative=relative, scale=scale, fragments=fragments)[0]
+    unverifiable = rules.UNVERIFIABLE if unverifiable_above is None else _threshold(unverifiable_above,
+                                                                                     "unverifiable_above")
+    if bound is None and not derive:  # a number given: it replaces the bound image too, as check's --relative
+        bound = rules.allowance_image(fb.rgb, relative, scale)
+    return rules.compare(fa, fb, edges, threshold, relative=relative, scale=scale, fragments=fragments,
+                         bound=bound, unverifiable=unverifiable, allow_unverified=allow_unverified)[0]
 
 
 def _known_scene(a, b, scene) -> Scene | None:

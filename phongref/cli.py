@@ -1,7 +1,8 @@
 """The ``phongref`` command line: render, check, watch, demos, doctor, tradeoff, plan.
 
 Unusable input or environment prints one line on stderr and exits 2 (a
-traceback only with ``--debug``); ``check`` exits 1 when a case fails.
+traceback only with ``--debug``); ``check`` exits 1 when a case fails, 3 when
+none fails but some case is UNVERIFIED (0 with ``--allow-unverified``).
 Ctrl-C exits 130 and SIGTERM 143, both after removing the run's temporary
 files (:mod:`runtime.tempfiles`).
 argparse's errors name the command once (``phongref check: argument ...``),
@@ -205,6 +206,11 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--min-coverage", type=int, metavar="PIXELS",
                    help="a case fails when the CPU reference covers fewer pixels (default 1: empty frames fail)")
     c.add_argument("--allow-empty", action="store_true", help="let cases whose frame covers no pixel pass")
+    c.add_argument("--unverifiable-above", metavar="F",
+                   help="a covered pixel whose float32 bound in some channel exceeds F * max(1, |CPU value|) is "
+                        "unverifiable, and its case UNVERIFIED (exit 3) unless none fails (default 1/256)")
+    c.add_argument("--allow-unverified", action="store_true",
+                   help="count unverifiable pixels but let their cases pass (exit 0, not 3)")
     c.add_argument("--junit-xml", type=Path, metavar="FILE", help="write a JUnit XML file, one testcase per case")
     _render_options(c)
 
@@ -324,6 +330,11 @@ def parse_threshold(text: str) -> float:
     return option_number(text, "--threshold", positive=True, example="1e-3")
 
 
+def parse_unverifiable(text: str) -> float:
+    """``--unverifiable-above``: a positive finite number (a fraction of max(1, |CPU value|))."""
+    return option_number(text, "--unverifiable-above", positive=True, example="0.0039")
+
+
 def coverage_rule(min_coverage: int | None, allow_empty: bool) -> int:
     """The minimum covered pixels from ``--min-coverage`` and ``--allow-empty`` (0: no rule)."""
     from phongref.validate import compare
@@ -378,7 +389,10 @@ def check_settings(args: argparse.Namespace) -> CheckSettings:
                          jobs=args.jobs, cluster=args.cluster, timeout=timeout, threshold=threshold,
                          relative=relative, min_coverage=min_coverage, references=args.references,
                          update=args.update, cpu_checked=not args.no_cpu, report=args.report, junit_xml=junit,
-                         json=args.json, quiet=args.quiet)
+                         json=args.json, quiet=args.quiet,
+                         unverifiable=compare.UNVERIFIABLE if args.unverifiable_above is None
+                         else parse_unverifiable(args.unverifiable_above),
+                         allow_unverified=args.allow_unverified)
 
 
 def cmd_check(args: argparse.Namespace) -> int:

@@ -12,7 +12,7 @@ Fixture ``phongref``
 --------------------
 ``phongref.check(scene, *, model=None, vert=None, frag=None, reference=None, cpu=True,
 threshold=None, relative=None, min_coverage=None, allow_empty=False, name=None,
-options=None, **overrides) -> Checked``
+options=None, unverifiable_above=None, allow_unverified=False, **overrides) -> Checked``
 
 - ``scene``: a scene file (TOML) or a :class:`cpu_ref.scene.Scene`;
   ``overrides`` replace fields per section, as ``Scene.with_overrides``:
@@ -42,6 +42,15 @@ options=None, **overrides) -> Checked``
   the model off-screen or behind the eye, proves nothing.  ``allow_empty=True``
   lets it pass (as ``--allow-empty``); giving both, a threshold that is not
   a positive finite number or a min_coverage below 1 is a ValueError.
+
+- ``unverifiable_above``, ``allow_unverified``: as ``phongref check
+  --unverifiable-above F --allow-unverified``.  A check against the CPU
+  reference whose verdict is UNVERIFIED (no rule fails, but some covered
+  pixel's float32 bound exceeds F, default 1/256, times max(1, |CPU value|):
+  the check cannot prove it) fails the test with ``UNVERIFIED`` and the worst
+  such pixel in its message, unless ``allow_unverified=True`` or the option
+  ``--phongref-allow-unverified`` is given; the count is the user property
+  ``phongref.unverified``, the verdict ``phongref.verdict``.
 
 Relative paths (scene, shaders, reference) are taken from the test file's
 folder, so a suite passes from any working directory.
@@ -78,6 +87,8 @@ the property ``phongref.reference_written``, which reaches the controller
 with the test's report).  Workers updating one folder take its lock
 (:func:`phongref.validate.references.check_reference`): two tests of the same
 reference never refuse or clobber each other's file.
+``--phongref-allow-unverified``: let UNVERIFIED checks pass (their unverifiable
+pixels are noted as a ``NOTE``), as ``allow_unverified=True`` on every check.
 ``--phongref-report DIR``: write the diff images of failing checks under DIR,
 one folder per test, and at the end of the session ``DIR/index.html``: the
 self-contained HTML report of ``phongref check --report``
@@ -115,6 +126,7 @@ if TYPE_CHECKING:
     from phongref.validate.references import Location, ReferenceResult
 
 UPDATE_OPTION = "--phongref-update"
+ALLOW_UNVERIFIED_OPTION = "--phongref-allow-unverified"
 REPORT_OPTION = "--phongref-report"
 # The user property of a check that wrote a stored reference (its describe() line).  It travels
 # with the test's report, so the controller of a pytest-xdist run sees what each worker wrote.
@@ -130,6 +142,9 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     group = parser.getgroup("phongref", "phongref image checks")
     group.addoption(UPDATE_OPTION, action="store_true",
                     help="write missing and failing stored references instead of failing on them")
+    group.addoption(ALLOW_UNVERIFIED_OPTION, action="store_true",
+                    help="let checks whose verdict is UNVERIFIED (a float32 bound wider than the output can show "
+                         "at some pixel) pass instead of failing")
     group.addoption(REPORT_OPTION, metavar="DIR", type=Path,
                     help="write an HTML report of the session's checks (DIR/index.html) and the diff images "
                          "of failing checks here (default: diff images in each test's tmp_path)")
@@ -252,7 +267,8 @@ class Phongref:
               vert: str | Path | None = None, frag: str | Path | None = None,
               reference: str | Path | None = None, cpu: bool = True, threshold: float | None = None,
               relative: float | None = None, min_coverage: int | None = None, allow_empty: bool = False,
-              name: str | None = None, options: CpuOptions | None = None, **overrides: dict) -> Checked:
+              name: str | None = None, options: CpuOptions | None = None, unverifiable_above: float | None = None,
+              allow_unverified: bool = False, **overrides: dict) -> Checked:
         """Render ``scene`` on the GPU and assert agreement; see the module docstring."""
         __tracebackhide__ = True
         from phongref.cpu_ref.scene_file import load_scene
@@ -264,6 +280,9 @@ class Phongref:
             raise ValueError(f"phongref.check: threshold must be a positive finite number, got {threshold!r}")
         if relative is not None and not (math.isfinite(relative) and relative >= 0):
             raise ValueError(f"phongref.check: relative must be a finite number >= 0, got {relative!r}")
+        if unverifiable_above is not None and not (math.isfinite(unverifiable_above) and unverifiable_above > 0):
+            raise ValueError("phongref.check: unverifiable_above must be a positive finite number, "
+                             f"got {unverifiable_above!r}")
         if min_coverage is not None and min_coverage < 1:
             raise ValueError(f"phongref.check: min_coverage must be 1 or more, got {min_coverage!r}; "
                              "pass allow_empty=True to accept empty frames")
@@ -284,9 +303,14 @@ class Phongref:
         name = name or re.sub(r"[^A-Za-z0-9._-]+", "_", self._request.node.name)
 
         from phongref.validate.cases import scene_bounds
+        from phongref.validate.compare import UNVERIFIABLE
 
         # check's rule: the derived float32 bound unless a number is given (threshold alone: absolute only)
-        bounds = scene_bounds(scene, 0.0 if relative is None and threshold_given else relative)
+        relative = 0.0 if relative is None and threshold_given else relative
+        bounds = scene_bounds(scene, relative)
+        verdict = {"relative": relative, "unverifiable": UNVERIFIABLE if unverifiable_above is None
+                   else float(unverifiable_above),
+                   "allow_unverified": allow_unverified or bool(self._request.config.getoption(ALLOW_UNVERIFIED_OPTION))}
         r = self._render(scene, vert, frag, options)
         shading, image = scene.shading, scene.image
         from phongref.cpu_ref.programs import model_label
@@ -295,7 +319,7 @@ class Phongref:
         problems = []
         cpu_result = None
         if cpu:
-            cpu_result, problem = self._against_cpu(label, scene, r, threshold, min_coverage, vert, frag, bounds)
+            cpu_result, problem = self._against_cpu(label, scene, r, threshold, min_coverage, vert, frag, verdict)
             problems.append(problem)
         ref_result = None
         if reference is not None:
@@ -331,27 +355,36 @@ class Phongref:
                          (end - middle) * 1e3, gpu.provenance(), cpu.provenance())
 
     def _against_cpu(self, label: str, scene: Scene, r: _Rendered, threshold: float, min_coverage: int,
-                     vert, frag, bounds: tuple = (0.0, 0.0)):
-        """The Comparison, and the failure's line (None when it passed); kept for the report."""
+                     vert, frag, verdict: dict):
+        """The Comparison, and the failure's line (None when it passed); kept for the report.
+
+        ``verdict``: ``relative`` (None: the bound image), ``unverifiable``, ``allow_unverified``."""
         from phongref.cpu_ref.programs import model_label
         from phongref.cpu_ref.provenance import difference_attributes
+        from phongref.validate.cases import case_allowance
         from phongref.validate.results import Case, CaseResult, cpu_peak
-        from phongref.validate.compare import compare
+        from phongref.validate.compare import compare, unverifiable_pixels
         from phongref.validate.references import format_metrics
 
-        result, diff = compare(r.gpu, r.cpu, r.edge, threshold, min_coverage, relative=bounds[0], scale=bounds[1],
-                               fragments=r.fragments)
+        allowance = case_allowance(scene, r.cpu, verdict["relative"])
+        result, diff = compare(r.gpu, r.cpu, r.edge, threshold, min_coverage, fragments=r.fragments,
+                               unverifiable=verdict["unverifiable"], allow_unverified=verdict["allow_unverified"],
+                               **allowance)
+        mask = unverifiable_pixels(r.cpu, verdict["unverifiable"], **allowance) if result.unverified else None
         s = scene.shading
         case = Case(scene=str(scene.source), shading=model_label(s.model), interpolation=s.interpolation, renderer=r.renderer,
                     comparison=result, gpu_ms=r.gpu_ms, cpu_ms=r.cpu_ms, specular=s.specular,
                     vert=None if vert is None else str(vert), frag=None if frag is None else str(frag),
                     cpu_peak=cpu_peak(r.cpu))
         self._request.config.stash[_RESULTS].append(
-            CaseResult(case, r.gpu, r.cpu, diff, r.edge, r.gpu_attributes, r.cpu_attributes))
+            CaseResult(case, r.gpu, r.cpu, diff, r.edge, r.gpu_attributes, r.cpu_attributes, unverified=mask))
         notes = [f"{label}: {note}" for note in case.notes]
         self._request.node.user_properties.extend((NOTE_PROPERTY, note) for note in notes)
         if result.passed:
             return result, None
+        if not result.failed:  # UNVERIFIED: nothing wrong was seen, and the check could not prove the pixels
+            return result, (f"UNVERIFIED {label}: {result.unverified_text} "
+                            f"(allow_unverified=True or {ALLOW_UNVERIFIED_OPTION} lets it pass)")
         attributes = {"gpu": r.gpu_attributes, "cpu": r.cpu_attributes,
                       "diff": difference_attributes(r.gpu_attributes, "|gpu - cpu|")}
         heat = self._images("cpu", diff, threshold, attributes, gpu=r.gpu, cpu=r.cpu)
@@ -378,7 +411,9 @@ class Phongref:
             return result, None
         refused = None
         if self.update and not trusted:
-            refused = f"the GPU frame disagrees with the CPU reference ({'; '.join(cpu_result.reasons)})"
+            refused = (f"the GPU frame disagrees with the CPU reference ({'; '.join(cpu_result.reasons)})"
+                       if cpu_result.failed else
+                       f"the GPU frame could not be verified against the CPU reference ({cpu_result.unverified_text})")
         line = f"{label}: {result.describe(UPDATE_OPTION, refused)}"
         if result.status == "failed":
             attributes = {"gpu": r.gpu_attributes,
@@ -399,8 +434,8 @@ class Phongref:
         if cpu is not None:
             values.update({k: getattr(cpu, k) for k in ("covered", "coverage_mismatch", "nonfinite", "max_abs",
                                                          "mean_abs", "rms", "psnr", "nfail", "threshold",
-                                                         "min_coverage")})
-            values.update({"passed": cpu.passed, "reasons": "; ".join(cpu.reasons)})
+                                                         "min_coverage", "unverified")})
+            values.update({"passed": cpu.passed, "verdict": cpu.verdict, "reasons": "; ".join(cpu.reasons)})
         if ref is not None:
             values.update({"reference": str(ref.path), "reference_status": ref.status})
         for key, value in values.items():

@@ -154,7 +154,7 @@ class Session:
         c = result.case
         m = c.comparison
         total = (time.perf_counter() - started) * 1e3
-        self.echo(f"{clock} {'PASS' if m.passed else 'FAIL'} max_abs {m.max_abs:.2e} nfail {m.nfail} "
+        self.echo(f"{clock} {m.verdict} max_abs {m.max_abs:.2e} nfail {m.nfail} "
                   f"gpu {c.gpu_ms:.1f} ms cpu {c.cpu_ms:.1f} ms ({total:.0f} ms in all){swept}")
         return m.passed
 
@@ -257,7 +257,7 @@ def sweep_sheet(sweep: Sweep, results: list[CaseResult]) -> np.ndarray:
             fig.figimage(pixels, xo=left, yo=height - top - tile_h, origin="upper")
         m = result.case.comparison
         fig.text((left + tile_w / 2) / width, 1 - (header + 2 * (tile_h + gap) + 0.2 * font) / height,
-                 f"{'PASS' if m.passed else 'FAIL'} {m.max_abs:.1e}", fontsize=0.8 * points, va="top", ha="center")
+                 f"{m.verdict} {m.max_abs:.1e}", fontsize=0.8 * points, va="top", ha="center")
     fig.canvas.draw()
     return np.ascontiguousarray(np.asarray(fig.canvas.buffer_rgba())[:height, :width, :3])
 

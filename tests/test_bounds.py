@@ -3,6 +3,7 @@ bound of phongref.validate.bounds, relative to the CPU value."""
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -77,9 +78,12 @@ def test_the_stable_forms_bound_is_absolute_and_grows_as_the_root_of_n():
 @pytest.mark.parametrize("ip", [1000, 1e6])
 def test_a_bright_scene_passes_on_rounding_alone(ip, specular_eval, tmp_path, capsys):
     scene = _scene(tmp_path, ip, specular_eval=specular_eval)
-    code, out, err = run(capsys, "check", scene, "--json")
+    # No false failure.  The frame-level bound (no Frame.bound yet) is wider than an 8-bit step on
+    # the dim pixels, which are then unverifiable: allowed here, this test is about failures.
+    code, out, err = run(capsys, "check", scene, "--json", "--allow-unverified")
     assert code == 0, out
     case = json.loads(out)["cases"][0]
+    assert case["nfail"] == 0 and case["verdict"] == "PASS"
     b = bounds.derived(phongref.load_scene(scene))
     assert case["threshold"] == compare.DEFAULT_THRESHOLD
     assert case["relative_threshold"] == b.relative and case["scale_threshold"] == max(b.scale)
@@ -104,7 +108,7 @@ def test_a_wrong_shader_still_fails(ip, tmp_path, capsys):
     code, out, err = run(capsys, "check", _scene(tmp_path, ip), "--frag", frag, "--json")
     case = json.loads(out)["cases"][0]
     assert code == 1 and case["nfail"] > 100, out
-    assert "* |CPU|" in case["reasons"][0]
+    assert "0.001 + bound (median " in case["reasons"][0]
 
 
 def test_an_error_of_the_bright_scenes_size_fails_at_ip_1(tmp_path, capsys):
@@ -134,9 +138,10 @@ def test_a_relative_error_injected_at_ip_1000_is_judged_by_the_bound(factor, pas
     cpu, injected, b, value = _exact_and_injected(scene, factor)
     assert value > 500  # the highlight
     result, _ = compare.compare(injected, cpu.frame, cpu.edges, relative=b.relative, scale=b.scale)
-    assert result.passed is passes and result.nfail == (0 if passes else 1)
+    # (passing: no rule fails; the frame-level bound leaves dim pixels unverifiable at Ip = 1000)
+    assert result.failed is not passes and result.nfail == (0 if passes else 1)
     # The API's compare applies the same rule to images of the scene.
-    assert phongref.compare(injected.rgb, cpu.rgb, scene=scene, edges=cpu.edges).passed is passes
+    assert phongref.compare(injected.rgb, cpu.rgb, scene=scene, edges=cpu.edges).failed is not passes
 
 
 def _flat(value, other):
@@ -151,7 +156,8 @@ def test_the_relative_part_must_fail_and_must_pass():
     assert compare.compare(gpu, cpu, edge, 1e-3, relative=1e-4)[0].passed
     gpu, cpu, edge = _flat(1000.0, 1000.0 + 0.102)
     result = compare.compare(gpu, cpu, edge, 1e-3, relative=1e-4)[0]
-    assert not result.passed and result.nfail == 16 and "0.001 + 0.0001 * |CPU|" in result.reasons[0]
+    assert not result.passed and result.nfail == 16
+    assert "0.001 + bound (median 0.1, max 0.1 at (0, 0) R)" in result.reasons[0]
     # Relative to the CPU value: the same difference at value 1 fails.
     gpu, cpu, edge = _flat(1.0, 1.0 + 0.1)
     assert not compare.compare(gpu, cpu, edge, 1e-3, relative=1e-4)[0].passed
@@ -193,8 +199,10 @@ def test_the_summary_notes_a_bound_too_wide_to_check_much(tmp_path, capsys):
     sharp = SEED.format(ip=1.0).replace("n = 100", "n = 100000")
     path.write_text(sharp + '[shading]\nspecular_eval = "naive"\n')
     code, out, err = run(capsys, "check", path)
-    note, = (line for line in out.splitlines() if line.startswith("NOTE"))
-    assert str(path) in note and "cannot tell errors below it" in note
+    # The naive pow's relative part at n = 1e5 is wider than an 8-bit step on the bright pixels.
+    line, = (line for line in out.splitlines() if line.startswith(f"UNVERIFIED {path} ["))
+    assert code == 3 and str(path) in line and "pixels unverifiable" in line and "cannot be told apart" in line
+    assert "NOTE" not in out  # the UNVERIFIED line says it
     path.write_text(sharp)  # the stable form's bound stays narrow at that exponent
     code, out, err = run(capsys, "check", path)
     assert code == 0 and "NOTE" not in out
@@ -225,7 +233,8 @@ def test_the_scale_part_is_each_channels_own():
 def test_a_red_light_passes_the_correct_shader(tmp_path, capsys):
     scene = tmp_path / "red.toml"
     scene.write_text(RED_LIGHT)
-    code, out, err = run(capsys, "check", scene, "--json", "--report", tmp_path / "report")
+    # No false failure; the frame-level bound (no Frame.bound yet) leaves red's dim pixels unverifiable.
+    code, out, err = run(capsys, "check", scene, "--json", "--report", tmp_path / "report", "--allow-unverified")
     case = json.loads(out)["cases"][0]
     assert code == 0 and case["nfail"] == 0, out
     b = bounds.derived(phongref.load_scene(RED_LIGHT))
@@ -243,21 +252,24 @@ def test_a_red_light_does_not_widen_greens_threshold(tmp_path, capsys):
     case = json.loads(out)["cases"][0]
     assert code == 1 and case["nfail"] > 0.99 * case["covered"], out
     assert case["max_at"]["channel"] == "G"
-    assert "(R 0.0064, G 6.4e-06, B 6.4e-06)" in case["reasons"][0]
+    rule = r"0\.001 \+ bound \(median [^,]+, max [^ ]+ at \(\d+, \d+\) R\)"  # the widest bound is red's
+    assert re.search(rule, case["reasons"][0]), case["reasons"]
     code, out, err = run(capsys, "check", scene, "--frag", frag)
-    assert code == 1 and "(R 0.0064, G 6.4e-06, B 6.4e-06)" in out
+    assert code == 1 and re.search(rule, out)
 
 
-def test_the_rule_prints_one_scale_part_where_the_channels_agree():
+def test_the_rule_summarises_the_bound_image():
     gpu, cpu, edge = _flat(1.0, 1.0)
     assert compare.compare(gpu, cpu, edge, 1e-3, relative=1e-6, scale=(5.2e-6,) * 3)[0].rule == \
-        "0.001 + 5.2e-06 + 1e-06 * |CPU|"
+        "0.001 + bound (median 6.2e-06, max 6.2e-06 at (0, 0) R)"
     result = compare.compare(gpu, cpu, edge, 1e-3, relative=1e-6, scale=(5.2e-3, 5.2e-6, 0.0))[0]
-    assert result.rule == "0.001 + (R 0.0052, G 5.2e-06, B 0) + 1e-06 * |CPU|"
+    assert result.rule == "0.001 + bound (median 6.2e-06, max 0.0052 at (0, 0) R)"
     assert result.scale_threshold == 5.2e-3
+    assert compare.compare(gpu, cpu, edge, 1e-3)[0].rule == "0.001"  # no bound: the floor alone
     # Each channel's own part: 0.004 off passes in red, fails in green.
     for channel, passes in ((0, True), (1, False)):
         off = np.array(gpu.rgb)
         off[..., channel] += 0.004
         moved = Frame(off, gpu.alpha, gpu.depth)
-        assert compare.compare(moved, cpu, edge, 1e-3, scale=(5.2e-3, 5.2e-6, 0.0))[0].passed is passes
+        # (red's bound, wider than an 8-bit step, makes the passing case UNVERIFIED, not FAIL)
+        assert compare.compare(moved, cpu, edge, 1e-3, scale=(5.2e-3, 5.2e-6, 0.0))[0].failed is not passes

@@ -16,7 +16,8 @@ SHADERS = Path(__file__).parent.parent / "shaders"
 CONTRACT_FIELDS = ["scene", "shading", "interpolation", "specular", "vert", "frag", "renderer", "width", "height",
                    "covered", "coverage_mismatch", "alpha_mismatch", "nonfinite", "max_abs", "mean_abs", "rms", "psnr",
                    "max_at", "nfail", "threshold", "relative_threshold", "scale_threshold", "scale_threshold_rgb",
-                   "min_coverage", "passed", "reasons", "gpu_ms", "cpu_ms", "cpu_checked", "notes"]
+                   "min_coverage", "passed", "reasons", "gpu_ms", "cpu_ms", "cpu_checked", "notes",
+                   "verdict", "unverified", "unverifiable_above", "unverified_allowed", "bound", "worst_unverified"]
 COMPARISON_IMAGES = ["cpu.exr", "cpu.png", "diff.exr", "diff_heat.png", "diff_legend.png", "gpu.exr", "gpu.png"]
 
 
@@ -404,7 +405,8 @@ def test_the_lighting_bound_and_relative_allowance_do_not_widen_alpha():
     result, _ = compare.compare(gpu, cpu, np.zeros((8, 8), bool), scale=0.05, relative=0.5)
     assert result.alpha_mismatch == result.nfail == 16 and "more than 0.001" in " ".join(result.reasons)
     gpu, cpu = _block(1.0 - 5e-4)
-    assert compare.compare(gpu, cpu, np.zeros((8, 8), bool), scale=0.05, relative=0.5)[0].passed
+    # (no rule fails; the bound is wider than an 8-bit step there, so the verdict is UNVERIFIED)
+    assert not compare.compare(gpu, cpu, np.zeros((8, 8), bool), scale=0.05, relative=0.5)[0].failed
 
 
 def test_compare_passes_an_alpha_within_the_threshold_even_on_edge_pixels():

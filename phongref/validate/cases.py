@@ -97,16 +97,32 @@ def scene_bounds(scene: Scene, relative: float | None = None) -> tuple[float, tu
     return relative, (0.0, 0.0, 0.0)
 
 
+def case_allowance(scene: Scene, cpu: Frame, relative: float | None = None) -> dict:
+    """compare.compare's allowance keywords for a case: ``relative`` None, the CPU frame's own bound
+    image where it carries one (``bound`` left to compare), else the scene's derived frame-level parts
+    (``relative``, ``scale``); a number, ``bound`` = that times |CPU value| and nothing else."""
+    if relative is not None:
+        return {"relative": relative, "bound": compare.allowance_image(cpu.rgb, relative, 0.0)}
+    if getattr(cpu, "bound", None) is not None:
+        return {}
+    rel, scale = scene_bounds(scene)
+    return {"relative": rel, "scale": scale}
+
+
 def compare_case(path: Path, scene: Scene, renderer: str, gpu: Frame, gpu_ms: float, cpu: CpuRender,
                  threshold: float, min_coverage: int = compare.DEFAULT_MIN_COVERAGE,
-                 vert: Path | None = None, frag: Path | None = None, relative: float | None = None) -> CaseResult:
+                 vert: Path | None = None, frag: Path | None = None, relative: float | None = None,
+                 unverifiable: float | None = compare.UNVERIFIABLE, allow_unverified: bool = False) -> CaseResult:
     """Compare a GPU frame with the CPU reference's render of the same scene.
 
-    ``relative`` None: the scene's derived float32 bound on top of ``threshold``;
-    a number: that relative part and no other (0: absolute only)."""
-    rel, scale = scene_bounds(scene, relative)
-    result, diff = compare.compare(gpu, cpu.frame, cpu.edge, threshold, min_coverage, relative=rel, scale=scale,
-                                   fragments=cpu.fragments)
+    ``relative`` None: the CPU frame's bound image on top of ``threshold`` (``Frame.bound``;
+    where it has none, the scene's derived frame-level bound); a number: that relative part
+    and no other (0: absolute only).  ``unverifiable``, ``allow_unverified``: as
+    :func:`phongref.validate.compare.compare`."""
+    allowance = case_allowance(scene, cpu.frame, relative)
+    result, diff = compare.compare(gpu, cpu.frame, cpu.edge, threshold, min_coverage, fragments=cpu.fragments,
+                                   unverifiable=unverifiable, allow_unverified=allow_unverified, **allowance)
+    mask = compare.unverifiable_pixels(cpu.frame, unverifiable, **allowance) if result.unverified else None
     case = Case(
         scene=str(path),
         shading=model_label(scene.shading.model),
@@ -122,7 +138,7 @@ def compare_case(path: Path, scene: Scene, renderer: str, gpu: Frame, gpu_ms: fl
     )
     gpu_attributes = provenance.attributes(scene, renderer, shader_sha256=programs.shader_digest(scene, vert, frag))
     return CaseResult(case, gpu, cpu.frame, diff, cpu.edge, gpu_attributes,
-                      provenance.cpu_attributes(scene, cpu.options))
+                      provenance.cpu_attributes(scene, cpu.options), unverified=mask)
 
 
 GpuFrame = Callable[[pipeline.PreparedScene], tuple[Frame, float]]
@@ -130,7 +146,8 @@ GpuFrame = Callable[[pipeline.PreparedScene], tuple[Frame, float]]
 
 def run_case(path: Path, scene: Scene, ctx, options: pipeline.CpuOptions, vert, frag,
              threshold: float, min_coverage: int = compare.DEFAULT_MIN_COVERAGE,
-             relative: float | None = None, gpu_frame: GpuFrame | None = None) -> CaseResult:
+             relative: float | None = None, gpu_frame: GpuFrame | None = None,
+             unverifiable: float | None = compare.UNVERIFIABLE, allow_unverified: bool = False) -> CaseResult:
     """Render one scene on both backends, in this process, and compare; the CPU reference
     snaps to the context's sub-pixel bits.
 
@@ -140,7 +157,7 @@ def run_case(path: Path, scene: Scene, ctx, options: pipeline.CpuOptions, vert, 
     ctx : moderngl.Context      the GPU frame's context; its driver gives the sub-pixel bits and the renderer
     options : CpuOptions        the CPU reference's switches
     vert, frag : Path or None   user shader files
-    threshold, min_coverage, relative
+    threshold, min_coverage, relative, unverifiable, allow_unverified
         as :func:`compare_case`
     gpu_frame : prepared -> (Frame, ms), optional
         makes the GPU frame on ``ctx``'s driver (default :func:`warm_gpu_frame` on ``ctx``);
@@ -154,4 +171,4 @@ def run_case(path: Path, scene: Scene, ctx, options: pipeline.CpuOptions, vert, 
     else:
         frame, gpu_ms = gpu_frame(prepared)
     return compare_case(path, scene, renderer, frame, gpu_ms, render_cpu(prepared, options),
-                        threshold, min_coverage, vert, frag, relative)
+                        threshold, min_coverage, vert, frag, relative, unverifiable, allow_unverified)

@@ -1,7 +1,9 @@
 """``phongref check``: render scenes with both backends and compare them.
 
-Exit status: 0 every case passed, 1 some case failed, 2 the input or the
-environment was unusable.  The command line checks the options and builds
+Exit status: 0 every case passed, 1 some case failed, 3 none failed but some
+case is UNVERIFIED (some covered pixel's float32 bound is wider than the output
+can show, :func:`phongref.validate.compare.verdict_rules`; 0 with
+``--allow-unverified``), 2 the input or the environment was unusable.  The command line checks the options and builds
 the run's :class:`CheckSettings`; every scene is loaded and validated, every
 program compiled (:func:`check_programs`) and every stored reference read
 before anything is rendered.  The cases then run in ``--jobs`` worker
@@ -22,7 +24,9 @@ bound (:mod:`phongref.validate.bounds`: a part relative to the CPU value and
 one from the lights' intensities), when a pixel is NaN or Inf, or when the CPU
 reference covers fewer than ``--min-coverage`` pixels (default 1; off with
 ``--allow-empty``); ``Comparison.reasons`` says which, in the summary, the
-JSON and the report.  The summary, the JSON, JUnit XML and the GitHub
+JSON and the report.  A case that does not fail but has unverifiable pixels is
+UNVERIFIED (``Comparison.verdict``): its own line in the summary, ``"verdict"``
+in the JSON, a skipped testcase in JUnit, a ``::warning`` annotation.  The summary, the JSON, JUnit XML and the GitHub
 annotations (:mod:`phongref.validate.ci`) are written here.
 """
 
@@ -76,6 +80,9 @@ class CheckSettings:
     junit_xml : Path or None        the JUnit XML file
     json : bool                     one JSON document on stdout instead of the summary
     quiet : bool                    no progress bar; of the summary, only failures and totals
+    unverifiable : float or None    a covered pixel whose bound exceeds this times max(1, |CPU|) is
+                                    unverifiable (``--unverifiable-above``; None: no such rule)
+    allow_unverified : bool         unverifiable pixels do not make a case UNVERIFIED (exit 0, not 3)
     """
 
     gl: str | None = None
@@ -96,6 +103,12 @@ class CheckSettings:
     junit_xml: Path | None = None
     json: bool = False
     quiet: bool = False
+    unverifiable: float | None = compare.UNVERIFIABLE
+    allow_unverified: bool = False
+
+
+# check's exit statuses (2, an unusable input or environment, is the command line's).
+EXIT_PASSED, EXIT_FAILED, EXIT_UNVERIFIED = 0, 1, 3
 
 
 def check_programs(ctx, scenes: list[Scene], vert: Path | None, frag: Path | None) -> None:
@@ -152,25 +165,46 @@ def summary_table(cases: list[Case], threshold: float = compare.DEFAULT_THRESHOL
     """A fixed-width table, failures first, then why each failing case failed and the totals line
     (``quiet``: without the table).  Scene names are shown made safe for a terminal."""
     cases = [dataclasses.replace(c, scene=terminal.safe(c.scene)) for c in cases]
-    ordered = sorted(cases, key=lambda c: c.comparison.passed)
-    rows = [("", "scene", "shading", "size", "max_abs", "at", "nfail", "cov.mis", "nonfin", "gpu ms", "cpu ms")]
+    ordered = sorted(cases, key=lambda c: VERDICT_ORDER[c.comparison.verdict])  # stable: FAIL, UNVERIFIED, PASS
+    rows = [("", "scene", "shading", "size", "max_abs", "at", "nfail", "cov.mis", "nonfin", "unver", "gpu ms",
+             "cpu ms")]
     for c in ordered:
         m = c.comparison
         at = "-" if m.max_at is None else f"{m.max_x},{m.max_y} {m.max_channel}"  # idiff's "@ (x, y, channel)"
-        rows.append(("PASS" if m.passed else "FAIL", c.scene, f"{c.shading}/{c.interpolation}", f"{m.width}x{m.height}",
+        rows.append((m.verdict, c.scene, f"{c.shading}/{c.interpolation}", f"{m.width}x{m.height}",
                      f"{m.max_abs:.2e}", at, str(m.nfail), str(m.coverage_mismatch), str(m.nonfinite),
-                     f"{c.gpu_ms:.1f}", f"{c.cpu_ms:.1f}"))
+                     str(m.unverified), f"{c.gpu_ms:.1f}", f"{c.cpu_ms:.1f}"))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     lines = ["  ".join(v.ljust(w) if i < 4 else v.rjust(w) for i, (v, w) in enumerate(zip(r, widths))).rstrip() for r in rows]
     if quiet:
         lines = []
-    lines += [f"FAIL {c.scene} [{c.variant}]: {'; '.join(c.comparison.reasons)}" for c in ordered if not c.comparison.passed]
-    lines += [f"NOTE {c.scene} [{c.variant}]: {note}" for c in ordered for note in c.notes]
-    failed = sum(not c.comparison.passed for c in cases)
+    lines += [f"FAIL {c.scene} [{c.variant}]: {'; '.join(c.comparison.reasons)}" for c in ordered if c.comparison.failed]
+    lines += [f"UNVERIFIED {c.scene} [{c.variant}]: {c.comparison.unverified_text}" for c in ordered
+              if c.comparison.verdict == "UNVERIFIED"]
+    lines += [f"NOTE {c.scene} [{c.variant}]: {note}" for c in ordered for note in c.notes
+              if c.comparison.verdict != "UNVERIFIED"]  # an UNVERIFIED line says it already
+    counts = {v: sum(c.comparison.verdict == v for c in cases) for v in VERDICT_ORDER}
     coverage = f"min coverage {min_coverage} px" if min_coverage else "empty frames allowed"
     rule = threshold_rule(threshold, relative)
-    lines.append(f"check: {len(cases) - failed} passed, {failed} failed (threshold {rule}, {coverage})")
+    unverified = f", {counts['UNVERIFIED']} unverified" if counts["UNVERIFIED"] else ""
+    lines.append(f"check: {counts['PASS']} passed, {counts['FAIL']} failed{unverified} (threshold {rule}, {coverage})")
     return "\n".join(lines)
+
+
+VERDICT_ORDER = {"FAIL": 0, "UNVERIFIED": 1, "PASS": 2}  # the summary's and the report's order
+
+
+def run_verdict(outcomes: list[Outcome]) -> str:
+    """The run's verdict: ``"FAIL"`` when a case fails (against the CPU or a stored reference), else
+    ``"UNVERIFIED"`` when a case is, else ``"PASS"``."""
+    verdicts = {("FAIL" if o.reference is not None and not o.reference.passed else o.case.verdict)
+                for o in outcomes}
+    return next((v for v in VERDICT_ORDER if v in verdicts), "PASS")
+
+
+def exit_status(verdict: str) -> int:
+    """check's exit status for the run's verdict: 0 PASS, 1 FAIL, 3 UNVERIFIED."""
+    return {"PASS": EXIT_PASSED, "FAIL": EXIT_FAILED, "UNVERIFIED": EXIT_UNVERIFIED}[verdict]
 
 
 def threshold_rule(threshold: float, relative: float | None) -> str:
@@ -193,21 +227,25 @@ def main(settings: CheckSettings, paths: list[Path], scenes: list[Scene]) -> int
                                           renderer, s.update)
     margin = compare.edge_margin(driver_options(s.options, ctx).snap_bits)
     thresholds = {"threshold": s.threshold, "relative_threshold": "derived" if s.relative is None else s.relative,
-                  "min_coverage": s.min_coverage, "edge_margin": margin}
+                  "min_coverage": s.min_coverage, "edge_margin": margin,
+                  "unverifiable_above": "off" if s.unverifiable is None else s.unverifiable,
+                  "allow_unverified": "yes" if s.allow_unverified else "no"}
     jobs = [workers.Job(i, p, sc, loc) for i, (p, sc, loc) in enumerate(zip(paths, scenes, locations), 1)]
     with html_report.staged_report(s.report) as staging:
         job_settings = workers.Settings(s.gl, s.options, s.vert, s.frag, s.threshold, s.min_coverage, s.relative,
                                         threads=1 if s.jobs > 1 else s.threads,
                                         threads_source="check --jobs worker" if s.jobs > 1 else "--threads",
                                         update=s.update, report=staging, thresholds=thresholds,
-                                        cpu_checked=s.cpu_checked)
+                                        cpu_checked=s.cpu_checked, unverifiable=s.unverifiable,
+                                        allow_unverified=s.allow_unverified)
         outcomes = run_jobs(jobs, job_settings, s.jobs, s.timeout, renderer,
                             progress=terminal.progress_wanted(sys.stderr, s.quiet), cluster=s.cluster)
         if staging is not None:
             html_report.write_index(staging, [o.case for o in outcomes], thresholds)
     page = s.report / "index.html" if s.report else None
     results, stored = outcomes, [o.reference for o in outcomes]
-    passed = all(r.case.cpu_ok and (ref is None or ref.passed) for r, ref in zip(results, stored))
+    verdict = run_verdict(results)
+    passed = verdict == "PASS"
     if s.junit_xml is not None:
         ci.write_junit_xml(s.junit_xml, results, stored, time.perf_counter() - started)
     if s.json:
@@ -217,7 +255,7 @@ def main(settings: CheckSettings, paths: list[Path], scenes: list[Scene]) -> int
             if ref is not None:
                 doc["reference"] = ref.as_json()
             docs.append(doc)
-        print(json.dumps({"cases": docs, "passed": passed}, indent=2))
+        print(json.dumps({"cases": docs, "passed": passed, "verdict": verdict}, indent=2))
     else:
         if s.cpu_checked:
             print(summary_table([r.case for r in results], s.threshold, s.min_coverage, s.relative, quiet=s.quiet))
@@ -237,10 +275,14 @@ def main(settings: CheckSettings, paths: list[Path], scenes: list[Scene]) -> int
         annotations = ci.github_annotations(results, stored, os.environ.get("GITHUB_WORKSPACE"))
         if annotations:
             print(terminal.safe("\n".join(annotations)), file=sys.stderr if s.json else sys.stdout, flush=True)
-    return 0 if passed else 1
+    return exit_status(verdict)
 
 
 def _refused(result: Outcome) -> str | None:
     """Why ``--update`` did not record a case's GPU frame (None: it was trusted)."""
     c = result.case.comparison
-    return None if c.passed else f"the GPU frame failed against the CPU reference ({'; '.join(c.reasons)})"
+    if c.passed:
+        return None
+    if not c.failed:
+        return f"the GPU frame could not be verified against the CPU reference ({c.unverified_text})"
+    return f"the GPU frame failed against the CPU reference ({'; '.join(c.reasons)})"

@@ -9,17 +9,25 @@ of the case's two warm frame times in seconds.  Each testcase carries its
 metrics as ``<property>`` elements; a failing one has a ``<failure>`` whose
 ``message`` is its first line (the rules broken and the metrics) and whose
 text adds the stored reference's verdict.  A case whose float32 bound is too
-wide to prove much (:attr:`~phongref.validate.results.Case.notes`) has one
-``<property name="note">`` per note and the notes in ``<system-out>``.  The file is written atomically, and
-its path is checked before anything is rendered (:func:`check_junit_path`).
+wide to prove much (:attr:`~phongref.validate.results.Case.notes`: its unverifiable
+pixels) has one ``<property name="note">`` per note and the notes in ``<system-out>``.
+Every testcase has ``<property name="verdict">`` (PASS, FAIL or UNVERIFIED) and
+``unverified`` (the count).  An UNVERIFIED case, one that fails no rule but has
+unverifiable pixels, is a distinct state: ``<skipped type="phongref.unverified"
+message="UNVERIFIED: ...">`` (counted in the suite's ``skipped``), neither a pass
+nor a failure, since nothing wrong was seen but the check could not prove the
+pixels; with ``--allow-unverified`` it is a passing testcase with the note.  The
+file is written atomically, and its path is checked before anything is rendered
+(:func:`check_junit_path`).
 
 GitHub Actions annotations
 --------------------------
-When ``GITHUB_ACTIONS=true``, one workflow command per failing case, and a
-warning per note of a case whose bound is too wide to prove much::
+When ``GITHUB_ACTIONS=true``, one ``::error`` per failing case, and a ``::warning``
+per note of a case whose bound is too wide to prove much, beginning ``UNVERIFIED``
+where the case is (not allowed)::
 
     ::error file=scenes/seed.toml,title=phongref check::phong/perspective/phong 256x256: ...
-    ::warning file=scenes/sharp.toml,title=phongref check::phong/perspective/phong 256x256: the float32 bound ...
+    ::warning file=scenes/sharp.toml,title=phongref check::phong/perspective/phong 256x256: UNVERIFIED 812 of ...
 
 on stdout (on stderr with ``--json``, which keeps stdout one JSON document;
 the runner reads workflow commands from both).  The file is the scene path,
@@ -48,7 +56,8 @@ from .results import Outcome
 SUITE = "phongref check"
 CLASSNAME = "phongref.check"
 METRICS = ("covered", "coverage_mismatch", "nonfinite", "max_abs", "mean_abs", "rms", "psnr", "nfail",
-           "threshold", "relative_threshold", "scale_threshold", "min_coverage")
+           "threshold", "relative_threshold", "scale_threshold", "min_coverage", "verdict", "unverified",
+           "bound_median")
 
 
 def case_name(result: Outcome) -> str:
@@ -67,6 +76,14 @@ def failure_lines(result: Outcome, reference: ReferenceResult | None) -> list[st
     if reference is not None and not reference.passed:
         lines.append(reference.describe())
     return lines
+
+
+def unverified_line(result: Outcome) -> str | None:
+    """``UNVERIFIED <count> of ...`` for a case whose verdict is UNVERIFIED; None otherwise."""
+    case = result.case
+    if case.verdict != "UNVERIFIED":
+        return None
+    return f"UNVERIFIED {case.comparison.unverified_text}"
 
 
 def check_junit_path(path: str | Path) -> Path:
@@ -91,10 +108,11 @@ def junit_xml(results: Sequence[Outcome], references: Sequence[ReferenceResult |
               elapsed_s: float) -> str:
     """The JUnit XML document of a run (see the module docstring)."""
     failures = sum(bool(failure_lines(r, ref)) for r, ref in zip(results, references))
+    skipped = sum(unverified_line(r) is not None and not failure_lines(r, ref) for r, ref in zip(results, references))
     counts = {"tests": str(len(results)), "failures": str(failures), "errors": "0"}
     root = ET.Element("testsuites", {"name": SUITE, **counts, "time": f"{elapsed_s:.3f}"})
     suite = ET.SubElement(root, "testsuite", {
-        "name": SUITE, **counts, "skipped": "0", "time": f"{elapsed_s:.3f}",
+        "name": SUITE, **counts, "skipped": str(skipped), "time": f"{elapsed_s:.3f}",
         "timestamp": time.strftime("%Y-%m-%dT%H:%M:%S"), "hostname": socket.gethostname()})
     for result, ref in zip(results, references):
         case = result.case
@@ -115,6 +133,9 @@ def junit_xml(results: Sequence[Outcome], references: Sequence[ReferenceResult |
         if lines:
             failure = ET.SubElement(testcase, "failure", {"message": _safe(lines[0]), "type": CLASSNAME})
             failure.text = _safe("\n".join([f"{case_name(result)}", *lines]))
+        elif unverified_line(result) is not None:
+            ET.SubElement(testcase, "skipped", {"message": _safe(unverified_line(result)),
+                                                "type": f"{CLASSNAME}.unverified"})
         if case.notes:
             ET.SubElement(testcase, "system-out").text = _safe("\n".join(f"NOTE {note}" for note in case.notes))
     ET.indent(root)
@@ -146,7 +167,8 @@ def escape_property(text: str) -> str:
 def github_annotations(results: Sequence[Outcome], references: Sequence[ReferenceResult | None],
                        workspace: str | None = None) -> list[str]:
     """One ``::error file=...,title=phongref check::...`` line per failing case, then one
-    ``::warning`` line per note (a bound too wide to prove much) of each case."""
+    ``::warning`` line per note (unverifiable pixels) of each case, ``UNVERIFIED`` first where
+    that is the case's verdict."""
     lines = []
     for result, ref in zip(results, references):
         file = escape_property(_workspace_relative(result.case.scene, workspace))
@@ -154,8 +176,9 @@ def github_annotations(results: Sequence[Outcome], references: Sequence[Referenc
         if why:
             message = f"{result.case.variant}: " + "\n".join(why)
             lines.append(f"::error file={file},title={escape_property(SUITE)}::{escape_data(message)}")
+        unverified = result.case.verdict == "UNVERIFIED"
         for note in result.case.notes:
-            message = f"{result.case.variant}: {note}"
+            message = f"{result.case.variant}: {'UNVERIFIED ' if unverified else ''}{note}"
             lines.append(f"::warning file={file},title={escape_property(SUITE)}::{escape_data(message)}")
     return lines
 

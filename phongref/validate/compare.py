@@ -1,9 +1,14 @@
 """Pixel-by-pixel comparison of a GPU frame against the CPU reference.
 
 Every rule applies to all three channels, R, G and B: a pixel fails when any
-channel differs by more than that channel's threshold (the floor and the
-relative part are the same for the three; the float32 bound's scale part,
-from the lights' intensities, is each channel's own).  Metrics come from
+channel c differs by more than ``threshold + bound[y, x, c]``: the floor
+(``--threshold``, 1e-3 by default, the smallest allowance) plus the float32
+bound of that pixel and channel.  The bound image is the CPU frame's own
+(``Frame.bound``, from the terms that contribute there) when it carries one;
+else it is made from the frame-level parts (:func:`allowance_image`: the
+scale part per channel plus the relative part times |CPU value|); ``--relative
+R`` replaces it by R * |CPU value|.  See :func:`verdict_rules` for the
+unverifiable pixels and the three verdicts.  Metrics come from
 OpenImageIO's ``ImageBufAlgo.compare`` on the three channels of the pixels
 both images cover (mean and RMS per channel and pixel, the maximum over
 channels and pixels with the pixel and channel where it is, as ``idiff``
@@ -83,6 +88,30 @@ DEFAULT_MIN_COVERAGE = 1
 
 CHANNELS = ("R", "G", "B")
 
+# A covered pixel is unverifiable where some channel's bound exceeds this fraction of
+# max(1, |CPU value|) there: one 8-bit step of the output's range (1, or the value itself
+# where it is brighter, an HDR value exposed to it).  A bound that wide lets through errors
+# the output shows; the case is then UNVERIFIED, not PASS (``check --unverifiable-above F``).
+UNVERIFIABLE = 1.0 / 256
+VERDICTS = ("PASS", "FAIL", "UNVERIFIED")
+
+
+@dataclass(frozen=True)
+class PixelBound:
+    """The bound at one pixel and channel: where (row 0 at the top), how wide, and the CPU value there."""
+
+    x: int
+    y: int
+    channel: str
+    bound: float
+    cpu: float
+
+    def as_json(self) -> dict:
+        return {"x": self.x, "y": self.y, "channel": self.channel, "bound": self.bound, "cpu": self.cpu}
+
+    def __str__(self) -> str:
+        return f"({self.x}, {self.y}) {self.channel}"
+
 
 @dataclass(frozen=True)
 class Comparison:
@@ -103,12 +132,23 @@ class Comparison:
     max_y: int | None = None  # channel ("R", "G" or "B"; "A" for a pixel that fails on coverage or
     max_channel: str | None = None  # alpha, or whose alpha is not finite); None when no pixel is covered by both
     min_coverage: int = DEFAULT_MIN_COVERAGE  # fewer covered pixels fail the case; 0: no such rule
-    # The scale-aware parts (phongref.validate.bounds): a pixel and channel c fails above
-    # threshold + scale_threshold_rgb[c] + relative_threshold * |CPU value|; 0s: absolute only.
+    # The frame-level parts (phongref.validate.bounds) as given: where no bound image is (per_pixel_bound
+    # False), a pixel and channel c fails above threshold + scale_threshold_rgb[c] + relative_threshold *
+    # |CPU value|; 0s: absolute only.  Where a bound image is, they are what made it (or nothing).
     relative_threshold: float = 0.0
     scale_threshold_rgb: tuple[float, float, float] = (0.0, 0.0, 0.0)
     fault: str | None = None  # why the case could not be rendered (its worker died, timed out); it fails
     alpha_mismatch: int = 0  # pixels both cover whose alpha differs by more than the threshold's floor
+    # The bound image (threshold + bound[y, x, c] is the allowance) over the pixels the CPU covers:
+    bound_median: float = 0.0  # its median over those pixels and R, G, B
+    bound_max: PixelBound | None = None  # its largest value, where; None when no pixel is covered
+    per_pixel_bound: bool = False  # the CPU frame's own (or one given); False: made from the frame-level parts
+    # Unverifiable pixels (see verdict_rules): covered, some channel's bound above
+    # unverifiable_above * max(1, |CPU|); the worst of them (bound over that limit).
+    unverified: int = 0
+    unverifiable_above: float | None = UNVERIFIABLE  # None: no such rule
+    unverified_allowed: bool = False  # check --allow-unverified: the pixels are counted, the case passes
+    worst_unverified: PixelBound | None = None
 
     @property
     def scale_threshold(self) -> float:
@@ -117,16 +157,39 @@ class Comparison:
 
     @property
     def rule(self) -> str:
-        """The threshold in words, e.g. ``0.001 + 5.2e-06 + 0.00083 * |CPU|``, or ``0.001``; a scale
-        part that differs between channels as ``(R 0.0052, G 5.2e-06, B 5.2e-06)``."""
-        parts = [f"{self.threshold:g}"]
-        if self.scale_threshold:
-            shown = [f"{v:.2g}" for v in self.scale_threshold_rgb]
-            parts.append(shown[0] if len(set(shown)) == 1 else
-                         "(" + ", ".join(f"{name} {v}" for name, v in zip(CHANNELS, shown)) + ")")
-        if self.relative_threshold:
-            parts.append(f"{self.relative_threshold:.2g} * |CPU|")
-        return " + ".join(parts)
+        """The threshold in words: the floor and a summary of the bound image, e.g.
+        ``0.001 + bound (median 3.1e-06, max 0.00052 at (120, 88) R)``, or ``0.001`` where the
+        bound is 0 everywhere."""
+        if self.bound_max is None or not self.bound_max.bound > 0:
+            return f"{self.threshold:g}"
+        return (f"{self.threshold:g} + bound (median {self.bound_median:.2g}, max {self.bound_max.bound:.2g} "
+                f"at {self.bound_max})")
+
+    @property
+    def verdict(self) -> str:
+        """``"FAIL"`` when a rule fails (:attr:`reasons`), else ``"UNVERIFIED"`` when some covered
+        pixel's bound is too wide to show an error (:attr:`unverified`) and that is not allowed,
+        else ``"PASS"``."""
+        if self.reasons:
+            return "FAIL"
+        if self.unverified and not self.unverified_allowed:
+            return "UNVERIFIED"
+        return "PASS"
+
+    @property
+    def failed(self) -> bool:
+        """A rule fails (the verdict is FAIL)."""
+        return bool(self.reasons)
+
+    @property
+    def unverified_text(self) -> str | None:
+        """The unverifiable pixels in words, with the worst of them; None when there is none."""
+        w = self.worst_unverified
+        if not self.unverified or w is None:
+            return None
+        return (f"{self.unverified} of {self.covered} pixels unverifiable (float32 bound above "
+                f"{self.unverifiable_above:.3g} x max(1, |CPU|)): worst at {w}, bound {w.bound:.2g} at CPU value "
+                f"{w.cpu:.3g}; errors below the bound there cannot be told apart")
 
     @property
     def reasons(self) -> list[str]:
@@ -147,7 +210,8 @@ class Comparison:
 
     @property
     def passed(self) -> bool:
-        return not self.reasons
+        """The verdict is PASS: no rule fails and every covered pixel is verifiable (or that is allowed)."""
+        return self.verdict == "PASS"
 
     @property
     def max_at(self) -> dict | None:
@@ -197,46 +261,63 @@ def _neighbourhood_match(value: np.ndarray, covered: np.ndarray, other: np.ndarr
 
 
 def _fragment_match(g: np.ndarray, gc: np.ndarray, c: np.ndarray, cc: np.ndarray, floor, relative: float,
-                    ys: np.ndarray, xs: np.ndarray, fragments) -> np.ndarray:
+                    ys: np.ndarray, xs: np.ndarray, fragments, threshold: float = 0.0) -> np.ndarray:
     """(N,) bool for the edge pixels (ys, xs): the GPU leaves it uncovered, or every channel is
     within the threshold of the CPU's own value there or of one of the edge fragments there.
 
-    g, c : (H, W, 3) float; gc, cc : (H, W) bool; floor : (3,) per channel, or one number;
-    fragments : EdgeFragments (rows, cols, rgb)
+    g, c : (H, W, 3) float; gc, cc : (H, W) bool; floor : (N, 3) per edge pixel and channel,
+    (3,) per channel, or one number; fragments : EdgeFragments (rows, cols, rgb, and
+    optionally bound, (F, 3): a fragment's own bound, ``threshold`` + it is allowed when wider)
     """
-    def close(value, reference):
+    def close(value, reference, allowed):
         reference = np.where(np.isfinite(reference), reference, 0.0)
-        return np.all(np.abs(value - reference) <= floor + relative * np.abs(reference), axis=-1)
+        return np.all(np.abs(value - reference) <= allowed + relative * np.abs(reference), axis=-1)
 
-    match = ~gc[ys, xs] | (cc[ys, xs] & close(g[ys, xs], c[ys, xs]))
+    match = ~gc[ys, xs] | (cc[ys, xs] & close(g[ys, xs], c[ys, xs], floor))
     slot = np.full(gc.shape, -1, np.int64)  # each edge pixel's position in (ys, xs)
     slot[ys, xs] = np.arange(len(ys))
     k = slot[fragments.rows, fragments.cols]
-    hit = (k >= 0) & close(g[fragments.rows, fragments.cols], np.asarray(fragments.rgb, np.float64))
+    allowed = np.asarray(floor)[np.maximum(k, 0)] if np.ndim(floor) == 2 else floor
+    own = getattr(fragments, "bound", None)
+    if own is not None:
+        allowed = np.maximum(allowed, threshold + np.asarray(own, np.float64))
+    hit = (k >= 0) & close(g[fragments.rows, fragments.cols], np.asarray(fragments.rgb, np.float64), allowed)
     match[k[hit]] = True
     return match
 
 
 def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT_THRESHOLD,
             min_coverage: int = DEFAULT_MIN_COVERAGE, relative: float = 0.0,
-            scale: float | tuple[float, float, float] = 0.0, fragments=None) -> tuple[Comparison, np.ndarray]:
+            scale: float | tuple[float, float, float] = 0.0, fragments=None, bound: np.ndarray | None = None,
+            unverifiable: float | None = UNVERIFIABLE, allow_unverified: bool = False) -> tuple[Comparison, np.ndarray]:
     """Compare two frames of the same size.
 
     Parameters
     ----------
     gpu, cpu : Frame     rgb (H, W, 3) and alpha (H, W) each
     edge : (H, W) bool   edge pixels (row 0 at the top), from WindowGeometry.edge_pixels
-    threshold : float    absolute difference allowed in each channel
+    threshold : float    absolute difference allowed in each channel, the smallest allowance
     min_coverage : int   the case fails when ``cpu`` covers fewer pixels (0: never)
     relative : float
     scale : float or (R, G, B)
-        the scale-aware parts (:mod:`phongref.validate.bounds`): channel c fails
-        above threshold + scale[c] + relative * |cpu value|; one number: the
-        same for the three; 0, 0: absolute only
+        the frame-level parts (:mod:`phongref.validate.bounds`), used where
+        there is no bound image (``bound`` None and no ``cpu.bound``): channel c
+        fails above threshold + scale[c] + relative * |cpu value|; one number:
+        the same for the three; 0, 0: absolute only
     fragments : EdgeFragments, optional
         the CPU reference's edge fragments (``render_with_geometry(...,
         edge_margin=...)`` with the margin ``edge`` was made with): an edge
         pixel the GPU shows with one of them, or leaves uncovered, passes
+    bound : (H, W, 3) float, optional
+        the allowance on top of ``threshold`` per pixel and channel, >= 0 (NaN
+        counts as unbounded); default ``cpu.bound`` when the CPU frame carries
+        one, else :func:`allowance_image` of ``relative`` and ``scale``
+    unverifiable : float or None
+        a covered pixel whose bound in some channel exceeds this times max(1,
+        |CPU value|) is unverifiable (:func:`verdict_rules`); None: no such rule
+    allow_unverified : bool
+        unverifiable pixels are counted but the verdict is PASS (``check
+        --allow-unverified``)
 
     Returns
     -------
@@ -254,16 +335,26 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
     H, W = cpu.alpha.shape
     gc, cc = gpu.covered, cpu.covered
     scale = per_channel(scale)
+    if bound is None:
+        bound = getattr(cpu, "bound", None)
+    per_pixel = bound is not None  # the image replaces the frame-level parts (recorded as given)
+    if per_pixel:
+        bound = _checked_bound(bound, (H, W))
     nonfinite = ~(_finite_pixels(gpu.rgb) & _finite_pixels(cpu.rgb) & np.isfinite(gpu.alpha) & np.isfinite(cpu.alpha))
     diff = np.zeros((H, W), np.float32)
     box = _box(gc | cc | nonfinite | edge)
     nfail, alpha_mismatch, metrics = 0, 0, (0.0, 0.0, 0.0, float("inf"), None, None, None)
+    summary, verdict = (0.0, None), (0, None)
     if box is not None:
         (y0, y1), (x0, x1) = box
         at = (slice(y0, y1), slice(x0, x1))
+        c_rgb = np.asarray(cpu.rgb[at], np.float64)
+        allowance = bound[at] if per_pixel else allowance_image(c_rgb, relative, scale)
+        summary = _bound_summary(allowance, cc[at], c_rgb, (y0, x0))
+        verdict = verdict_rules(allowance, cc[at], c_rgb, unverifiable, (y0, x0))
         rules = _rules(np.asarray(gpu.rgb[at], np.float64), np.asarray(gpu.alpha[at], np.float64), gc[at],
-                       np.asarray(cpu.rgb[at], np.float64), np.asarray(cpu.alpha[at], np.float64), cc[at],
-                       nonfinite[at], edge[at], threshold + np.asarray(scale), relative, _fragments_within(fragments, box),
+                       c_rgb, np.asarray(cpu.alpha[at], np.float64), cc[at],
+                       nonfinite[at], edge[at], threshold + allowance, 0.0, _fragments_within(fragments, box),
                        alpha_floor=threshold)
         diff[at] = rules.diff
         nfail, alpha_mismatch = int(np.count_nonzero(rules.failed)), int(np.count_nonzero(rules.alpha_off))
@@ -294,8 +385,121 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
         max_x=max_x,
         max_y=max_y,
         max_channel=max_channel,
+        bound_median=summary[0],
+        bound_max=summary[1],
+        per_pixel_bound=per_pixel,
+        unverified=verdict[0],
+        unverifiable_above=unverifiable,
+        unverified_allowed=bool(allow_unverified),
+        worst_unverified=verdict[1],
     )
     return comparison, diff
+
+
+def allowance_image(cpu_rgb: np.ndarray, relative: float, scale: float | tuple[float, float, float]) -> np.ndarray:
+    """The frame-level parts as a bound image: ``scale[c] + relative * |CPU value|`` per pixel and
+    channel (a non-finite CPU value counts as 0: it never widens the allowance).
+
+    What the check allows where the CPU frame carries no bound of its own (stored references,
+    plain arrays), and what ``--relative R`` gives (``scale`` 0).
+
+    cpu_rgb : (h, w, 3) float; returns (h, w, 3) float64
+    """
+    rgb = np.asarray(cpu_rgb, np.float64)
+    out = np.broadcast_to(np.asarray(per_channel(scale), np.float64), rgb.shape).copy()
+    if relative:
+        with np.errstate(invalid="ignore"):
+            out += relative * np.abs(np.where(np.isfinite(rgb), rgb, 0.0))
+    return out
+
+
+def unverifiable_pixels(cpu: Frame, unverifiable: float | None = UNVERIFIABLE, bound: np.ndarray | None = None,
+                        relative: float = 0.0, scale: float | tuple[float, float, float] = 0.0) -> np.ndarray:
+    """(H, W) bool: the pixels :func:`compare` counts as unverifiable with the same arguments
+    (``bound`` None: ``cpu.bound``, else :func:`allowance_image`), for the report's mask."""
+    H, W = cpu.alpha.shape
+    if unverifiable is None:
+        return np.zeros((H, W), bool)
+    if bound is None:
+        bound = getattr(cpu, "bound", None)
+    rgb = np.asarray(cpu.rgb, np.float64)
+    bound = allowance_image(rgb, relative, scale) if bound is None else _checked_bound(bound, (H, W))
+    with np.errstate(invalid="ignore"):
+        limit = unverifiable * np.maximum(1.0, np.abs(np.where(np.isfinite(rgb), rgb, 1.0)))
+        return cpu.covered & (_largest_channel(bound / limit) > 1.0)
+
+
+def _checked_bound(bound, shape: tuple[int, int]) -> np.ndarray:
+    """A bound image as (H, W, 3) float64, NaN as unbounded (inf); refuses a wrong shape or a negative value."""
+    bound = np.asarray(bound, np.float64)
+    if bound.shape != (*shape, 3):
+        raise ValueError(f"compare: bound must be (H, W, 3) = {(*shape, 3)}, got {bound.shape}")
+    if np.any(bound < 0):
+        raise ValueError("compare: bound must be >= 0")
+    return np.where(np.isnan(bound), np.inf, bound)
+
+
+def _bound_summary(bound: np.ndarray, covered: np.ndarray, cpu_rgb: np.ndarray,
+                   origin: tuple[int, int]) -> tuple[float, PixelBound | None]:
+    """(median, largest with where) of the bound image over the covered pixels and R, G, B;
+    (0, None) when none is covered.  ``origin`` (row, column) is the arrays' top-left pixel."""
+    if not covered.any():
+        return 0.0, None
+    values = bound[covered]  # (n, 3)
+    median = float(np.median(values))
+    k = int(np.argmax(values))
+    return median, _pixel_bound(bound, covered, cpu_rgb, k, origin)
+
+
+def _pixel_bound(bound, covered, cpu_rgb, k: int, origin) -> PixelBound:
+    """The PixelBound of the k-th value of ``bound[covered]`` (flattened over pixels and channels)."""
+    y, x = np.argwhere(covered)[k // 3]
+    channel = k % 3
+    return PixelBound(int(x) + origin[1], int(y) + origin[0], CHANNELS[channel], float(bound[y, x, channel]),
+                      float(cpu_rgb[y, x, channel]))
+
+
+def verdict_rules(bound: np.ndarray, covered: np.ndarray, cpu_rgb: np.ndarray, unverifiable: float | None,
+                  origin: tuple[int, int] = (0, 0)) -> tuple[int, PixelBound | None]:
+    """(count, worst) of the unverifiable pixels.
+
+    A pixel the CPU reference covers is unverifiable when, in some channel c, its bound
+    exceeds ``unverifiable * max(1, |CPU value|)`` (a non-finite CPU value counts as 1):
+    an error that wide shows in the output (1/256 by default: an 8-bit step of the value's
+    range), and the check cannot tell it from float32 rounding.  The worst is the pixel and
+    channel with the largest bound over that limit.  A case with unverifiable pixels and no
+    failing rule is UNVERIFIED (:attr:`Comparison.verdict`), unless that is allowed.
+
+    bound, cpu_rgb : (h, w, 3); covered : (h, w) bool; ``origin`` (row, column) of the
+    arrays' top-left pixel; ``unverifiable`` None: no pixel is (0, None).
+    """
+    if unverifiable is None or not covered.any():
+        return 0, None
+    values = bound[covered]
+    with np.errstate(invalid="ignore"):
+        scale = np.maximum(1.0, np.abs(np.where(np.isfinite(cpu_rgb[covered]), cpu_rgb[covered], 1.0)))
+        ratio = values / (unverifiable * scale)
+    over = _largest_channel(ratio) > 1.0
+    count = int(np.count_nonzero(over))
+    if not count:
+        return 0, None
+    return count, _pixel_bound(bound, covered, cpu_rgb, int(np.argmax(ratio)), origin)
+
+
+def _edge_allowance(allowed, ys: np.ndarray, xs: np.ndarray):
+    """The edge rules' allowance at the edge pixels (ys, xs): the largest of the 3x3
+    neighbourhood's per channel, (N, 3), since an edge pixel may show a neighbour's value (a
+    (3,) or scalar allowance is the same everywhere, given back as it is)."""
+    allowed = np.asarray(allowed)
+    if allowed.ndim < 3:
+        return allowed
+    H, W = allowed.shape[:2]
+    out = allowed[ys, xs].copy()
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            ny, nx = np.clip(ys + dy, 0, H - 1), np.clip(xs + dx, 0, W - 1)
+            np.maximum(out, allowed[ny, nx], out=out)
+    return out
 
 
 def per_channel(scale: float | tuple[float, float, float]) -> tuple[float, float, float]:
@@ -351,7 +555,9 @@ def _fragments_within(fragments, box):
     (y0, y1), (x0, x1) = box
     rows, cols = np.asarray(fragments.rows), np.asarray(fragments.cols)
     inside = (rows >= y0) & (rows < y1) & (cols >= x0) & (cols < x1)
-    return SimpleNamespace(rows=rows[inside] - y0, cols=cols[inside] - x0, rgb=np.asarray(fragments.rgb)[inside])
+    own = getattr(fragments, "bound", None)
+    return SimpleNamespace(rows=rows[inside] - y0, cols=cols[inside] - x0, rgb=np.asarray(fragments.rgb)[inside],
+                           bound=None if own is None else np.asarray(own)[inside])
 
 
 @dataclass(frozen=True)
@@ -391,11 +597,12 @@ def _rules(g: np.ndarray, ga: np.ndarray, gc: np.ndarray, c: np.ndarray, ca: np.
         alpha_off = both & ~nonfinite & (np.abs(ga - ca) > alpha_floor)
     failed = ~strict_ok
     ys, xs = np.nonzero(edge)  # the neighbourhood rule, on the edge pixels only
+    near = _edge_allowance(floor, ys, xs)  # conservative: the largest allowance around each edge pixel
     with np.errstate(invalid="ignore", over="ignore"):
-        edge_ok = (_neighbourhood_match(g, gc, c, cc, floor, ys, xs, relative, value_is_reference=False)
-                   & _neighbourhood_match(c, cc, g, gc, floor, ys, xs, relative, value_is_reference=True))
+        edge_ok = (_neighbourhood_match(g, gc, c, cc, near, ys, xs, relative, value_is_reference=False)
+                   & _neighbourhood_match(c, cc, g, gc, near, ys, xs, relative, value_is_reference=True))
         if fragments is not None:
-            edge_ok |= _fragment_match(g, gc, c, cc, floor, relative, ys, xs, fragments)
+            edge_ok |= _fragment_match(g, gc, c, cc, near, relative, ys, xs, fragments, threshold=alpha_floor)
         edge_ok &= ~nonfinite[ys, xs]
     failed[ys, xs] &= ~edge_ok
     rgb_off = failed & both & ~rgb_ok & ~nonfinite
@@ -473,6 +680,14 @@ def heat_map(diff: np.ndarray) -> np.ndarray:
     return np.asarray(oiio.ImageBufAlgo.color_map(src, 0, "magma").get_pixels(oiio.FLOAT), dtype=np.float32)
 
 
-def heat_map_bytes(diff: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8 of :func:`heat_map`, as the reports and the contact sheet write it."""
-    return np.rint(heat_map(diff) * 255).astype(np.uint8)
+def heat_map_bytes(diff: np.ndarray, masked: np.ndarray | None = None) -> np.ndarray:
+    """(H, W, 3) uint8 of :func:`heat_map`, as the reports and the contact sheet write it;
+    the ``masked`` pixels ((H, W) bool: unverifiable ones) in :data:`MASK_COLOUR`."""
+    out = np.rint(heat_map(diff) * 255).astype(np.uint8)
+    if masked is not None:
+        out[np.asarray(masked, bool)] = MASK_COLOUR
+    return out
+
+
+# Unverifiable pixels on the report's heat map: cyan, a colour magma never takes.
+MASK_COLOUR = (0, 255, 255)

@@ -242,7 +242,9 @@ def compare_to_reference(gpu: Frame, reference: Frame, edge: np.ndarray,
     -------
     Comparison, and the (H, W) float32 absolute difference, the largest over R, G, B.
     """
-    return compare.compare(gpu, reference, edge, threshold, min_coverage=0, relative=relative, scale=scale)
+    # The unverifiable pixels are the CPU comparison's rule: a stored reference matches or not.
+    return compare.compare(gpu, reference, edge, threshold, min_coverage=0, relative=relative, scale=scale,
+                           unverifiable=None)
 
 
 def update_reference(path: str | Path, frame: Frame, overwrite: bool,

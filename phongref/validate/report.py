@@ -2,14 +2,15 @@
 
 ``DIR/index.html`` needs nothing but a browser: the images are embedded as
 lossless full-size PNG ``data:`` URIs, the CSS and the script are inline, and
-no fonts or scripts are fetched.  Failing cases come first, then passing ones,
-each in the order given.  Per case the page shows the settings (shading,
+no fonts or scripts are fetched.  Failing cases come first, then UNVERIFIED ones,
+then passing ones, each in the order given.  Per case the page shows the settings (shading,
 interpolation, specular, size, renderer, the user shaders or "built-in"), why
 a failing case failed (``Comparison.reasons``), a note where its float32 bound
 is too wide to prove much (``Case.notes``), the contract's metrics and
 the thresholds (``threshold``, ``min_coverage``), the GPU image, the CPU
 reference and the heat map of |GPU - CPU| (the largest difference over R, G and
-B) side by side (magnified by a whole
+B) side by side, its unverifiable pixels (``Comparison.unverified``: a bound wider
+than the output can show) masked in cyan (magnified by a whole
 factor when small, shrunk to fit the row when large), and a full-size view, magnified 1x to 16x, that flips
 between GPU and CPU (hover, click, or the F key) so that a difference of a
 pixel shows as motion.  Pixels are drawn unsmoothed (``image-rendering:
@@ -51,7 +52,8 @@ from . import compare, references
 from .results import Case, CaseResult
 
 METRICS = ("covered", "coverage_mismatch", "nonfinite", "max_abs", "max_at", "mean_abs", "rms", "psnr", "nfail",
-           "gpu_ms", "cpu_ms")
+           "unverified", "gpu_ms", "cpu_ms")
+ORDER = {"FAIL": 0, "UNVERIFIED": 1, "UNCHECKED": 2, "PASS": 2}  # the page's order of cases
 ZOOMS = (1, 2, 4, 8, 16)  # whole magnifications, so that every pixel is a square of the same size
 SIDE_BY_SIDE_PX = 320  # small images are magnified up to this width side by side
 FLIP_PX = 768  # and up to this in the flip view
@@ -97,7 +99,7 @@ def write_index(report_dir: Path, cases: list[Case], thresholds: dict) -> Path:
     section (it could not be rendered: ``Comparison.fault``) gets one that says why.
     """
     report_dir = Path(report_dir)
-    numbered = sorted(enumerate(cases, 1), key=lambda item: item[1].comparison.passed)  # stable: failures first
+    numbered = sorted(enumerate(cases, 1), key=lambda item: ORDER[_status(item[1])])  # stable: failures first
     head, tail = _template("report.html").format(
         title=_e(_counts_text(cases)),
         counts=_counts_html(cases),
@@ -147,17 +149,26 @@ def _fmt(value) -> str:
 def _status(case: Case) -> str:
     if not case.cpu_checked:
         return "UNCHECKED"  # --no-cpu: the CPU comparison is shown, not applied
-    return "PASS" if case.comparison.passed else "FAIL"
+    return case.comparison.verdict  # PASS, FAIL or UNVERIFIED
+
+
+def _counts(cases: list[Case]) -> tuple[int, int, int]:
+    """(failed, unverified, passed) cases against the CPU reference."""
+    failed = sum(c.verdict == "FAIL" for c in cases)
+    unverified = sum(c.verdict == "UNVERIFIED" for c in cases)
+    return failed, unverified, len(cases) - failed - unverified
 
 
 def _counts_text(cases: list[Case]) -> str:
-    failed = sum(not c.cpu_ok for c in cases)
-    return f"phongref check: {failed} failed, {len(cases) - failed} passed"
+    failed, unverified, passed = _counts(cases)
+    middle = f", {unverified} unverified" if unverified else ""
+    return f"phongref check: {failed} failed{middle}, {passed} passed"
 
 
 def _counts_html(cases: list[Case]) -> str:
-    failed = sum(not c.cpu_ok for c in cases)
-    return (f'<span class="FAIL">{failed} failed</span>, <span class="PASS">{len(cases) - failed} passed</span>'
+    failed, unverified, passed = _counts(cases)
+    middle = f', <span class="UNVERIFIED">{unverified} unverified</span>' if unverified else ""
+    return (f'<span class="FAIL">{failed} failed</span>{middle}, <span class="PASS">{passed} passed</span>'
             f" of {len(cases)} case{'' if len(cases) == 1 else 's'}")
 
 
@@ -190,7 +201,7 @@ def _case_section(number: int, result: CaseResult, thresholds: dict, legend: str
     w, h = c.width * small, c.height * small
     gpu = _data_uri(png_bytes(_png_safe(result.gpu)), ("R", "G", "B", "A"))
     cpu = _data_uri(png_bytes(_png_safe(result.cpu)), ("R", "G", "B", "A"))
-    heat = _data_uri(compare.heat_map_bytes(result.diff), ("R", "G", "B"))
+    heat = _data_uri(compare.heat_map_bytes(result.diff, result.unverified), ("R", "G", "B"))
     at = 100.0 * float(compare.heat_level(c.threshold))
     zooms = "".join(f'<button type="button" data-zoom="{z}"{" class=on" if z == big else ""}>{z}&times;</button>'
                     for z in ZOOMS)
@@ -204,14 +215,15 @@ def _case_section(number: int, result: CaseResult, thresholds: dict, legend: str
 {_notes(case)}
 {_dl("metrics", {k: values[k] for k in METRICS})}
 {_dl("thresholds", {**thresholds, "threshold": c.threshold, "relative_threshold": c.relative_threshold,
-                    "scale_threshold": c.scale_threshold, **_scale_rgb(c), "min_coverage": c.min_coverage})}
+                    "scale_threshold": c.scale_threshold, **_scale_rgb(c), "min_coverage": c.min_coverage,
+                    "bound": _bound_text(c)})}
 <div class="images">
 <figure style="flex: 0 1 {w}px"><img id="gpu-{number}" class="px" src="{gpu}" width="{w}" height="{h}" alt="GPU">
 <figcaption>GPU</figcaption></figure>
 <figure style="flex: 0 1 {w}px"><img id="cpu-{number}" class="px" src="{cpu}" width="{w}" height="{h}" alt="CPU reference">
 <figcaption>CPU reference</figcaption></figure>
 <figure style="flex: 0 1 {w}px"><img id="diff-{number}" class="px" src="{heat}" width="{w}" height="{h}" alt="|GPU - CPU| heat map">
-<figcaption>|GPU &minus; CPU|, log scale
+<figcaption>|GPU &minus; CPU|, log scale{_mask_caption(c)}
 <span class="legend"><img class="px" src="{legend}" alt="heat map scale"><i style="left:{at:.1f}%"></i></span>
 <span class="ticks"><span>1e-7</span><span class="at" style="left:{at:.1f}%">threshold {_e(_fmt(c.threshold))}</span>
 <span>&ge; 1, NaN</span></span>
@@ -222,6 +234,22 @@ def _case_section(number: int, result: CaseResult, thresholds: dict, legend: str
 <div class="view"><img class="px" width="{c.width * big}" height="{c.height * big}" alt="GPU/CPU flip view"></div>
 </div>
 </section>"""
+
+
+def _bound_text(c: compare.Comparison) -> str:
+    """The bound image's summary: median and largest, where."""
+    top = c.bound_max
+    if top is None:
+        return "none"
+    return f"median {c.bound_median:.2g}, max {top.bound:.2g} at {top}"
+
+
+def _mask_caption(c: compare.Comparison) -> str:
+    """The heat map's caption for its mask: the unverifiable pixels in cyan (nothing when none)."""
+    if not c.unverified:
+        return ""
+    return (f'<br><span class="mask">cyan: {c.unverified} unverifiable pixel{"" if c.unverified == 1 else "s"}'
+            f" (bound above {c.unverifiable_above:.3g} &times; max(1, |CPU|))</span>")
 
 
 def _fault_section(number: int, case: Case) -> str:
@@ -244,7 +272,7 @@ def _notes(case: Case) -> str:
 
 def _reasons(c: compare.Comparison) -> str:
     """Why a case failed (compare.Comparison.reasons), as a list; nothing when it passed."""
-    if c.passed:
+    if not c.failed:
         return ""
     return '<ul class="reasons">' + "".join(f"<li>{_e(r)}</li>" for r in c.reasons) + "</ul>"
 

@@ -44,8 +44,15 @@ class Case:
 
     @property
     def cpu_ok(self) -> bool:
-        """Nothing against the case from the CPU side: it agreed, or was not checked."""
+        """Nothing against the case from the CPU side: it agreed and every covered pixel was
+        verifiable (or that was allowed), or it was not checked."""
         return not self.cpu_checked or self.comparison.passed
+
+    @property
+    def verdict(self) -> str:
+        """The comparison's verdict (``"PASS"``, ``"FAIL"``, ``"UNVERIFIED"``); ``"PASS"`` when the
+        CPU comparison is not applied (``--no-cpu``)."""
+        return self.comparison.verdict if self.cpu_checked else "PASS"
 
     @property
     def variant(self) -> str:
@@ -69,17 +76,26 @@ class Case:
         doc.update({"passed": self.comparison.passed, "reasons": self.comparison.reasons,
                     "gpu_ms": round(self.gpu_ms, 3), "cpu_ms": round(self.cpu_ms, 3),
                     "cpu_checked": self.cpu_checked, "notes": self.notes})
+        doc.update(verdict_json(self.comparison))
+        doc["verdict"] = self.verdict
         return doc
 
 
-# A relative part from this size up is noted: 1% is about 2.5 8-bit steps at full scale.
-WIDE_RELATIVE = 0.01
-# A scale (absolute) part from this fraction of the frame's full scale up is noted: one 8-bit
-# step.  Full scale is 1, or the frame's brightest CPU value where that is brighter (an HDR
-# frame exposed to its peak), so that a scene lit at Ip = 1000, whose values and bound are
-# both about 1000 times the seed's, is judged as the seed is, and a dark or empty frame
-# against an 8-bit step of the output.
-WIDE_SCALE = 1.0 / 256
+def verdict_json(c: compare.Comparison) -> dict:
+    """The comparison's verdict fields: ``verdict``, ``unverified`` (the count), ``unverifiable_above``,
+    ``unverified_allowed``, ``worst_unverified`` (``{"x", "y", "channel", "bound", "cpu"}`` or null)
+    and ``bound``, the bound image's summary over the covered pixels: ``{"median", "max", "max_at":
+    {"x", "y", "channel"}, "per_pixel"}`` (``max_at`` null when no pixel is covered; ``per_pixel``
+    false where it was made from the frame-level parts)."""
+    top = c.bound_max
+    bound = {"median": _finite_or_none(c.bound_median), "max": _finite_or_none(top.bound) if top else 0.0,
+             "max_at": None if top is None else {"x": top.x, "y": top.y, "channel": top.channel},
+             "per_pixel": c.per_pixel_bound}
+    worst = c.worst_unverified
+    return {"verdict": c.verdict, "unverified": c.unverified, "unverifiable_above": c.unverifiable_above,
+            "unverified_allowed": c.unverified_allowed, "bound": bound,
+            "worst_unverified": None if worst is None else
+            {**worst.as_json(), "bound": _finite_or_none(worst.bound), "cpu": _finite_or_none(worst.cpu)}}
 
 
 def cpu_peak(frame: Frame) -> float:
@@ -89,27 +105,24 @@ def cpu_peak(frame: Frame) -> float:
     return float(rgb.max()) if rgb.size else 0.0
 
 
-def wide_bound_notes(comparison: compare.Comparison, peak: float) -> list[str]:
-    """Why a case's float32 bound is too wide for its check to prove much, one line per part; empty when not.
+def wide_bound_notes(comparison: compare.Comparison, peak: float = 0.0) -> list[str]:
+    """Where the case's float32 bound is too wide for its check to prove much, in one line; empty when not.
 
-    The relative part (times |CPU|) is noted from :data:`WIDE_RELATIVE` up: the naive
-    ``pow(R.V, n)`` at a large n.  The scale part (absolute) is noted from
-    :data:`WIDE_SCALE` times the frame's full scale, max(1, ``peak``) with ``peak`` the
-    frame's brightest CPU value (:func:`cpu_peak`), up: the stable form's sqrt(n) growth
-    at a huge n, where a black frame passes.  The notes do not change whether the case
-    passes.
+    Per pixel and channel: the covered pixels whose bound exceeds ``unverifiable_above`` times
+    max(1, |CPU value|) there (:func:`phongref.validate.compare.verdict_rules`), their count
+    and the worst of them.  They make the verdict UNVERIFIED (or, allowed, leave it PASS with
+    this note); a failing case is noted too, since its errors below the bound could not be
+    told apart there.  ``peak`` (the frame's brightest CPU value, :func:`cpu_peak`) is the
+    scale a line names when the frame is brighter than 1.
     """
-    notes = []
-    relative = float(comparison.relative_threshold)
-    scale = float(comparison.scale_threshold)  # the largest channel's: the widest part the check allows
-    tail = f"(threshold {comparison.rule}): this check cannot tell errors below it"
-    if relative >= WIDE_RELATIVE:
-        notes.append(f"the float32 bound allows {relative:.2g} relative {tail}")
-    if scale >= WIDE_SCALE * max(1.0, peak):
-        against = ("an 8-bit step is 0.0039" if peak <= 1.0
-                   else f"{scale / peak:.2g} times the frame's brightest CPU value {peak:.3g}")
-        notes.append(f"the float32 bound allows {scale:.2g} absolute ({against}) {tail}")
-    return notes
+    text = comparison.unverified_text
+    if text is None:
+        return []
+    if comparison.unverified_allowed:
+        text += " (allowed: --allow-unverified)"
+    if peak > 1.0:
+        text += f"; the frame's brightest CPU value is {peak:.3g}"
+    return [text]
 
 
 def _finite_or_none(x: float) -> float | None:
@@ -127,6 +140,8 @@ class CaseResult:
     edge : (H, W) bool      the pixels given the edge allowance
     gpu_attributes, cpu_attributes : dict
         the two frames' provenance (cpu_ref.provenance), written into their files
+    unverified : (H, W) bool or None
+        the unverifiable pixels (compare.unverifiable_pixels), masked in the report; None: none
     """
 
     case: Case
@@ -136,6 +151,7 @@ class CaseResult:
     edge: np.ndarray
     gpu_attributes: dict = field(default_factory=dict)
     cpu_attributes: dict = field(default_factory=dict)
+    unverified: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -330,6 +330,8 @@ class Settings:
     report: Path | None = None
     thresholds: dict = field(default_factory=dict)
     cpu_checked: bool = True  # False (--no-cpu): GPU frames stored without the CPU reference's say
+    unverifiable: float | None = compare.UNVERIFIABLE  # --unverifiable-above
+    allow_unverified: bool = False  # --allow-unverified
 
 
 @dataclass(frozen=True)
@@ -369,7 +371,8 @@ def run_job(job: Job, state: WorkerState, reporter: Reporter) -> Outcome:
 
     # the CPU reference snaps to the sub-pixel bits of the worker's driver
     result = cases.run_case(job.path, job.scene, state.ctx, s.options, s.vert, s.frag, s.threshold,
-                            s.min_coverage, s.relative, gpu_frame=gpu_frame)
+                            s.min_coverage, s.relative, gpu_frame=gpu_frame, unverifiable=s.unverifiable,
+                            allow_unverified=s.allow_unverified)
     if not s.cpu_checked:
         result = dataclasses.replace(result, case=dataclasses.replace(result.case, cpu_checked=False))
     ref = None
