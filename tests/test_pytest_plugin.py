@@ -212,7 +212,8 @@ def test_the_fixture_takes_checks_scale_aware_rule(suite):
         from phongref.validate.compare import DEFAULT_THRESHOLD
 
         def test_derived_bound(phongref):
-            checked = phongref.check("bright.toml")
+            # (the frame-level bound leaves the dim pixels unverifiable at Ip = 1000: allowed here)
+            checked = phongref.check("bright.toml", allow_unverified=True)
             assert checked.cpu.relative_threshold > 0 and checked.cpu.scale_threshold > 0
             assert checked.cpu.max_abs > DEFAULT_THRESHOLD
 
