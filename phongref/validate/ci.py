@@ -71,7 +71,7 @@ def failure_lines(result: Outcome, reference: ReferenceResult | None) -> list[st
     c = result.case.comparison
     if c.fault is not None:  # not rendered: there are no metrics to give
         lines.append(c.fault)
-    elif not result.case.cpu_ok:
+    elif result.case.cpu_checked and c.failed:  # an UNVERIFIED case is not a failure: unverified_line
         lines.append(f"{'; '.join(c.reasons)}: {format_metrics(c)}")
     if reference is not None and not reference.passed:
         lines.append(reference.describe())

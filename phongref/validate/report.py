@@ -371,7 +371,7 @@ def _swap_in(staging: Path, report: Path) -> None:
 def write_case(report: Path, index: int, result: CaseResult, ref: references.ReferenceResult | None,
                thresholds: dict) -> None:
     """A finished case's failure images and its section of the page, written at once."""
-    if not result.case.cpu_ok:
+    if result.case.verdict == "FAIL":
         write_failure(report, index, result)
     if ref is not None and ref.status == "failed":
         write_reference_failure(report, index, result, ref)
