@@ -61,12 +61,13 @@ path of the diff heat map, written with the two frames (EXR) and the raw
 difference under the test's ``tmp_path`` (or ``--phongref-report DIR``).  A
 missing stored reference fails too, unless ``--phongref-update`` is given.
 
-A check whose float32 bound is too wide to prove much
-(:attr:`phongref.validate.results.Case.notes`: the naive ``pow(R.V, n)`` at
-a large n, the stable form at a huge one) says so, without changing whether
-it passes: each note is a ``NOTE`` line in the terminal summary's
-``phongref`` section, a line of the failure's message when the check fails,
-and the user property ``phongref.note``.
+A check whose float32 bound is too wide to prove much at some pixels
+(:attr:`phongref.validate.results.Case.notes`, its unverifiable pixels: the
+naive ``pow(R.V, n)`` at a large n, the stable form at a huge one) says so:
+each note is a ``NOTE`` line in the terminal summary's ``phongref`` section,
+a line of the failure's message when the check fails, and the user property
+``phongref.note``; with no failing rule the check is UNVERIFIED and fails
+the test unless allowed (above).
 
 Each check records its settings and metrics with ``record_property``
 (``phongref.scene``, ``phongref.shading``, ... ``phongref.max_abs``,
@@ -131,7 +132,7 @@ REPORT_OPTION = "--phongref-report"
 # The user property of a check that wrote a stored reference (its describe() line).  It travels
 # with the test's report, so the controller of a pytest-xdist run sees what each worker wrote.
 WRITTEN_PROPERTY = "phongref.reference_written"
-# The user property of each note of a check whose float32 bound is too wide to prove much
+# The user property of each note of a check whose float32 bound is too wide to prove much (unverifiable pixels)
 # (phongref.validate.results.Case.notes), "<scene> (<settings>): <note>"; it travels as the one above.
 NOTE_PROPERTY = "phongref.note"
 _RESULTS = pytest.StashKey[list]()  # CaseResult of every check against the CPU reference, for the report

@@ -6,7 +6,7 @@ no fonts or scripts are fetched.  Failing cases come first, then UNVERIFIED ones
 then passing ones, each in the order given.  Per case the page shows the settings (shading,
 interpolation, specular, size, renderer, the user shaders or "built-in"), why
 a failing case failed (``Comparison.reasons``), a note where its float32 bound
-is too wide to prove much (``Case.notes``), the contract's metrics and
+is too wide to prove much at some pixels (``Case.notes``), the contract's metrics and
 the thresholds (``threshold``, ``min_coverage``), the GPU image, the CPU
 reference and the heat map of |GPU - CPU| (the largest difference over R, G and
 B) side by side, its unverifiable pixels (``Comparison.unverified``: a bound wider
