@@ -406,10 +406,15 @@ def allowance_image(cpu_rgb: np.ndarray, relative: float, scale: float | tuple[f
     cpu_rgb : (h, w, 3) float; returns (h, w, 3) float64
     """
     rgb = np.asarray(cpu_rgb, np.float64)
-    out = np.broadcast_to(np.asarray(per_channel(scale), np.float64), rgb.shape).copy()
     if relative:
-        with np.errstate(invalid="ignore"):
-            out += relative * np.abs(np.where(np.isfinite(rgb), rgb, 0.0))
+        out = np.abs(rgb)
+        out[~np.isfinite(out)] = 0.0
+        out *= relative
+    else:
+        out = np.zeros(rgb.shape)
+    for k, part in enumerate(per_channel(scale)):
+        if part:
+            out[..., k] += part
     return out
 
 
@@ -424,9 +429,8 @@ def unverifiable_pixels(cpu: Frame, unverifiable: float | None = UNVERIFIABLE, b
         bound = getattr(cpu, "bound", None)
     rgb = np.asarray(cpu.rgb, np.float64)
     bound = allowance_image(rgb, relative, scale) if bound is None else _checked_bound(bound, (H, W))
-    with np.errstate(invalid="ignore"):
-        limit = unverifiable * np.maximum(1.0, np.abs(np.where(np.isfinite(rgb), rgb, 1.0)))
-        return cpu.covered & (_largest_channel(bound / limit) > 1.0)
+    limit = _unverifiable_limit(rgb, unverifiable)
+    return cpu.covered & ~_every_channel(bound <= limit)
 
 
 def _checked_bound(bound, shape: tuple[int, int]) -> np.ndarray:
@@ -445,10 +449,9 @@ def _bound_summary(bound: np.ndarray, covered: np.ndarray, cpu_rgb: np.ndarray,
     (0, None) when none is covered.  ``origin`` (row, column) is the arrays' top-left pixel."""
     if not covered.any():
         return 0.0, None
-    values = bound[covered]  # (n, 3)
-    median = float(np.median(values))
+    values = bound[covered].ravel()  # (n * 3,): pixel by pixel, R, G, B
     k = int(np.argmax(values))
-    return median, _pixel_bound(bound, covered, cpu_rgb, k, origin)
+    return float(np.median(values, overwrite_input=True)), _pixel_bound(bound, covered, cpu_rgb, k, origin)
 
 
 def _pixel_bound(bound, covered, cpu_rgb, k: int, origin) -> PixelBound:
@@ -475,15 +478,23 @@ def verdict_rules(bound: np.ndarray, covered: np.ndarray, cpu_rgb: np.ndarray, u
     """
     if unverifiable is None or not covered.any():
         return 0, None
-    values = bound[covered]
-    with np.errstate(invalid="ignore"):
-        scale = np.maximum(1.0, np.abs(np.where(np.isfinite(cpu_rgb[covered]), cpu_rgb[covered], 1.0)))
-        ratio = values / (unverifiable * scale)
-    over = _largest_channel(ratio) > 1.0
+    limit = _unverifiable_limit(cpu_rgb, unverifiable)
+    over = np.zeros(covered.shape, bool)
+    for k in range(bound.shape[-1]):  # channel by channel: see _every_channel
+        over |= bound[..., k] > limit[..., k]
+    over &= covered
     count = int(np.count_nonzero(over))
     if not count:
         return 0, None
+    ratio = np.where(covered[..., None], bound / limit, -np.inf)[covered].ravel()
     return count, _pixel_bound(bound, covered, cpu_rgb, int(np.argmax(ratio)), origin)
+
+
+def _unverifiable_limit(cpu_rgb: np.ndarray, unverifiable: float) -> np.ndarray:
+    """(h, w, 3): ``unverifiable * max(1, |CPU value|)``, a NaN value counting as 1 (fmax skips it)."""
+    limit = np.fmax(np.abs(np.asarray(cpu_rgb, np.float64)), 1.0)
+    limit *= unverifiable
+    return limit
 
 
 def _edge_allowance(allowed, ys: np.ndarray, xs: np.ndarray):
