@@ -196,11 +196,15 @@ class EdgeFragments:
 
     rows, cols : (N,) int64   the pixels, row 0 at the top
     rgb : (N, 3) float        their colours, in the render's precision
+    depth : (N,) float64 or None
+        their window depth in the standard convention (as ``Frame.depth``), the
+        triangle's depth plane at the centre; None: not known
     """
 
     rows: np.ndarray
     cols: np.ndarray
     rgb: np.ndarray
+    depth: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -421,7 +425,7 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
     edges = None
     if edge_margin is not None:
         edges = _edge_fragments(prog, qual, parts, raster_win, var, prims, scene.shading.cull, edge_margin,
-                                depth, prim_id, ft)
+                                depth, prim_id, ft, reversed_z)
 
     # 6. Fragment stage on the visible pixels, per model with its uniforms, each varying gathered contiguous.
     visible = np.flatnonzero(prim_id.reshape(-1) >= 0)
@@ -479,7 +483,7 @@ EDGE_DEPTH_SLACK = 2.0 ** -20
 
 def _edge_fragments(prog: Program, qual: np.ndarray, parts, raster_win: np.ndarray, var: np.ndarray,
                     prims: Primitives, cull: bool, margin: float, depth: np.ndarray, prim_id: np.ndarray,
-                    ft) -> EdgeFragments:
+                    ft, reversed_z: bool = False) -> EdgeFragments:
     """The fragment stage run on :func:`raster.edge_fragments` of the draw list's triangles."""
     H, W = depth.shape
     counts = np.diff(prims.offsets)
@@ -507,4 +511,19 @@ def _edge_fragments(prog: Program, qual: np.ndarray, parts, raster_win: np.ndarr
             start += v.size
         rgb[rows] = prog.fragment(fragments, part[3]) if len(rows) else 0.0  # (n, 1) grey broadcasts
     j, i = np.divmod(pixel, W)
-    return EdgeFragments(rows=H - 1 - j, cols=i, rgb=rgb)
+    z = _fragment_depth(raster_win, triangles[tri[:n]], i, j)
+    return EdgeFragments(rows=H - 1 - j, cols=i, rgb=rgb, depth=1.0 + z if reversed_z else z)
+
+
+def _fragment_depth(win: np.ndarray, corners: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """(N,) float64: each triangle's depth plane at the centre of window pixel (i, j), in the
+    plane form :func:`raster.edge_fragments` tests it in (``win``'s z, as the rasterizer got it)."""
+    x, y, z = (np.asarray(win[:, k], np.float64)[corners] for k in range(3))  # (N, 3) each
+    e1x, e1y, e2x, e2y = x[:, 1] - x[:, 0], y[:, 1] - y[:, 0], x[:, 2] - x[:, 0], y[:, 2] - y[:, 0]
+    area = e1x * e2y - e2x * e1y
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv_area = np.where(area != 0, 1.0 / area, 0.0)
+    px, py = i + 0.5 - x[:, 0], j + 0.5 - y[:, 0]
+    b1 = (px * e2y - e2x * py) * inv_area
+    b2 = (e1x * py - px * e1y) * inv_area
+    return z[:, 0] + b1 * (z[:, 1] - z[:, 0]) + b2 * (z[:, 2] - z[:, 0])

@@ -149,6 +149,7 @@ class Comparison:
     unverifiable_above: float | None = UNVERIFIABLE  # None: no such rule
     unverified_allowed: bool = False  # check --allow-unverified: the pixels are counted, the case passes
     worst_unverified: PixelBound | None = None
+    depth_mismatch: int = 0  # pixels both cover whose depth differs by more than its bound (_depth_off)
 
     @property
     def scale_threshold(self) -> float:
@@ -206,6 +207,9 @@ class Comparison:
             reasons.append(f"{self.alpha_mismatch} pixels: alpha differs from the CPU's by more than {self.threshold:g}")
         if self.nonfinite:
             reasons.append(f"{self.nonfinite} pixels are NaN or Inf")
+        if self.depth_mismatch:
+            reasons.append(f"{self.depth_mismatch} pixels: depth (Z) differs from the CPU's by more than the depth "
+                           "buffer's resolution and float32's error there")
         return reasons
 
     @property
@@ -289,7 +293,8 @@ def _fragment_match(g: np.ndarray, gc: np.ndarray, c: np.ndarray, cc: np.ndarray
 def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT_THRESHOLD,
             min_coverage: int = DEFAULT_MIN_COVERAGE, relative: float = 0.0,
             scale: float | tuple[float, float, float] = 0.0, fragments=None, bound: np.ndarray | None = None,
-            unverifiable: float | None = UNVERIFIABLE, allow_unverified: bool = False) -> tuple[Comparison, np.ndarray]:
+            unverifiable: float | None = UNVERIFIABLE, allow_unverified: bool = False,
+            depth_bound: np.ndarray | None = None) -> tuple[Comparison, np.ndarray]:
     """Compare two frames of the same size.
 
     Parameters
@@ -318,6 +323,10 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
     allow_unverified : bool
         unverifiable pixels are counted but the verdict is PASS (``check
         --allow-unverified``)
+    depth_bound : (H, W) float, optional
+        the allowance on |GPU depth - CPU depth| per pixel
+        (:func:`phongref.validate.depth.scene_depth_bound`); default the
+        scene-free :func:`phongref.validate.depth.depth_bound` of the CPU's depth
 
     Returns
     -------
@@ -366,6 +375,10 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
             x, y, channel, not_finite = worst
             metrics = (float("inf") if not_finite else metrics[0], *metrics[1:4], x, y, channel)
     max_abs, mean_abs, rms, psnr, max_x, max_y, max_channel = metrics
+    depth_off = _depth_off(gpu, cpu, edge, depth_bound, fragments)
+    depth_mismatch = int(np.count_nonzero(depth_off))
+    if depth_mismatch and not nfail and not nonfinite.any():  # only depth fails: name its worst pixel
+        max_x, max_y, max_channel = _worst_depth(gpu, cpu, depth_off)
     comparison = Comparison(
         width=W,
         height=H,
@@ -378,6 +391,7 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
         psnr=float(psnr),
         nfail=nfail,
         alpha_mismatch=alpha_mismatch,
+        depth_mismatch=depth_mismatch,
         threshold=threshold,
         min_coverage=min_coverage,
         relative_threshold=float(relative),
@@ -640,6 +654,50 @@ def _worst_failing(gpu: Frame, cpu: Frame, nonfinite: np.ndarray, rules: _PixelR
         y, x = (int(v) + o for v, o in zip(np.argwhere(rules.failed)[0], origin))
         return x, y, "A", False
     return None
+
+
+def _depth_off(gpu: Frame, cpu: Frame, edge: np.ndarray, bound: np.ndarray | None, fragments) -> np.ndarray:
+    """(H, W) bool: the pixels both frames cover whose depth is off by more than the bound there.
+
+    An edge pixel passes when the GPU's depth is within the bound of a primitive that may own
+    it: the CPU's own, one of the edge fragments' there (their depth plane at the centre), or a
+    covered pixel of the CPU's 3x3 neighbourhood (the larger of the two pixels' bounds).  A
+    non-finite depth fails.
+    """
+    from .depth import depth_bound
+
+    both = gpu.covered & cpu.covered
+    gz, cz = np.asarray(gpu.depth, np.float64), np.asarray(cpu.depth, np.float64)
+    bound = depth_bound(cz) if bound is None else np.broadcast_to(np.asarray(bound, np.float64), cz.shape)
+    with np.errstate(invalid="ignore"):
+        off = both & ~(np.abs(gz - cz) <= bound)
+        ys, xs = np.nonzero(off & edge)
+        if not len(ys):
+            return off
+        H, W = cz.shape
+        ok = np.zeros(len(ys), bool)
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                ny, nx = np.clip(ys + dy, 0, H - 1), np.clip(xs + dx, 0, W - 1)
+                allowed = np.maximum(bound[ys, xs], bound[ny, nx])
+                ok |= cpu.covered[ny, nx] & (np.abs(gz[ys, xs] - cz[ny, nx]) <= allowed)
+        if fragments is not None and getattr(fragments, "depth", None) is not None:
+            slot = np.full(cz.shape, -1, np.int64)
+            slot[ys, xs] = np.arange(len(ys))
+            rows, cols = np.asarray(fragments.rows), np.asarray(fragments.cols)
+            k = slot[rows, cols]
+            hit = (k >= 0) & (np.abs(gz[rows, cols] - np.asarray(fragments.depth, np.float64)) <= bound[rows, cols])
+            ok[k[hit]] = True
+    off[ys[ok], xs[ok]] = False
+    return off
+
+
+def _worst_depth(gpu: Frame, cpu: Frame, depth_off: np.ndarray) -> tuple[int, int, str]:
+    """(x, y, "Z") of the failing depth pixel with the largest |GPU z - CPU z| (a non-finite one first)."""
+    dz = np.abs(np.asarray(gpu.depth, np.float64) - np.asarray(cpu.depth, np.float64))
+    dz = np.where(depth_off, np.nan_to_num(dz, nan=np.inf), -1.0)
+    y, x = np.unravel_index(int(np.argmax(dz)), dz.shape)
+    return int(x), int(y), "Z"
 
 
 def _metrics(g: np.ndarray, c: np.ndarray, finite_both: np.ndarray, threshold: float, frame_pixels: int):
