@@ -25,7 +25,7 @@ from phongref.cpu_ref.scene import Scene
 
 from phongref.gpu import programs
 from phongref.gpu import render as gpu_render
-from . import bounds, compare
+from . import bounds, compare, depth, suspect
 from .results import Case, CaseResult, cpu_peak
 
 
@@ -53,6 +53,8 @@ class CpuRender:
     ms : float           warm frame time
     options : CpuOptions the switches it was rendered with
     fragments : EdgeFragments   what nearby triangles give at the edge pixels
+    depth_bound : (H, W) float  the allowance on |GPU depth - CPU depth| per pixel
+                                (:func:`phongref.validate.depth.scene_depth_bound`); None: the scene-free one
     """
 
     frame: Frame
@@ -60,6 +62,7 @@ class CpuRender:
     ms: float
     options: pipeline.CpuOptions = pipeline.CpuOptions()
     fragments: pipeline.EdgeFragments | None = None
+    depth_bound: np.ndarray | None = None
 
 
 def render_cpu(prepared: pipeline.PreparedScene, options: pipeline.CpuOptions) -> CpuRender:
@@ -72,7 +75,8 @@ def render_cpu(prepared: pipeline.PreparedScene, options: pipeline.CpuOptions) -
     frame, geometry = pipeline.render_with_geometry(prepared, options, target=target, edge_margin=margin)
     _, ms = _timed_ms(pipeline.render_with_geometry, prepared, options, target=target)
     H, W = frame.alpha.shape
-    return CpuRender(frame, geometry.edge_pixels(H, W, margin), ms, options, geometry.edge_fragments)
+    return CpuRender(frame, geometry.edge_pixels(H, W, margin), ms, options, geometry.edge_fragments,
+                     depth.scene_depth_bound(prepared, frame.depth, geometry, target.prim_id, options.snap_bits))
 
 
 def driver_options(options: pipeline.CpuOptions, ctx) -> pipeline.CpuOptions:
@@ -121,7 +125,8 @@ def compare_case(path: Path, scene: Scene, renderer: str, gpu: Frame, gpu_ms: fl
     :func:`phongref.validate.compare.compare`."""
     allowance = case_allowance(scene, cpu.frame, relative)
     result, diff = compare.compare(gpu, cpu.frame, cpu.edge, threshold, min_coverage, fragments=cpu.fragments,
-                                   unverifiable=unverifiable, allow_unverified=allow_unverified, **allowance)
+                                   unverifiable=unverifiable, allow_unverified=allow_unverified,
+                                   depth_bound=cpu.depth_bound, **allowance)
     mask = compare.unverifiable_pixels(cpu.frame, unverifiable, **allowance) if result.unverified else None
     case = Case(
         scene=str(path),
@@ -135,6 +140,8 @@ def compare_case(path: Path, scene: Scene, renderer: str, gpu: Frame, gpu_ms: fl
         vert=None if vert is None else str(vert),
         frag=None if frag is None else str(frag),
         cpu_peak=cpu_peak(cpu.frame),
+        worst=suspect.worst_pixel(scene, gpu, cpu.frame, result.max_x, result.max_y, result.max_channel)
+        if result.failed else None,
     )
     gpu_attributes = provenance.attributes(scene, renderer, shader_sha256=programs.shader_digest(scene, vert, frag))
     return CaseResult(case, gpu, cpu.frame, diff, cpu.edge, gpu_attributes,

@@ -179,6 +179,7 @@ def summary_table(cases: list[Case], threshold: float = compare.DEFAULT_THRESHOL
     if quiet:
         lines = []
     lines += [f"FAIL {c.scene} [{c.variant}]: {'; '.join(c.comparison.reasons)}" for c in ordered if c.comparison.failed]
+    lines += worst_lines(ordered)
     lines += [f"UNVERIFIED {c.scene} [{c.variant}]: {c.comparison.unverified_text}" for c in ordered
               if c.comparison.verdict == "UNVERIFIED"]
     lines += [f"NOTE {c.scene} [{c.variant}]: {note}" for c in ordered for note in c.notes
@@ -205,6 +206,13 @@ def run_verdict(outcomes: list[Outcome]) -> str:
 def exit_status(verdict: str) -> int:
     """check's exit status for the run's verdict: 0 PASS, 1 FAIL, 3 UNVERIFIED."""
     return {"PASS": EXIT_PASSED, "FAIL": EXIT_FAILED, "UNVERIFIED": EXIT_UNVERIFIED}[verdict]
+
+
+def worst_lines(cases: list[Case]) -> list[str]:
+    """``WORST <scene> [<variant>]: ...`` for each failing case that names its worst pixel's values
+    (:meth:`phongref.validate.suspect.Worst.describe`)."""
+    return [f"WORST {c.scene} [{c.variant}]: {terminal.safe(c.worst.describe(c.scene))}"
+            for c in cases if c.worst is not None and c.comparison.failed]
 
 
 def threshold_rule(threshold: float, relative: float | None) -> str:

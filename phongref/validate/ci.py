@@ -73,6 +73,8 @@ def failure_lines(result: Outcome, reference: ReferenceResult | None) -> list[st
         lines.append(c.fault)
     elif result.case.cpu_checked and c.failed:  # an UNVERIFIED case is not a failure: unverified_line
         lines.append(f"{'; '.join(c.reasons)}: {format_metrics(c)}")
+        if result.case.worst is not None:
+            lines.append(result.case.worst.describe(result.case.scene))
     if reference is not None and not reference.passed:
         lines.append(reference.describe())
     return lines

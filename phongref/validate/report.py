@@ -212,6 +212,7 @@ def _case_section(number: int, result: CaseResult, thresholds: dict, legend: str
  &middot; {c.width}&times;{c.height} &middot; {_e(case.renderer)}</p>
 <p class="meta">vert {_e(case.vert or "built-in")} &middot; frag {_e(case.frag or "built-in")}</p>
 {_reasons(c)}
+{_worst(case)}
 {_notes(case)}
 {_dl("metrics", {k: values[k] for k in METRICS})}
 {_dl("thresholds", {**thresholds, "threshold": c.threshold, "relative_threshold": c.relative_threshold,
@@ -261,6 +262,13 @@ def _fault_section(number: int, case: Case) -> str:
  &middot; {case.comparison.width}&times;{case.comparison.height} &middot; {_e(case.renderer)}</p>
 {_reasons(case.comparison)}
 </section>"""
+
+
+def _worst(case: Case) -> str:
+    """A failing case's worst pixel with the GPU, CPU and exact values (results.Case.worst); nothing when none."""
+    if case.worst is None or not case.comparison.failed:
+        return ""
+    return f'<p class="worst">{_e(case.worst.describe(case.scene))}</p>'
 
 
 def _notes(case: Case) -> str:

@@ -18,6 +18,7 @@ from phongref.cpu_ref.output import Frame
 
 from . import compare
 from .references import ReferenceResult
+from .suspect import Worst
 
 
 @dataclass(frozen=True)
@@ -36,6 +37,7 @@ class Case:
     frag: str | None = None
     cpu_checked: bool = True  # False (--no-cpu): the comparison is shown, not applied
     cpu_peak: float = 0.0  # the CPU reference's largest R, G or B value where it covers (cpu_peak)
+    worst: Worst | None = None  # a failing case's worst pixel: both sides' values and the exact one (suspect)
 
     @property
     def notes(self) -> list[str]:
@@ -66,9 +68,10 @@ class Case:
         doc = {"scene": self.scene, "shading": self.shading, "interpolation": self.interpolation,
                "specular": self.specular, "vert": self.vert, "frag": self.frag, "renderer": self.renderer}
         doc.update({k: c[k] for k in ("width", "height", "covered", "coverage_mismatch", "alpha_mismatch",
-                                      "nonfinite")})
+                                      "depth_mismatch", "nonfinite")})
         doc.update({k: _finite_or_none(c[k]) for k in ("max_abs", "mean_abs", "rms", "psnr")})
         doc["max_at"] = self.comparison.max_at  # the worst pixel and channel, as idiff prints it
+        doc["worst"] = None if self.worst is None else self.worst.as_json()  # and its values, when the case fails
         doc.update({k: c[k] for k in ("nfail", "threshold", "relative_threshold")})
         # scale_threshold: the largest channel's, as one number; scale_threshold_rgb: each channel's own.
         doc.update({"scale_threshold": self.comparison.scale_threshold,
