@@ -366,7 +366,9 @@ def compare(a: Image | np.ndarray, b: Image | np.ndarray, *, threshold: float | 
         0: absolute only.  When neither is given and a scene is known
         (``scene=``, or the scene an Image was rendered from), the default is
         ``check``'s: 1e-3 plus the scene's float32 rounding bound
-        (:mod:`phongref.validate.bounds`); with no scene, 1e-3 alone.
+        (:mod:`phongref.validate.bounds`); with no scene, 1e-3 alone.  Depth
+        is compared where both cover a pixel, within
+        :mod:`phongref.validate.depth`'s bound (the scene's when one is known).
     edges : (H, W) bool, optional
         Pixels given the edge allowance (they pass when they match a pixel of
         the other image's 3x3 neighbourhood, both ways).  Default: the CPU
@@ -424,7 +426,21 @@ def compare(a: Image | np.ndarray, b: Image | np.ndarray, *, threshold: float | 
     if bound is None and not derive:  # a number given: it replaces the bound image too, as check's --relative
         bound = rules.allowance_image(fb.rgb, relative, scale)
     return rules.compare(fa, fb, edges, threshold, relative=relative, scale=scale, fragments=fragments,
-                         bound=bound, unverifiable=unverifiable, allow_unverified=allow_unverified)[0]
+                         bound=bound, unverifiable=unverifiable, allow_unverified=allow_unverified,
+                         depth_bound=_depth_bound(known, fb))[0]
+
+
+def _depth_bound(scene: Scene | None, reference) -> np.ndarray | None:
+    """The depth allowance at the reference's pixels (phongref.validate.depth): the scene's
+    depth mode and corners when one is known, else None (the scene-free one)."""
+    if scene is None:
+        return None
+    from phongref.cpu_ref import pipeline
+    from phongref.validate import depth
+
+    prepared = pipeline.prepare(scene.with_overrides(image={"width": reference.alpha.shape[1],
+                                                            "height": reference.alpha.shape[0]}))
+    return depth.depth_bound(reference.depth, scene.camera.depth == "reversed", depth.corner_errors(prepared))
 
 
 def _known_scene(a, b, scene) -> Scene | None:

@@ -48,7 +48,7 @@ from phongref.cpu_ref.programs import program_class
 from phongref.cpu_ref.scene import Scene
 from phongref.gpu import context, programs
 from phongref.gpu import render as gpu_render
-from phongref.validate import cases, check, compare
+from phongref.validate import cases, check, compare, depth
 from phongref.validate.results import CaseResult
 from phongref.validate.legend import heat_legend
 
@@ -181,7 +181,9 @@ class Session:
         end = time.perf_counter()
         H, W = frame.alpha.shape
         cpu = cases.CpuRender(frame, geometry.edge_pixels(H, W, compare.EDGE_MARGIN), (end - middle) * 1e3,
-                              self.options)
+                              self.options, depth_bound=depth.scene_depth_bound(prepared, frame.depth, geometry,
+                                                                                self.target.prim_id,
+                                                                                self.options.snap_bits))
         return cases.compare_case(path or self.scene_path, scene, self.ctx.info["GL_RENDERER"], gpu,
                                   (middle - start) * 1e3, cpu, compare.DEFAULT_THRESHOLD, vert=self.vert,
                                   frag=self.frag)

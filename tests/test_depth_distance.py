@@ -185,10 +185,12 @@ def test_reversed_depth_keeps_back_faces_behind_at_a_tiny_near_plane():
     """The report's case: a tiny near plane with cull = false lets back faces win in
     standard depth on the GPU (near/far 1e-6, the smallest not refused: measured
     137 failing pixels at 128x128); reversed passes check's rules against the
-    float64 reference with culling, at 1e-6 and at 1e-7."""
-    truth = phongref.render(_scene(), "cpu")
+    float64 reference with culling, at 1e-6 and at 1e-7 (the reference has the same
+    near and far planes: check compares depth too)."""
     def drawn(depth, ratio):
-        scene = dataclasses.replace(_scene(near=ratio * FAR, far=FAR, depth=depth), shading=Shading(cull=False))
+        culled = _scene(near=ratio * FAR, far=FAR, depth=depth)
+        truth = phongref.render(culled, "cpu")
+        scene = dataclasses.replace(culled, shading=Shading(cull=False))
         return phongref.compare(phongref.render(scene, "gpu"), truth)
     standard = drawn("standard", 1e-6)
     assert not standard.passed and standard.nfail > 10 and standard.max_abs > FAR_FROM_ORIGIN_MIN_DIFF

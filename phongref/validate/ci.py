@@ -7,9 +7,9 @@ One ``<testsuite name="phongref check">`` with one ``<testcase>`` per case:
 ``shading/interpolation/specular WxH`` and any user shader), ``time`` the sum
 of the case's two warm frame times in seconds.  Each testcase carries its
 metrics as ``<property>`` elements; a failing one has a ``<failure>`` whose
-``message`` is its first line (the rules broken and the metrics) and whose
-text adds the stored reference's verdict.  A case whose float32 bound is too
-wide to prove much (:attr:`~phongref.validate.results.Case.notes`: its unverifiable
+``message`` is its first line (the rules broken, the metrics and the worst
+pixel's values) and whose text adds the stored reference's verdict.  A case
+whose float32 bound is too wide to prove much (:attr:`~phongref.validate.results.Case.notes`: its unverifiable
 pixels) has one ``<property name="note">`` per note and the notes in ``<system-out>``.
 Every testcase has ``<property name="verdict">`` (PASS, FAIL or UNVERIFIED) and
 ``unverified`` (the count).  An UNVERIFIED case, one that fails no rule but has
@@ -72,9 +72,8 @@ def failure_lines(result: Outcome, reference: ReferenceResult | None) -> list[st
     if c.fault is not None:  # not rendered: there are no metrics to give
         lines.append(c.fault)
     elif result.case.cpu_checked and c.failed:  # an UNVERIFIED case is not a failure: unverified_line
-        lines.append(f"{'; '.join(c.reasons)}: {format_metrics(c)}")
-        if result.case.worst is not None:
-            lines.append(result.case.worst.describe(result.case.scene))
+        worst = "" if result.case.worst is None else f"; {result.case.worst.describe(result.case.scene)}"
+        lines.append(f"{'; '.join(c.reasons)}: {format_metrics(c)}{worst}")
     if reference is not None and not reference.passed:
         lines.append(reference.describe())
     return lines

@@ -26,6 +26,15 @@ prints them); what it misses is added here:
   R, G and B's allowance, has no part in alpha, and neither does
   ``--relative``; the edge allowance does not excuse it either (which
   primitive owns an edge pixel does not change its alpha);
+- depth is compared where both images cover the pixel (:func:`_depth_off`):
+  |GPU z - CPU z| within :mod:`phongref.validate.depth`'s bound at that
+  pixel (the depth buffer's resolution at that depth plus what float32's
+  vertex transform, divide, viewport and plane can do there); an edge pixel
+  also passes with the depth of a covered pixel of the CPU's 3x3
+  neighbourhood or of an edge fragment there; a non-finite depth fails.
+  ``Comparison.depth_mismatch`` counts the failing pixels (not in ``nfail``),
+  and a case that fails on depth alone names its pixel of the largest
+  failing depth difference, channel "Z", as its worst;
 - a failing case whose failing pixels all fail on coverage or alpha names
   the first of them (row by row from the top), channel "A", as its worst
   pixel: the largest R, G, B difference would be a pixel that passes;
