@@ -675,27 +675,33 @@ def _depth_off(gpu: Frame, cpu: Frame, edge: np.ndarray, bound: np.ndarray | Non
     """
     from .depth import depth_bound
 
-    both = gpu.covered & cpu.covered
-    gz, cz = np.asarray(gpu.depth, np.float64), np.asarray(cpu.depth, np.float64)
-    bound = depth_bound(cz) if bound is None else np.broadcast_to(np.asarray(bound, np.float64), cz.shape)
+    # Only the pixels both cover, one value each: a frame-sized float64 temporary per step
+    # would add tens of bytes per pixel to check's peak memory.
+    H, W = cpu.alpha.shape
+    ys, xs = np.nonzero(gpu.covered & cpu.covered)
+    bound = depth_bound(cpu.depth) if bound is None else np.broadcast_to(np.asarray(bound), (H, W))
+    gz = np.asarray(gpu.depth[ys, xs], np.float64)
+    off = np.zeros((H, W), bool)
     with np.errstate(invalid="ignore"):
-        off = both & ~(np.abs(gz - cz) <= bound)
-        ys, xs = np.nonzero(off & edge)
+        bad = ~(np.abs(gz - cpu.depth[ys, xs]) <= bound[ys, xs])
+        ys, xs, gz = ys[bad], xs[bad], gz[bad]
+        off[ys, xs] = True
+        at_edge = edge[ys, xs]
+        ys, xs, gz = ys[at_edge], xs[at_edge], gz[at_edge]
         if not len(ys):
             return off
-        H, W = cz.shape
         ok = np.zeros(len(ys), bool)
         for dy in (-1, 0, 1):
             for dx in (-1, 0, 1):
                 ny, nx = np.clip(ys + dy, 0, H - 1), np.clip(xs + dx, 0, W - 1)
                 allowed = np.maximum(bound[ys, xs], bound[ny, nx])
-                ok |= cpu.covered[ny, nx] & (np.abs(gz[ys, xs] - cz[ny, nx]) <= allowed)
+                ok |= cpu.covered[ny, nx] & (np.abs(gz - cpu.depth[ny, nx]) <= allowed)
         if fragments is not None and getattr(fragments, "depth", None) is not None:
-            slot = np.full(cz.shape, -1, np.int64)
-            slot[ys, xs] = np.arange(len(ys))
+            key = ys.astype(np.int64) * W + xs  # row-major: nonzero's order, sorted
             rows, cols = np.asarray(fragments.rows), np.asarray(fragments.cols)
-            k = slot[rows, cols]
-            hit = (k >= 0) & (np.abs(gz[rows, cols] - np.asarray(fragments.depth, np.float64)) <= bound[rows, cols])
+            k = np.minimum(np.searchsorted(key, rows.astype(np.int64) * W + cols), len(key) - 1)
+            hit = (key[k] == rows * W + cols) & (np.abs(gz[k] - np.asarray(fragments.depth, np.float64))
+                                                  <= bound[rows, cols])
             ok[k[hit]] = True
     off[ys[ok], xs[ok]] = False
     return off

@@ -114,7 +114,7 @@ def corner_errors(prepared) -> CornerErrors:
 
 
 def depth_gradient(geometry, prim_id: np.ndarray) -> np.ndarray:
-    """(H, W) float64, row 0 at the top: |dz/dx| + |dz/dy| (window depth per pixel) of the
+    """(H, W) float32, row 0 at the top: |dz/dx| + |dz/dy| (window depth per pixel) of the
     primitive the CPU reference drew at each pixel (the plane of its first triangle, as the
     rasterizer's depth plane), 0 where none; ``prim_id`` is the rasterizer's (window rows)."""
     win, prims = np.asarray(geometry.win, np.float64), geometry.primitives
@@ -125,15 +125,15 @@ def depth_gradient(geometry, prim_id: np.ndarray) -> np.ndarray:
     area = e1x * e2y - e2x * e1y
     with np.errstate(divide="ignore", invalid="ignore"):
         slope = (np.abs(d1 * e2y - d2 * e1y) + np.abs(d2 * e1x - d1 * e2x)) / np.abs(area)
-    slope = np.where(np.isfinite(slope), slope, 0.0)
-    out = np.where(prim_id >= 0, slope[np.maximum(prim_id, 0)] if len(slope) else 0.0, 0.0)
-    return out[::-1]
+    slope = np.append(np.where(np.isfinite(slope), slope, 0.0), 0.0).astype(np.float32)  # [-1]: no primitive
+    return slope[prim_id[::-1]]
 
 
 def depth_bound(depth: np.ndarray, reversed_depth: bool = False, corners: CornerErrors | None = None,
                 gradient: np.ndarray | None = None, subpixel_bits: int = 8) -> np.ndarray:
-    """(H, W) float64: the bound on |GPU z - CPU z| at each pixel of the CPU's ``depth``
-    (standard convention), for a buffer in the ``reversed_depth`` mode.
+    """(H, W) float32: the bound on |GPU z - CPU z| at each pixel of the CPU's ``depth``
+    (standard convention), for a buffer in the ``reversed_depth`` mode (float32 keeps a
+    frame's memory low; its rounding is 6e-8 of the bound).
 
     corners : CornerErrors, optional   :func:`corner_errors` of the scene; default the
                                        scene-free :data:`SCENE_FREE_K`, :data:`SCENE_FREE_XY`
@@ -142,14 +142,17 @@ def depth_bound(depth: np.ndarray, reversed_depth: bool = False, corners: Corner
     subpixel_bits : int                the grid the GPU snaps corners to (step 6 of the module text)
     """
     corners = CornerErrors(SCENE_FREE_K, SCENE_FREE_XY) if corners is None else corners
-    z = np.abs(np.asarray(depth, np.float64))
+    f32 = np.float32
+    z = np.abs(np.asarray(depth, f32))
     if gradient is None:
         gradient = image_gradient(depth)
-    z_buffer = np.abs(1.0 - z) if reversed_depth else z
     vertex = VERTEX * corners.k + DIVIDE
     vertex = vertex if reversed_depth else 0.5 * vertex + VIEWPORT
-    moved = gradient * (corners.xy + 0.5 * 2.0 ** -subpixel_bits)
-    return vertex + PLANE + RESOLUTION * (2.0 * z + z_buffer) + moved
+    out = np.multiply(z, f32(2 * RESOLUTION), dtype=f32)  # the CPU's and the read-back's roundings
+    out += (np.abs(f32(1) - z) if reversed_depth else z) * f32(RESOLUTION)  # the buffer's
+    out += f32(vertex + PLANE)
+    out += np.asarray(gradient, f32) * f32(corners.xy + 0.5 * 2.0 ** -subpixel_bits)
+    return out
 
 
 def image_gradient(depth: np.ndarray) -> np.ndarray:

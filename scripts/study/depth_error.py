@@ -9,8 +9,11 @@ depth modes, on the headless GL backend and the CPU reference (float64), and
 prints per group the largest |GPU z - CPU z| where both cover a pixel, the
 bound there (:mod:`phongref.validate.depth`) and the largest error / bound,
 off edge pixels and on them (an edge pixel may show a neighbour's depth; the
-rule then takes the edge fragment's).  The exit status is 1 when a pixel off
-the edges exceeds its bound.
+rule then takes the edge fragment's), the median and 99th percentile of
+error / bound off the edges, and the largest error / bound without the bound's
+snapped-plane term (half a sub-pixel step times the slope: what llvmpipe,
+which sets its planes up from unsnapped corners, never uses).  The exit status
+is 1 when a pixel off the edges exceeds its bound.
 """
 
 from __future__ import annotations
@@ -44,6 +47,13 @@ def _ratios(gpu, cpu, edge, bound):
     return out
 
 
+def _gradient(prepared, options):
+    """(H, W) each pixel's own depth plane slope (phongref.validate.depth.depth_gradient)."""
+    target = pipeline.RasterTarget()
+    _, geometry = pipeline.render_with_geometry(prepared, options, target=target)
+    return depth.depth_gradient(geometry, target.prim_id)
+
+
 def _extreme_scenes():
     from study.extremes.geometry import CASES, load, scene_doc
 
@@ -72,6 +82,8 @@ def main() -> int:
         named = [(p.name, load_scene(p)) for p in write_suite(Path(tmp), args.size)]
     groups = [("agreement", named), ("extremes", list(_extreme_scenes()))]
     failed = 0
+    spread = {group: [] for group, _ in groups}
+    floats = {group: 0.0 for group, _ in groups}
     for group, scenes in groups:
         worst = [(0.0, 0.0, 0.0, ""), (0.0, 0.0, 0.0, "")]
         for name, scene in scenes:
@@ -81,6 +93,14 @@ def main() -> int:
             bound = depth.scene_depth_bound(prepared, cpu.frame.depth)
             result, _ = compare.compare(gpu, cpu.frame, cpu.edge, fragments=cpu.fragments, depth_bound=bound)
             ratios = _ratios(gpu, cpu.frame, cpu.edge, bound)
+            both = gpu.covered & cpu.frame.covered & ~cpu.edge
+            dz = np.abs(gpu.depth.astype(np.float64) - cpu.frame.depth)[both]
+            spread[group].append(dz / bound[both])
+            unsnapped = depth.depth_bound(cpu.frame.depth, scene.camera.depth == "reversed",
+                                          depth.corner_errors(prepared),
+                                          _gradient(prepared, options),
+                                          subpixel_bits=1000)
+            floats[group] = max(floats[group], float(np.max(dz / unsnapped[both], initial=0.0)))
             rows.append({"group": group, "scene": name, "off_edge": ratios[0], "edge": ratios[1],
                          "depth_mismatch": result.depth_mismatch})
             failed += ratios[0][2] > 1
@@ -92,6 +112,10 @@ def main() -> int:
         for label, (dz, b, r, name) in zip(("off edges", "edge pixels"), worst):
             print(f"{group} ({len(scenes)} scenes), {label}: max error/bound {r:.3g} "
                   f"(|dz| {dz:.3g}, bound {b:.3g} = {b / 2**-24:.0f}u; {name})")
+        every = np.concatenate(spread[group])
+        print(f"{group}: error/bound off edges over {every.size} pixels: median {np.median(every):.3g}, "
+              f"99th percentile {np.percentile(every, 99):.3g}; without the snapped-plane term the largest "
+              f"is {floats[group]:.3g}")
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
     return 1 if failed else 0
