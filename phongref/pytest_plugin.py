@@ -219,6 +219,14 @@ class Checked:
     reference: ReferenceResult | None
 
 
+def _depth_bound(scene: Scene, cpu: Frame):
+    """check's depth allowance at the CPU frame's pixels (phongref.validate.depth), from the scene."""
+    from phongref.cpu_ref import pipeline
+    from phongref.validate import depth
+
+    return depth.depth_bound(cpu.depth, scene.camera.depth == "reversed", depth.corner_errors(pipeline.prepare(scene)))
+
+
 @dataclass(frozen=True)
 class _Rendered:
     """One check's renders: both frames, the edge pixels, GL_RENDERER, times (ms), provenance."""
@@ -367,16 +375,20 @@ class Phongref:
         from phongref.validate.compare import compare, unverifiable_pixels
         from phongref.validate.references import format_metrics
 
+        from phongref.validate import suspect
+
         allowance = case_allowance(scene, r.cpu, verdict["relative"])
         result, diff = compare(r.gpu, r.cpu, r.edge, threshold, min_coverage, fragments=r.fragments,
                                unverifiable=verdict["unverifiable"], allow_unverified=verdict["allow_unverified"],
-                               **allowance)
+                               depth_bound=_depth_bound(scene, r.cpu), **allowance)
         mask = unverifiable_pixels(r.cpu, verdict["unverifiable"], **allowance) if result.unverified else None
+        worst = suspect.worst_pixel(scene, r.gpu, r.cpu, result.max_x, result.max_y, result.max_channel) \
+            if result.failed else None
         s = scene.shading
         case = Case(scene=str(scene.source), shading=model_label(s.model), interpolation=s.interpolation, renderer=r.renderer,
                     comparison=result, gpu_ms=r.gpu_ms, cpu_ms=r.cpu_ms, specular=s.specular,
                     vert=None if vert is None else str(vert), frag=None if frag is None else str(frag),
-                    cpu_peak=cpu_peak(r.cpu))
+                    cpu_peak=cpu_peak(r.cpu), worst=worst)
         self._request.config.stash[_RESULTS].append(
             CaseResult(case, r.gpu, r.cpu, diff, r.edge, r.gpu_attributes, r.cpu_attributes, unverified=mask))
         notes = [f"{label}: {note}" for note in case.notes]
@@ -389,8 +401,9 @@ class Phongref:
         attributes = {"gpu": r.gpu_attributes, "cpu": r.cpu_attributes,
                       "diff": difference_attributes(r.gpu_attributes, "|gpu - cpu|")}
         heat = self._images("cpu", diff, threshold, attributes, gpu=r.gpu, cpu=r.cpu)
+        shown = "" if worst is None else f"; {worst.describe(str(scene.source))}"
         return result, "\n".join([f"GPU and CPU reference disagree on {label}: {'; '.join(result.reasons)}: "
-                                   f"{format_metrics(result)}; diff image {heat}", *(f"NOTE {n}" for n in notes)])
+                                   f"{format_metrics(result)}{shown}; diff image {heat}", *(f"NOTE {n}" for n in notes)])
 
     def _against_reference(self, label: str, r: _Rendered, location: Location, threshold: float,
                            cpu_result: Comparison | None, bounds: tuple = (0.0, 0.0)):

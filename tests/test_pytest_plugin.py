@@ -71,6 +71,7 @@ def test_a_wrong_user_shader_fails_with_the_metrics_and_the_diff_image(suite):
     line = next(t for t in result.outlines if t.startswith("E ") and "GPU and CPU reference disagree" in t)
     for metric in ("nfail", "max_abs", "mean_abs", "rms", "psnr", "coverage_mismatch", "nonfinite"):
         assert f"{metric} " in line
+    assert "worst pixel" in line and ", exact " in line and "the GPU is suspect" in line  # the values at it
     heat = Path(line.split("diff image ")[1].strip())
     assert heat.name == "diff_heat.png" and heat.is_file()
     assert sorted(p.name for p in heat.parent.iterdir()) == ["cpu.exr", "cpu.png", "diff.exr", "diff_heat.png",
