@@ -187,3 +187,30 @@ def test_the_bound_is_a_few_dozen_units_of_roundoff_at_the_seed_and_grows_with_t
     assert 20 * U < flat[0, 0] < 100 * U
     steep = depth.depth_bound(np.array([[0.5]]), corners=corners, gradient=np.ones((1, 1)))
     assert steep[0, 0] > flat[0, 0] + 2.0 ** -9  # half a step of the 8-bit grid, at a slope of 1 per pixel
+
+
+def test_a_back_face_within_the_float32_depth_step_of_the_front_one_at_near_far_1e_3_1e6(gl_context):
+    """Issue 17's back face seen through near/far 1e-3/1e6 (cull = false, flat): at 128x128, pixel
+    (37, 87), the front face (drawn later) lies 7.9e-9 nearer in window depth than the back face
+    there, below the float32 step at 0.9998 (6e-8): the float32 depth buffer holds both as one
+    value and LESS keeps the earlier drawn back face (measured on llvmpipe: 0.2, the ambient
+    term, 0.42 from the front face's 0.62); the float64 reference and the exact ray cast show the
+    front face, which is right.  The pixel is an edge pixel and passes by the back face's edge
+    fragment; the same tie at 256x256, pixel (83, 185), lies off the edges and fails.  Neither
+    renderer is wrong: the GPU cannot resolve what the reference resolves (an unverifiable pixel)."""
+    from phongref.validate import suspect
+
+    scene = parse_scene({"image": {"width": 128, "height": 128}, "camera": {"near": 1e-3, "far": 1e6},
+                         "shading": {"cull": False, "model": "flat"}}, "<test>")
+    prepared = pipeline.prepare(scene)
+    cpu = cases.render_cpu(prepared, cases.driver_options(pipeline.CpuOptions(), gl_context))
+    x, y = 37, 87
+    here = (cpu.fragments.rows == y) & (cpu.fragments.cols == x)
+    back_z, back_rgb = cpu.fragments.depth[here][0], cpu.fragments.rgb[here][0]
+    front_z = suspect.exact_value(prepared, x, y, "Z")
+    assert 0 < back_z - front_z < np.spacing(np.float32(front_z))  # within one float32 step
+    assert np.float32(back_z) - np.float32(front_z) <= np.spacing(np.float32(front_z))
+    exact = suspect.exact_value(prepared, x, y, "R")
+    assert exact == pytest.approx(float(cpu.frame.rgb[y, x, 0]), abs=1e-12) and abs(exact - back_rgb[0]) > 0.4
+    gpu, _ = cases.warm_gpu_frame(prepared, gl_context)
+    assert min(abs(gpu.rgb[y, x, 0] - exact), abs(gpu.rgb[y, x, 0] - back_rgb[0])) < 1e-6  # one face or the other

@@ -140,3 +140,14 @@ def test_a_passing_case_has_no_worst_values(tmp_path, capsys):
     code, out, err = run(capsys, "check", _scene(tmp_path), "--json")
     assert code == 0, err
     assert json.loads(out)["cases"][0]["worst"] is None
+
+
+def test_a_coverage_only_failure_shows_the_pixels_coverage_on_each_side(tmp_path, capsys):
+    frag = tmp_path / "discard.frag"
+    source = (SHADERS / "phong.frag").read_text()
+    frag.write_text(source.replace("frag_color = vec4(I, 1.0);", "if (I.r >= 0.0) discard; frag_color = vec4(I, 1.0);"))
+    code, out, err = run(capsys, "check", _scene(tmp_path), "--frag", frag, "--json")
+    assert code == 1, err
+    case = json.loads(out)["cases"][0]
+    assert case["coverage_mismatch"] == case["covered"] > 0
+    assert case["worst"] == {**case["max_at"], "gpu": 0.0, "cpu": 1.0, "exact": 1.0}  # channel A: the GPU drew nothing
