@@ -290,6 +290,8 @@ def _fragment_match(g: np.ndarray, gc: np.ndarray, c: np.ndarray, cc: np.ndarray
     slot = np.full(gc.shape, -1, np.int64)  # each edge pixel's position in (ys, xs)
     slot[ys, xs] = np.arange(len(ys))
     k = slot[fragments.rows, fragments.cols]
+    if not len(ys):  # no edge pixel: no fragment is at one (and floor, (0, 3), has no row to give)
+        return match
     allowed = np.asarray(floor)[np.maximum(k, 0)] if np.ndim(floor) == 2 else floor
     own = getattr(fragments, "bound", None)
     if own is not None:
