@@ -19,6 +19,7 @@ from ..runtime.jit_cache import numba  # numba, once its first kernel runs
 import numpy as np
 
 from . import raster, representable
+from . import ties as depth_ties
 from ..runtime import threads
 from .clip import clip, clip_planes
 from .geometry import Primitives, VertexInputs, vertex_inputs
@@ -415,10 +416,16 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
     if reversed_z:
         raster_win = raster_win.copy()
         raster_win[:, 2] = -raster_win[:, 2]
+    ties = _ties(prepared, parts, depth_mode, dtype, bands) if len(parts) > 1 and options.raster_mode == raster.PLANE \
+        else None
     raster.rasterize(
         raster_win, np.ascontiguousarray(var), qual, prims.indices, prims.offsets,
-        options.raster_mode, scene.shading.cull, depth, prim_id, out, ft, bands, options.snap_bits,
+        options.raster_mode, scene.shading.cull, depth, prim_id, out, ft, bands, options.snap_bits, ties,
     )
+    if ties is not None and (ties[2] >= 0).any():
+        pair = ties[2][np.flatnonzero(ties[2][:, 0] >= 0)[0]]
+        earlier, later = _model_of(parts, pair)
+        raise depth_ties.refusal(scene.source, (int(earlier), int(later)))
 
     # 5b. For check: the fragments the triangles would give at the pixels near
     #     their edges that they did not win (sub-pixel rounding may hand them over).
@@ -466,6 +473,17 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
     rgb = image if channels == 3 else grey_to_rgb(image[:, :, 0])
     frame = Frame(rgb=rgb, alpha=alpha, depth=z)
     return frame, WindowGeometry(win, prims, scene.shading.cull, edges)
+
+
+def _ties(prepared: PreparedScene, parts, depth_mode: str, dtype, bands: int):
+    """The rasterizer's ``ties`` argument: each polygon's model and the bound on its
+    corners' depth error (:func:`depth_ties.depth_error`), and the refusals' slots."""
+    errors = [depth_ties.depth_error(part[0], m.mesh.positions, m.transforms.model, m.transforms.view_projection,
+                                     model.rotate, depth_mode, dtype)
+              for part, m, model in zip(parts, prepared.models, prepared.scene.models)]
+    counts = [part[2].count for part in parts]
+    model = np.repeat(np.arange(len(parts), dtype=np.int64), counts)
+    return model, np.repeat(np.asarray(errors, np.float64), counts), np.full((bands, 2), -1, np.int64)
 
 
 def _model_of(parts, prims: np.ndarray) -> np.ndarray:

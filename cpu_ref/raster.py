@@ -138,7 +138,7 @@ def _interpolants(c, win, qual, var, Q):
 
 @numba.njit(cache=True, parallel=True)
 def rasterize(win, var, qual, indices, offsets, mode, cull, depth, prim_id, out, ft, bands=1,
-              subpixel_bits=SUBPIXEL_BITS):
+              subpixel_bits=SUBPIXEL_BITS, ties=None):
     """Rasterize polygons into the depth, primitive-index and varying buffers.
 
     Two passes.  The set-up, once per corner and once per polygon, in
@@ -167,6 +167,15 @@ def rasterize(win, var, qual, indices, offsets, mode, cull, depth, prim_id, out,
                            the split in PLANE and SCANLINE modes; INCREMENTAL
                            restarts its edge walk at each band, so use 1 there.
     subpixel_bits : int    fractional bits vertices are snapped to (1 to MAX_SUBPIXEL_BITS)
+    ties : (model, error, refused) or None
+        Depth ties between models (PLANE mode; see :mod:`phongref.cpu_ref.ties`):
+        ``model`` (P,) int64 the model of each polygon, ``error`` (P,) float64
+        the bound on its corners' depth error; a fragment of a later model no
+        nearer than the pixel's depth by more than the two fragments' bounds
+        (corners plus interpolation) leaves the pixel to the earlier model.
+        ``refused`` (bands, 2) int64, -1 on entry: per band, the first pair
+        (earlier, later polygon) tied with different, coplanar triangles.
+        None: plain LESS.
     """
     H = depth.shape[0]
     one = np.int64(1) << subpixel_bits
@@ -181,11 +190,17 @@ def rasterize(win, var, qual, indices, offsets, mode, cull, depth, prim_id, out,
     # Per polygon: its rows [j0, j1) (empty when it has no area or is culled), 1/area for a triangle.
     rows = np.empty((P, 2), np.int64)
     inv_area = np.zeros(P if mode == PLANE else 0, ft)
+    if ties is None:
+        model, band, refused = np.zeros(0, np.int64), np.zeros(0), np.full((bands, 2), -1, np.int64)
+    else:
+        model, band, refused = ties[0], np.zeros(P), ties[2]
     for p in numba.prange(P):
         corners = indices[offsets[p]:offsets[p + 1]]
         rows[p, 0], rows[p, 1] = _drawn_rows(corners, snapped, cull, H, one)
         if mode == PLANE and rows[p, 0] < rows[p, 1]:
             inv_area[p] = _plane_setup(corners, win, ft)[6]
+            if ties is not None:
+                band[p] = ties[1][p] + _interpolation_error(corners, win, Qc, ft)
     # The fill, band by band.
     for b in numba.prange(bands):
         lo, hi = b * H // bands, (b + 1) * H // bands
@@ -196,7 +211,7 @@ def rasterize(win, var, qual, indices, offsets, mode, cull, depth, prim_id, out,
             corners = indices[offsets[p]:offsets[p + 1]]
             if mode == PLANE:
                 _fill_plane(p, corners, snapped, Qc, inv_area[p], j0, j1, win, var, qual, depth, prim_id, out, ft,
-                            one)
+                            one, indices, offsets, model, band, refused[b])
             else:
                 _fill_scanline(p, corners, snapped, Qc, j0, j1, win, var, qual, mode, depth, prim_id, out, ft, one)
 
@@ -274,7 +289,93 @@ def _plane_varyings(b1, b2, Qc, c0, c1, c2, qual, var, dest, j, i, ft):
 
 
 @numba.njit(cache=True)
-def _fill_plane(p, corners, snapped, Qc, inv_area, j0, j1, win, var, qual, depth, prim_id, out, ft, one):
+def _interpolation_error(corners, win, Qc, ft):
+    """A bound on the rounding of :func:`_plane_depth` at any pixel centre of a triangle's
+    rows (beyond its corners' own error, which the barycentrics, summing to 1, carry over).
+
+    The barycentrics b = cross(p, e) / area are each within 5 roundings of
+    their terms, |p| and |e| at most the triangle's extent E (x, y) plus a
+    pixel, so |db| <= 5u 2 (Ex + 1)(Ey + 1) / |area|; the plane form adds 4
+    roundings of its terms |z0| + |dz1| + |dz2|.
+    """
+    c0, c1, c2 = corners[0], corners[1], corners[2]
+    u = 2.0 ** -53 if ft(1) + ft(2.0 ** -30) != ft(1) else 2.0 ** -24  # the precision's unit roundoff
+    ex = max(abs(win[c1, 0] - win[c0, 0]), abs(win[c2, 0] - win[c0, 0])) + 1.0
+    ey = max(abs(win[c1, 1] - win[c0, 1]), abs(win[c2, 1] - win[c0, 1])) + 1.0
+    area = abs((win[c1, 0] - win[c0, 0]) * (win[c2, 1] - win[c0, 1]) - (win[c2, 0] - win[c0, 0]) * (win[c1, 1] - win[c0, 1]))
+    dz = abs(Qc[c1, 0] - Qc[c0, 0]) + abs(Qc[c2, 0] - Qc[c0, 0])
+    db = 10.0 * u * ex * ey / area if area > 0 else np.inf
+    return 8.0 * u * (abs(Qc[c0, 0]) + dz) + db * dz
+
+
+@numba.njit(cache=True)
+def _same_triangle(p, q, indices, offsets, snapped, Qc, tolerance):
+    """Whether polygons p and q have the same corners, in order: on the same sub-pixel
+    grid points, their depths within ``tolerance``."""
+    n = offsets[p + 1] - offsets[p]
+    if offsets[q + 1] - offsets[q] != n:
+        return False
+    for v in range(n):
+        a, b = indices[offsets[p] + v], indices[offsets[q] + v]
+        if snapped[a, 0] != snapped[b, 0] or snapped[a, 1] != snapped[b, 1] or abs(Qc[a, 0] - Qc[b, 0]) > tolerance:
+            return False
+    return True
+
+
+# Two triangles count as coplanar when each one's depth plane, extended to the
+# other's corners, meets them within this many times the tie band: planes at an
+# angle meet only along a line, away from which their depths part by far more.
+COPLANAR_BANDS = 1e3
+
+
+@numba.njit(cache=True)
+def _coplanar(p, q, indices, offsets, win, Qc, tolerance):
+    """Whether the planes of triangles p and q (window x, y, z) agree at the other's corners within ``tolerance``."""
+    return _plane_meets(p, q, indices, offsets, win, Qc, tolerance) and _plane_meets(q, p, indices, offsets, win, Qc,
+                                                                                     tolerance)
+
+
+@numba.njit(cache=True)
+def _plane_meets(s, t, indices, offsets, win, Qc, tolerance):
+    """Whether triangle s's depth plane, extended, meets polygon t's corners within ``tolerance``."""
+    c0, c1, c2 = indices[offsets[s]], indices[offsets[s] + 1], indices[offsets[s] + 2]
+    e1x, e1y = win[c1, 0] - win[c0, 0], win[c1, 1] - win[c0, 1]
+    e2x, e2y = win[c2, 0] - win[c0, 0], win[c2, 1] - win[c0, 1]
+    area = e1x * e2y - e2x * e1y
+    if area == 0:
+        return False
+    for v in range(offsets[t + 1] - offsets[t]):
+        c = indices[offsets[t] + v]
+        px, py = win[c, 0] - win[c0, 0], win[c, 1] - win[c0, 1]
+        b1 = (px * e2y - e2x * py) / area
+        b2 = (e1x * py - px * e1y) / area
+        z = Qc[c0, 0] + b1 * (Qc[c1, 0] - Qc[c0, 0]) + b2 * (Qc[c2, 0] - Qc[c0, 0])
+        if abs(z - Qc[c, 0]) > tolerance:
+            return False
+    return True
+
+
+@numba.njit(cache=True, inline="always")
+def _tie(p, q, z, d, model, band):
+    """Whether a fragment of polygon p at depth z and the pixel's (polygon q's, at d) are a
+    tie between two models: within the sum of their depth bounds."""
+    return model.shape[0] > 0 and q >= 0 and model[q] != model[p] and abs(z - d) <= band[p] + band[q]
+
+
+@numba.njit(cache=True)
+def _note_tie(p, q, indices, offsets, snapped, win, Qc, band, refused):
+    """Record (q, p) in ``refused`` when the tied triangles differ and lie in one plane."""
+    tolerance = band[p] + band[q]
+    q = np.int64(q)
+    if refused[0] >= 0 or _same_triangle(p, q, indices, offsets, snapped, Qc, tolerance):
+        return
+    if _coplanar(p, q, indices, offsets, win, Qc, COPLANAR_BANDS * tolerance):
+        refused[0], refused[1] = q, p
+
+
+@numba.njit(cache=True)
+def _fill_plane(p, corners, snapped, Qc, inv_area, j0, j1, win, var, qual, depth, prim_id, out, ft, one,
+                indices, offsets, model, band, refused):
     """Fill one triangle on rows [j0, j1); varyings from plane equations (barycentrics) per pixel."""
     W = depth.shape[1]
     x0, y0, e1x, e1y, e2x, e2y, _ = _plane_setup(corners, win, ft)
@@ -288,7 +389,13 @@ def _fill_plane(p, corners, snapped, Qc, inv_area, j0, j1, win, var, qual, depth
             b2 = (e1x * py - px * e1y) * inv_area
             # Depth test first (LESS); the varyings only for a fragment that passes.
             z = _plane_depth(b1, b2, Qc, c0, c1, c2)
-            if not z < depth[j, i]:
+            d = depth[j, i]
+            if z == d or _tie(p, prim_id[j, i], z, d, model, band):
+                # equal, or within the rounding of equal: the earlier model keeps the pixel (LESS)
+                if z != d:
+                    _note_tie(p, prim_id[j, i], indices, offsets, snapped, win, Qc, band, refused)
+                continue
+            if not z < d:
                 continue
             depth[j, i] = z
             prim_id[j, i] = p
