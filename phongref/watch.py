@@ -48,7 +48,7 @@ from phongref.cpu_ref.programs import program_class
 from phongref.cpu_ref.scene import Scene
 from phongref.gpu import context, programs
 from phongref.gpu import render as gpu_render
-from phongref.validate import cases, check, compare, depth
+from phongref.validate import cases, check, compare
 from phongref.validate.results import CaseResult
 from phongref.validate.legend import heat_legend
 
@@ -172,21 +172,17 @@ class Session:
             write_pixels(heat_legend(result.case.comparison.threshold), ("R", "G", "B"), legend)
 
     def _case(self, scene: Scene, path: Path | None = None) -> CaseResult:
-        """One frame on each backend (warm after the first run: no second frame to time) and their comparison."""
-        prepared = pipeline.prepare(scene)
-        start = time.perf_counter()
-        gpu = gpu_render.render(prepared, self.ctx, vert=self.vert, frag=self.frag)
-        middle = time.perf_counter()
-        frame, geometry = pipeline.render_with_geometry(prepared, self.options, target=self.target)
-        end = time.perf_counter()
-        H, W = frame.alpha.shape
-        cpu = cases.CpuRender(frame, geometry.edge_pixels(H, W, compare.EDGE_MARGIN), (end - middle) * 1e3,
-                              self.options, depth_bound=depth.scene_depth_bound(prepared, frame.depth, geometry,
-                                                                                self.target.prim_id,
-                                                                                self.options.snap_bits))
-        return cases.compare_case(path or self.scene_path, scene, self.ctx.info["GL_RENDERER"], gpu,
-                                  (middle - start) * 1e3, cpu, compare.DEFAULT_THRESHOLD, vert=self.vert,
-                                  frag=self.frag)
+        """One frame on each backend (warm after the first run: no second frame to time) and their
+        comparison, through check's own case (:func:`phongref.validate.cases.run_case`): the driver's
+        sub-pixel bits, the edge fragments, every rule check applies."""
+
+        def gpu_frame(prepared: pipeline.PreparedScene):
+            start = time.perf_counter()
+            frame = gpu_render.render(prepared, self.ctx, vert=self.vert, frag=self.frag)
+            return frame, (time.perf_counter() - start) * 1e3
+
+        return cases.run_case(path or self.scene_path, scene, self.ctx, self.options, self.vert, self.frag,
+                              compare.DEFAULT_THRESHOLD, gpu_frame=gpu_frame, target=self.target)
 
     def _sweep(self, scene: Scene) -> str:
         """The sweep's frames and contact sheet; returns the summary's tail."""

@@ -128,3 +128,47 @@ def test_a_bad_sweep_exits_2_with_one_line(capsys, toon, spec, expected):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and expected in err
     assert not (toon.parent / "out").exists()
+
+
+SHADERS = Path(__file__).resolve().parent.parent / "shaders"
+
+
+@pytest.fixture
+def edge_scene(tmp_path) -> Path:
+    """Generated scene 49 at 512x512: an edge pixel whose GPU value only a neighbouring
+    triangle's edge fragment accounts for (check's rule; watch rendered without them and failed it)."""
+    from phongref.seed.generated import generated_scene, to_toml
+
+    path = tmp_path / "scene.toml"
+    path.write_text(to_toml(generated_scene(49, size=512)))
+    return path
+
+
+def test_watch_passes_a_scene_check_passes_by_the_edge_fragments(capsys, edge_scene):
+    assert main(["check", str(edge_scene)]) == 0
+    capsys.readouterr()
+    assert main(["watch", str(edge_scene), "--once", "-o", str(edge_scene.parent / "out")]) == 0
+    (line,) = capsys.readouterr().out.splitlines()
+    assert " PASS " in line and " nfail 0 " in line
+
+
+def test_a_wrong_shader_fails_check_and_watch_alike(capsys, edge_scene):
+    frag = edge_scene.parent / "bright.frag"
+    source = (SHADERS / "gouraud.frag").read_text()
+    frag.write_text(source.replace("vec4(v_intensity, 1.0)", "vec4(v_intensity * 1.01, 1.0)"))
+    assert main(["check", str(edge_scene), "--frag", str(frag)]) == 1
+    capsys.readouterr()
+    assert main(["watch", str(edge_scene), "--once", "--frag", str(frag), "-o", str(edge_scene.parent / "out")]) == 1
+    (line,) = capsys.readouterr().out.splitlines()
+    assert " FAIL " in line
+
+
+def test_watch_runs_the_case_check_runs(monkeypatch, toon):
+    # One code path: whatever rule check's case applies, watch's run applies too.
+    from phongref.validate import cases
+
+    seen = []
+    run_case = cases.run_case
+    monkeypatch.setattr(cases, "run_case", lambda *a, **kw: seen.append(a[1]) or run_case(*a, **kw))
+    assert _session(toon, []).run() is True
+    assert len(seen) == 1

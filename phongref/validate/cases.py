@@ -5,7 +5,8 @@ the CPU reference, snapped to the context's sub-pixel bits
 (:func:`driver_options`), and compares them (:func:`compare_case`) under the
 scene's threshold (:func:`scene_bounds`).  check's workers run every case
 through it (:mod:`phongref.validate.workers`, which bound the GPU frame by
-``--timeout``); ``phongref watch`` and the pytest plugin use the steps.
+``--timeout``), and so does ``phongref watch``, so that a watched scene passes
+or fails by check's rules; the pytest plugin uses the steps.
 """
 
 from __future__ import annotations
@@ -65,15 +66,22 @@ class CpuRender:
     depth_bound: np.ndarray | None = None
 
 
-def render_cpu(prepared: pipeline.PreparedScene, options: pipeline.CpuOptions) -> CpuRender:
+def render_cpu(prepared: pipeline.PreparedScene, options: pipeline.CpuOptions,
+               target: pipeline.RasterTarget | None = None) -> CpuRender:
     """Render the CPU reference with its edge pixels and edge fragments, then time a warm frame.
 
     The first render is the warm-up of the timed one: it runs every kernel the timed frame
-    runs (compiling them in a fresh process) and sizes the target's buffers."""
-    target = pipeline.RasterTarget()
+    runs (compiling them in a fresh process) and sizes the target's buffers.  Given a
+    ``target`` a caller keeps warm across frames (``phongref watch``), the kernels and
+    buffers are warm already: the one render, edge fragments included, is the timed frame."""
     margin = compare.edge_margin(options.snap_bits)
-    frame, geometry = pipeline.render_with_geometry(prepared, options, target=target, edge_margin=margin)
-    _, ms = _timed_ms(pipeline.render_with_geometry, prepared, options, target=target)
+    if target is None:
+        target = pipeline.RasterTarget()
+        frame, geometry = pipeline.render_with_geometry(prepared, options, target=target, edge_margin=margin)
+        _, ms = _timed_ms(pipeline.render_with_geometry, prepared, options, target=target)
+    else:
+        (frame, geometry), ms = _timed_ms(pipeline.render_with_geometry, prepared, options, target=target,
+                                          edge_margin=margin)
     H, W = frame.alpha.shape
     return CpuRender(frame, geometry.edge_pixels(H, W, margin), ms, options, geometry.edge_fragments,
                      depth.scene_depth_bound(prepared, frame.depth, geometry, target.prim_id, options.snap_bits))
@@ -154,7 +162,8 @@ GpuFrame = Callable[[pipeline.PreparedScene], tuple[Frame, float]]
 def run_case(path: Path, scene: Scene, ctx, options: pipeline.CpuOptions, vert, frag,
              threshold: float, min_coverage: int = compare.DEFAULT_MIN_COVERAGE,
              relative: float | None = None, gpu_frame: GpuFrame | None = None,
-             unverifiable: float | None = compare.UNVERIFIABLE, allow_unverified: bool = False) -> CaseResult:
+             unverifiable: float | None = compare.UNVERIFIABLE, allow_unverified: bool = False,
+             target: pipeline.RasterTarget | None = None) -> CaseResult:
     """Render one scene on both backends, in this process, and compare; the CPU reference
     snaps to the context's sub-pixel bits.
 
@@ -169,6 +178,9 @@ def run_case(path: Path, scene: Scene, ctx, options: pipeline.CpuOptions, vert, 
     gpu_frame : prepared -> (Frame, ms), optional
         makes the GPU frame on ``ctx``'s driver (default :func:`warm_gpu_frame` on ``ctx``);
         check's workers bound it by ``--timeout`` and replace a context that fails
+    target : RasterTarget, optional
+        the CPU reference's buffers, kept warm by a caller that runs case after case
+        (``phongref watch``; :func:`render_cpu`)
     """
     options = driver_options(options, ctx)
     renderer = ctx.info["GL_RENDERER"]
@@ -177,5 +189,5 @@ def run_case(path: Path, scene: Scene, ctx, options: pipeline.CpuOptions, vert, 
         frame, gpu_ms = warm_gpu_frame(prepared, ctx, vert, frag)
     else:
         frame, gpu_ms = gpu_frame(prepared)
-    return compare_case(path, scene, renderer, frame, gpu_ms, render_cpu(prepared, options),
+    return compare_case(path, scene, renderer, frame, gpu_ms, render_cpu(prepared, options, target),
                         threshold, min_coverage, vert, frag, relative, unverifiable, allow_unverified)
