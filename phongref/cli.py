@@ -263,6 +263,9 @@ def _plan_parser(sub) -> None:
     p.add_argument("scene", type=Path)
     p.add_argument("--max-error", required=True, metavar="E", help="the bound on the error")
     p.add_argument("--metric", choices=("rms", "max", "flip"), default="rms", help="which error (default rms)")
+    p.add_argument("--over", choices=("image", "both"), default="image",
+                   help="the error over the image, silhouette pixels counted (default), or over the pixels "
+                        "both cover")
     p.add_argument("--models", metavar="LIST", help="candidate shading models (default: flat, gouraud, phong)")
     p.add_argument("--levels", metavar="LIST", help="candidate icosphere levels (default: 0 to 7)")
     p.add_argument("--backends", metavar="LIST", help="candidate backends (default: gpu, cpu-float32, cpu-float64)")

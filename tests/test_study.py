@@ -14,6 +14,7 @@ from phongref.cpu_ref import pipeline
 from phongref.cpu_ref.analytic import Sphere, render_exact
 from phongref.runtime.errors import InputError
 from phongref.cpu_ref.output import Frame
+from phongref.seed.suite import to_toml
 from phongref.study import metrics, plan, plot, sweep
 from tolerances import EXACT_TOL
 
@@ -204,29 +205,99 @@ def _random_scene(rng):
     })
 
 
-def _independent_error(scene, m, metric):
-    """The chosen configuration rendered again through the public API, its error computed here."""
+def _independent_error(scene, m, metric, over="both"):
+    """The chosen configuration rendered again through the public API, its error computed here:
+    over the pixels both cover, or over the image (a pixel only one covers against 0)."""
     c = m.candidate
     shown = scene.with_overrides(shading={"model": c.model}, model={"mesh": f"icosphere:{c.level}"})
     image = phongref.render(shown, c.renderer, precision=c.precision)
     exact = render_exact(pipeline.prepare(scene), Sphere())
-    both = image.coverage & (exact.alpha > 0.5)
-    diff = np.abs(image.rgb[both].astype(np.float64) - exact.rgb[both])
+    exact_covered = exact.alpha > 0.5
+    pixels = image.coverage & exact_covered if over == "both" else image.coverage | exact_covered
+    rendered = np.where(image.coverage[..., None], image.rgb.astype(np.float64), 0.0)
+    diff = np.abs(rendered - np.where(exact_covered[..., None], exact.rgb, 0.0))[pixels]
     return {"rms": float(np.sqrt(np.mean(diff ** 2))), "max": float(diff.max())}[metric]
 
 
-@pytest.mark.parametrize("metric, bound", [("rms", 0.02), ("max", 0.15)])
-def test_plan_meets_its_bound_on_scenes_it_did_not_see(metric, bound, tmp_path, monkeypatch):
+@pytest.mark.parametrize("metric, bound, over", [("rms", 0.02, "both"), ("max", 0.15, "both"),
+                                                 ("rms", 0.05, "image")])
+def test_plan_meets_its_bound_on_scenes_it_did_not_see(metric, bound, over, tmp_path, monkeypatch):
     cache = plan.Cache(tmp_path)
-    plan.plan(sweep.study_scene(sweep.LIGHTINGS["seed"], 64, "perspective"), bound, metric, cache=cache, **PLAN)
+    plan.plan(sweep.study_scene(sweep.LIGHTINGS["seed"], 64, "perspective"), bound, metric, cache=cache, over=over,
+              **PLAN)
     rng = np.random.default_rng(9)
+    key = plan.error_key(metric, over)
     for _ in range(3):
         scene = _random_scene(rng)
-        result = plan.plan(scene, bound, metric, cache=cache, **PLAN)
+        result = plan.plan(scene, bound, metric, cache=cache, over=over, **PLAN)
         assert result.cached == 0  # measured in this scene, not taken from the one before
-        assert result.chosen is not None and result.chosen.errors[metric] <= bound
-        assert _independent_error(scene, result.chosen, metric) <= bound
-        assert result.runner_up.ms >= result.chosen.ms and result.runner_up.errors[metric] <= bound
+        assert result.chosen is not None and result.chosen.errors[key] <= bound
+        assert _independent_error(scene, result.chosen, metric, over) == pytest.approx(result.chosen.errors[key])
+        assert result.runner_up.ms >= result.chosen.ms and result.runner_up.errors[key] <= bound
+
+
+def test_a_plan_over_the_image_counts_the_silhouette_a_plan_over_both_leaves_out(tmp_path):
+    # The issue's case: a plan "within" a bound over the pixels both cover is far outside it over
+    # the image, where a coarse mesh's silhouette shows background or misses the sphere (at 64x64,
+    # Phong on icosphere:1: rms 0.018 over both, 0.056 over the image, 92 silhouette pixels).
+    scene = sweep.study_scene(sweep.LIGHTINGS["seed"], 64, "perspective")
+    options = {"models": ("phong",), "backends": ("cpu-float64",), "repeats": 1, "cache": plan.Cache(tmp_path)}
+    shading_only = plan.plan(scene, 0.02, "rms", over="both", levels=(1,), **options).chosen
+    assert shading_only is not None and shading_only.errors["silhouette"] > 0
+    assert _independent_error(scene, shading_only, "rms", "image") > 0.04  # what a plan over both does not say
+    whole = plan.plan(scene, 0.02, "rms", over="image", levels=(1,), **options)
+    assert whole.chosen is None and whole.best.errors["image_rms"] > 0.04
+    finer = plan.plan(scene, 0.02, "rms", over="image", levels=(1, 3), **options).chosen
+    assert finer.candidate.level == 3 and _independent_error(scene, finer, "rms", "image") <= 0.02
+
+
+def test_plan_says_which_pixels_its_error_is_over(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    scene_file = tmp_path / "s.toml"
+    scene_file.write_text('[image]\nwidth = 48\nheight = 48\n[model]\nmesh = "icosphere:2"\n')
+    argv = ["plan", str(scene_file), "--max-error", "0.5", "--levels", "2", "--backends", "cpu-float64",
+            "--repeats", "1", "--quiet"]
+    assert cli.main(argv) == 0
+    assert "(<= 0.5; rms over the image (silhouette pixels counted))" in capsys.readouterr().out
+    assert cli.main(argv + ["--over", "both"]) == 0
+    assert "rms over the pixels both cover (silhouette pixels left out)" in capsys.readouterr().out
+    assert cli.main(argv + ["--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["over"] == "image" and doc["chosen"]["image_rms"] <= 0.5
+
+
+@pytest.mark.parametrize("doc, why", [
+    ({"model": {"mesh": "icosphere:2", "translate": [30.0, 0.0, 0.0]}}, "its exact image covers no pixel"),
+    ({"model": {"mesh": "icosphere:2", "translate": [0.0, 0.0, 12.0]}}, "its exact image covers no pixel"),
+    ({"model": {"mesh": "icosphere:2"}, "camera": {"vrp": [0.0, 0.0, 0.0], "cop": 0.5}},
+     "the eye is inside the sphere and back faces are culled"),
+])
+def test_a_plan_on_no_pixel_is_refused_in_one_line(doc, why, tmp_path, capsys):
+    # Off-screen, behind the eye, the eye inside the sphere: every bound would be "met" on 0 pixels.
+    scene = phongref.load_scene({"image": {"width": 48, "height": 48}, **doc})
+    with pytest.raises(InputError, match=why):
+        plan.plan(scene, 1e-3, levels=(2,), backends=("cpu-float64",), repeats=1)
+    path = tmp_path / "s.toml"
+    path.write_text(to_toml({"image": {"width": 48, "height": 48}, **doc}))
+    assert cli.main(["plan", str(path), "--max-error", "1e-3", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{path}: {why}" in err and "over 0 pixels" in err
+
+
+def test_a_scene_in_view_is_not_refused():
+    scene = phongref.load_scene({"image": {"width": 48, "height": 48}, "model": {"mesh": "icosphere:2"}})
+    plan.require_pixels(scene, plan.exact_surface(scene))
+    inside = scene.with_overrides(camera={"vrp": [0.0, 0.0, 0.0], "cop": 0.5}, shading={"cull": False})
+    plan.require_pixels(inside, plan.exact_surface(inside))  # the inside drawn: pixels to measure
+
+
+def test_candidates_that_share_no_pixel_with_the_exact_image_meet_no_bound(monkeypatch):
+    scene = phongref.load_scene({"image": {"width": 48, "height": 48}, "model": {"mesh": "icosphere:2"}})
+    none_shared = {"max": 0.0, "rms": 0.0, "flip": 0.0, "image_rms": 0.0, "both": 0, "silhouette": 0}
+    monkeypatch.setattr(sweep, "measure", lambda scene, surface, chosen, *a, **kw: [
+        sweep.Measurement(c, 320, 1.0, dict(none_shared)) for c in chosen])
+    with pytest.raises(InputError, match="no candidate covers a pixel the exact image covers"):
+        plan.plan(scene, 1e-3, "rms", over="both", levels=(2,), backends=("cpu-float64",), repeats=1)
 
 
 def test_plan_says_when_nothing_meets_the_bound_and_gives_the_best(tmp_path):

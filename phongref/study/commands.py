@@ -181,19 +181,21 @@ def plan(args: argparse.Namespace) -> int:
     backends = choices(args.backends, tuple(sweep.BACKENDS), "--backends")
     count = repeats(args.repeats, 5)
     scene = load_scene(args.scene, args.mesh_dir)
-    planning.exact_surface(scene)  # refused before anything is measured
+    # refused before anything is measured: no exact reference, or no pixel to measure on
+    planning.require_pixels(scene, planning.exact_surface(scene))
     cache = planning.Cache(None if args.no_cache else planning.cache_folder())
     total = len(models) * len(levels) * len(backends) * (1 + count)
     with progress(total, "plan", args.quiet) as tick:
         result = planning.plan(scene, bound, args.metric, models=models, levels=levels, backends=backends,
-                               repeats=count, gl=args.gl, cache=cache, tick=tick)
+                               repeats=count, gl=args.gl, cache=cache, tick=tick, over=args.over)
+    scope = planning.scope(args.metric, args.over)
     if args.json:
         print(json.dumps(planning.as_json(result, str(args.scene)), indent=1))
     elif result.chosen is not None:
-        print(f"plan: {planning.describe(result.chosen, args.metric)} (<= {bound:g})")
-        second = planning.describe(result.runner_up, args.metric) if result.runner_up else "none"
+        print(f"plan: {planning.describe(result.chosen, args.metric, args.over)} (<= {bound:g}; {scope})")
+        second = planning.describe(result.runner_up, args.metric, args.over) if result.runner_up else "none"
         print(f"runner-up: {second}")
     else:
-        print(f"plan: no configuration keeps {args.metric} <= {bound:g}; the best achievable is "
-              f"{planning.describe(result.best, args.metric)}")
+        print(f"plan: no configuration keeps {scope} <= {bound:g}; the best achievable is "
+              f"{planning.describe(result.best, args.metric, args.over)}")
     return EXIT_OK if result.chosen is not None else EXIT_NOT_MET

@@ -16,7 +16,11 @@ would hide the other in a mean.
   Gouraud, which lights only vertices, fails); None when the exact image has
   no specular term;
 - ``silhouette``: pixels covered by one image and not the other; ``both`` and
-  ``highlight``: the pixels both cover, and those of the highlight.
+  ``highlight``: the pixels both cover, and those of the highlight;
+- on request (``over_image``), ``image_max``, ``image_rms``, ``image_flip``:
+  the same over the image, the pixels either covers, a pixel only one covers
+  compared with the other's background (0), so that the silhouette counts
+  (what ``phongref plan`` bounds by default).
 
 The numbers are deterministic: the same frames give the same errors, bit for bit.
 """
@@ -57,7 +61,11 @@ class Reference:
 
 
 
-def errors(rgb: np.ndarray, coverage: np.ndarray, ref: Reference) -> dict[str, float | int | None]:
+IMAGE_METRICS = ("max", "rms", "flip")
+
+
+def errors(rgb: np.ndarray, coverage: np.ndarray, ref: Reference,
+           over_image: tuple[str, ...] = ()) -> dict[str, float | int | None]:
     """The error of a frame against the exact image.
 
     Parameters
@@ -65,13 +73,16 @@ def errors(rgb: np.ndarray, coverage: np.ndarray, ref: Reference) -> dict[str, f
     rgb : (H, W, 3) float           the rendered frame
     coverage : (H, W) bool
     ref : Reference
+    over_image : names from IMAGE_METRICS
+        also these over the image (``image_<name>``): the pixels either covers
 
     Returns
     -------
     dict
         ``max``, ``rms``, ``flip`` (floats; 0.0 when no pixel is covered by both),
         ``highlight_max``, ``highlight_rms`` (None without a highlight),
-        ``silhouette``, ``both`` and ``highlight`` (pixel counts).
+        ``silhouette``, ``both`` and ``highlight`` (pixel counts), and
+        ``image_<name>`` for each name of ``over_image``.
     """
     both = coverage & ref.covered
     diff = np.abs(np.asarray(rgb, np.float64) - ref.rgb)  # the exact grey channel broadcast over R, G, B
@@ -90,6 +101,16 @@ def errors(rgb: np.ndarray, coverage: np.ndarray, ref: Reference) -> dict[str, f
     if ref.highlight.any():
         result["highlight_max"] = float(diff[highlight].max(initial=0.0))
         result["highlight_rms"] = _rms(diff[highlight])
+    either = coverage | ref.covered
+    # Off its coverage each image is its background, 0: a silhouette pixel's error is the value shown.
+    rendered = np.where(coverage[..., None], np.asarray(rgb, np.float64), 0.0)
+    exact = np.where(ref.covered[..., None], ref.rgb, 0.0)
+    for name in over_image:
+        if name == "flip":
+            result["image_flip"] = flip_mean(rendered, exact, either)
+            continue
+        shown = np.abs(rendered - exact)[either]
+        result[f"image_{name}"] = float(shown.max(initial=0.0)) if name == "max" else _rms(shown)
     return result
 
 

@@ -126,7 +126,8 @@ def triangle_count(mesh: Mesh) -> int:
 
 
 def measure(scene: Scene, surface: Ellipsoid, chosen: Sequence[Candidate], mesh_of: Callable[[int], str | Mesh],
-            repeats: int = 5, gl: str | None = None, tick: Callable[[], None] = lambda: None) -> list[Measurement]:
+            repeats: int = 5, gl: str | None = None, tick: Callable[[], None] = lambda: None,
+            over_image: tuple[str, ...] = ()) -> list[Measurement]:
     """Measure candidates in one setting, side by side.
 
     Parameters
@@ -138,6 +139,7 @@ def measure(scene: Scene, surface: Ellipsoid, chosen: Sequence[Candidate], mesh_
     repeats : int               timed rounds (>= 1); the time is their median
     gl : str, optional          the headless GL backend for GPU candidates
     tick : callable             called after every frame rendered (progress)
+    over_image : metric names   also measured over the image, silhouette included (:func:`metrics.errors`)
 
     Returns
     -------
@@ -154,7 +156,7 @@ def measure(scene: Scene, surface: Ellipsoid, chosen: Sequence[Candidate], mesh_
         frame = draw()  # also the warm-up
         tick()
         frames.append(draw)
-        results.append((c, triangle_count(prepared.mesh), errors(frame.rgb, frame.alpha > 0.5, ref)))
+        results.append((c, triangle_count(prepared.mesh), errors(frame.rgb, frame.alpha > 0.5, ref, over_image)))
         del frame
     times: list[list[float]] = [[] for _ in chosen]
     for _ in range(repeats):
