@@ -190,6 +190,7 @@ def rasterize(win, var, qual, indices, offsets, mode, cull, depth, prim_id, out,
     # Per polygon: its rows [j0, j1) (empty when it has no area or is culled), 1/area for a triangle.
     rows = np.empty((P, 2), np.int64)
     inv_area = np.zeros(P if mode == PLANE else 0, ft)
+    u = 2.0 ** -53 if ft(1) + ft(2.0 ** -30) != ft(1) else 2.0 ** -24  # the precision's unit roundoff
     if ties is None:
         model, band, refused = np.zeros(0, np.int64), np.zeros(0), np.full((bands, 2), -1, np.int64)
     else:
@@ -200,20 +201,35 @@ def rasterize(win, var, qual, indices, offsets, mode, cull, depth, prim_id, out,
         if mode == PLANE and rows[p, 0] < rows[p, 1]:
             inv_area[p] = _plane_setup(corners, win, ft)[6]
             if ties is not None:
-                band[p] = ties[1][p] + _interpolation_error(corners, win, Qc, ft)
-    # The fill, band by band.
+                band[p] = ties[1][p] + _interpolation_error(corners, win, Qc, u)
+    band_max = band.max() if band.shape[0] > 0 else 0.0
+    # The fill, band by band; with ties, the plane fill compiled apart (the plain loop stays as
+    # tight as it was) and their arrays packed once per band, not once per polygon.
     for b in numba.prange(bands):
-        lo, hi = b * H // bands, (b + 1) * H // bands
-        for p in range(P):
-            j0, j1 = max(rows[p, 0], lo), min(rows[p, 1], hi)
-            if j0 >= j1:
-                continue
-            corners = indices[offsets[p]:offsets[p + 1]]
-            if mode == PLANE:
-                _fill_plane(p, corners, snapped, Qc, inv_area[p], j0, j1, win, var, qual, depth, prim_id, out, ft,
-                            one, indices, offsets, model, band, refused[b])
-            else:
-                _fill_scanline(p, corners, snapped, Qc, j0, j1, win, var, qual, mode, depth, prim_id, out, ft, one)
+        if ties is None:
+            _fill_band(b, bands, rows, indices, offsets, snapped, Qc, inv_area, win, var, qual, mode, depth,
+                       prim_id, out, ft, one, None)
+        else:
+            _fill_band(b, bands, rows, indices, offsets, snapped, Qc, inv_area, win, var, qual, mode, depth,
+                       prim_id, out, ft, one, (indices, offsets, model, band, band_max, refused, b))
+
+
+@numba.njit(cache=True)
+def _fill_band(b, bands, rows, indices, offsets, snapped, Qc, inv_area, win, var, qual, mode, depth, prim_id, out,
+               ft, one, tie):
+    """Fill band b of ``bands`` (rows in proportion) with every polygon that reaches it."""
+    H = depth.shape[0]
+    lo, hi = b * H // bands, (b + 1) * H // bands
+    for p in range(offsets.shape[0] - 1):
+        j0, j1 = max(rows[p, 0], lo), min(rows[p, 1], hi)
+        if j0 >= j1:
+            continue
+        corners = indices[offsets[p]:offsets[p + 1]]
+        if mode == PLANE:
+            _fill_plane(p, corners, snapped, Qc, inv_area[p], j0, j1, win, var, qual, depth, prim_id, out, ft,
+                        one, tie)
+        else:
+            _fill_scanline(p, corners, snapped, Qc, j0, j1, win, var, qual, mode, depth, prim_id, out, ft, one)
 
 
 @numba.njit(cache=True)
@@ -289,17 +305,16 @@ def _plane_varyings(b1, b2, Qc, c0, c1, c2, qual, var, dest, j, i, ft):
 
 
 @numba.njit(cache=True)
-def _interpolation_error(corners, win, Qc, ft):
+def _interpolation_error(corners, win, Qc, u):
     """A bound on the rounding of :func:`_plane_depth` at any pixel centre of a triangle's
     rows (beyond its corners' own error, which the barycentrics, summing to 1, carry over).
 
     The barycentrics b = cross(p, e) / area are each within 5 roundings of
     their terms, |p| and |e| at most the triangle's extent E (x, y) plus a
     pixel, so |db| <= 5u 2 (Ex + 1)(Ey + 1) / |area|; the plane form adds 4
-    roundings of its terms |z0| + |dz1| + |dz2|.
+    roundings of its terms |z0| + |dz1| + |dz2|; u is the precision's unit roundoff.
     """
     c0, c1, c2 = corners[0], corners[1], corners[2]
-    u = 2.0 ** -53 if ft(1) + ft(2.0 ** -30) != ft(1) else 2.0 ** -24  # the precision's unit roundoff
     ex = max(abs(win[c1, 0] - win[c0, 0]), abs(win[c2, 0] - win[c0, 0])) + 1.0
     ey = max(abs(win[c1, 1] - win[c0, 1]), abs(win[c2, 1] - win[c0, 1])) + 1.0
     area = abs((win[c1, 0] - win[c0, 0]) * (win[c2, 1] - win[c0, 1]) - (win[c2, 0] - win[c0, 0]) * (win[c1, 1] - win[c0, 1]))
@@ -359,7 +374,7 @@ def _plane_meets(s, t, indices, offsets, win, Qc, tolerance):
 def _tie(p, q, z, d, model, band):
     """Whether a fragment of polygon p at depth z and the pixel's (polygon q's, at d) are a
     tie between two models: within the sum of their depth bounds."""
-    return model.shape[0] > 0 and q >= 0 and model[q] != model[p] and abs(z - d) <= band[p] + band[q]
+    return q >= 0 and model[q] != model[p] and abs(z - d) <= band[p] + band[q]
 
 
 @numba.njit(cache=True)
@@ -374,12 +389,42 @@ def _note_tie(p, q, indices, offsets, snapped, win, Qc, band, refused):
 
 
 @numba.njit(cache=True)
-def _fill_plane(p, corners, snapped, Qc, inv_area, j0, j1, win, var, qual, depth, prim_id, out, ft, one,
-                indices, offsets, model, band, refused):
-    """Fill one triangle on rows [j0, j1); varyings from plane equations (barycentrics) per pixel."""
+def _reach(p, tie):
+    """How far apart two depths may be and still tie for polygon p: its depth bound and the
+    largest of any other's; -1 (no depths) without ties."""
+    if tie is None:
+        return -1.0
+    return tie[3][p] + tie[4]
+
+
+@numba.njit(cache=True)
+def _tied(p, q, z, d, snapped, win, Qc, tie):
+    """For a fragment of polygon p at depth z within :func:`_reach` of the pixel's (polygon
+    q's, at d): whether the pixel stays as it is, noting a tie the rule cannot settle.
+
+    (Called only within the reach, out of line: the plain depth test's loop stays tight.)
+    """
+    if tie is None:  # (never called without ties: reach is -1)
+        return not z < d
+    indices, offsets, model, band, _, refused, b = tie
+    if not _tie(p, q, z, d, model, band):
+        return not z < d
+    if z != d:  # within the rounding of equal: the earlier model keeps the pixel (LESS)
+        _note_tie(p, q, indices, offsets, snapped, win, Qc, band, refused[b])
+    return True
+
+
+@numba.njit(cache=True)
+def _fill_plane(p, corners, snapped, Qc, inv_area, j0, j1, win, var, qual, depth, prim_id, out, ft, one, tie):
+    """Fill one triangle on rows [j0, j1); varyings from plane equations (barycentrics) per pixel.
+
+    ``tie``: None (plain LESS), or (indices, offsets, model, band, band_max, refused, b)
+    for the depth ties between models (see :func:`rasterize`).
+    """
     W = depth.shape[1]
     x0, y0, e1x, e1y, e2x, e2y, _ = _plane_setup(corners, win, ft)
     c0, c1, c2 = corners[0], corners[1], corners[2]  # c2: the provoking vertex
+    reach = _reach(p, tie)
     for j in range(j0, j1):
         i0, i1 = _span(corners, snapped, j, W, one)
         py = ft(j) + ft(0.5) - y0
@@ -390,12 +435,10 @@ def _fill_plane(p, corners, snapped, Qc, inv_area, j0, j1, win, var, qual, depth
             # Depth test first (LESS); the varyings only for a fragment that passes.
             z = _plane_depth(b1, b2, Qc, c0, c1, c2)
             d = depth[j, i]
-            if z == d or _tie(p, prim_id[j, i], z, d, model, band):
-                # equal, or within the rounding of equal: the earlier model keeps the pixel (LESS)
-                if z != d:
-                    _note_tie(p, prim_id[j, i], indices, offsets, snapped, win, Qc, band, refused)
-                continue
-            if not z < d:
+            if abs(z - d) <= reach:
+                if _tied(p, prim_id[j, i], z, d, snapped, win, Qc, tie):
+                    continue
+            elif not z < d:
                 continue
             depth[j, i] = z
             prim_id[j, i] = p
