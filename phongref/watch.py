@@ -118,6 +118,7 @@ class Session:
     sweep: Sweep | None = None
     echo: Callable[[str], None] = print
     last_good: str | None = None  # the clock time of the last run that rendered
+    verdict: str | None = None  # its verdict, check's: "PASS", "FAIL" or "UNVERIFIED"
     files: set[Path] = field(default_factory=set)
     stamps: dict[Path, tuple[int, int] | None] = field(default_factory=dict)  # the files as the last run read them
     target: pipeline.RasterTarget = field(default_factory=pipeline.RasterTarget)
@@ -153,6 +154,7 @@ class Session:
         self.last_good = clock
         c = result.case
         m = c.comparison
+        self.verdict = m.verdict
         total = (time.perf_counter() - started) * 1e3
         self.echo(f"{clock} {m.verdict} max_abs {m.max_abs:.2e} nfail {m.nfail} "
                   f"gpu {c.gpu_ms:.1f} ms cpu {c.cpu_ms:.1f} ms ({total:.0f} ms in all){swept}")
@@ -291,20 +293,21 @@ def watch(session: Session, changes: Iterable | None = None, runs: int | None = 
     """Run once, then once per batch of changes (default: :func:`file_changes`).
 
     ``runs``: stop after this many runs (None: until interrupted).  Returns
-    the exit status of the last run: 0 passed, 1 failed, 2 unusable input.
+    the exit status of the last run, check's: 0 passed, 1 failed, 3 unverified, 2 unusable input.
     """
-    status = _status(session.run())
+    status = _status(session, session.run())
     done = 1
     if runs is not None and done >= runs:
         return status
     for _ in changes if changes is not None else file_changes(session):
         sys.stdout.flush()
-        status = _status(session.run())
+        status = _status(session, session.run())
         done += 1
         if runs is not None and done >= runs:
             break
     return status
 
 
-def _status(passed: bool | None) -> int:
-    return 2 if passed is None else 0 if passed else 1
+def _status(session: Session, passed: bool | None) -> int:
+    """check's exit status for the run's verdict (0 PASS, 1 FAIL, 3 UNVERIFIED), 2 for unusable input."""
+    return 2 if passed is None else check.exit_status(session.verdict)

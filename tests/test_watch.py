@@ -172,3 +172,15 @@ def test_watch_runs_the_case_check_runs(monkeypatch, toon):
     monkeypatch.setattr(cases, "run_case", lambda *a, **kw: seen.append(a[1]) or run_case(*a, **kw))
     assert _session(toon, []).run() is True
     assert len(seen) == 1
+
+
+def test_watch_exits_as_check_does_on_an_unverified_case(capsys, tmp_path):
+    # The stable form at n = 1e20: a bound too wide to show an error; check says UNVERIFIED, exit 3.
+    scene = tmp_path / "wide.toml"
+    scene.write_text("[image]\nwidth = 32\nheight = 32\n[material]\nn = 1e20\n"
+                     "[lights]\npoints = [{ position = [0, 0, 2], ip = 1.0 }]\n")
+    assert main(["check", str(scene)]) == 3
+    capsys.readouterr()
+    assert main(["watch", str(scene), "--once", "-o", str(tmp_path / "out")]) == 3
+    (line,) = capsys.readouterr().out.splitlines()
+    assert " UNVERIFIED " in line
