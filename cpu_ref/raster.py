@@ -337,35 +337,37 @@ def _same_triangle(p, q, indices, offsets, snapped, Qc, tolerance):
     return True
 
 
-# Two triangles count as coplanar when each one's depth plane, extended to the
-# other's corners, meets them within this many times the tie band: planes at an
-# angle meet only along a line, away from which their depths part by far more.
-COPLANAR_BANDS = 1e3
-
-
 @numba.njit(cache=True)
 def _coplanar(p, q, indices, offsets, win, Qc, tolerance):
-    """Whether the planes of triangles p and q (window x, y, z) agree at the other's corners within ``tolerance``."""
+    """Whether the planes of triangles p and q (window x, y, z) agree at the other's corners
+    within ``tolerance`` (their corners' depth bounds) and the extension's own rounding."""
     return _plane_meets(p, q, indices, offsets, win, Qc, tolerance) and _plane_meets(q, p, indices, offsets, win, Qc,
                                                                                      tolerance)
 
 
 @numba.njit(cache=True)
 def _plane_meets(s, t, indices, offsets, win, Qc, tolerance):
-    """Whether triangle s's depth plane, extended, meets polygon t's corners within ``tolerance``."""
+    """Whether triangle s's depth plane, extended, meets polygon t's corners within ``tolerance``
+    plus the rounding of the extension, computed in float64 (planes at an angle meet only
+    along a line, away from which their depths part)."""
+    u = 2.0 ** -53
     c0, c1, c2 = indices[offsets[s]], indices[offsets[s] + 1], indices[offsets[s] + 2]
-    e1x, e1y = win[c1, 0] - win[c0, 0], win[c1, 1] - win[c0, 1]
-    e2x, e2y = win[c2, 0] - win[c0, 0], win[c2, 1] - win[c0, 1]
+    x0, y0, z0 = np.float64(win[c0, 0]), np.float64(win[c0, 1]), np.float64(Qc[c0, 0])
+    e1x, e1y, dz1 = win[c1, 0] - x0, win[c1, 1] - y0, Qc[c1, 0] - z0
+    e2x, e2y, dz2 = win[c2, 0] - x0, win[c2, 1] - y0, Qc[c2, 0] - z0
     area = e1x * e2y - e2x * e1y
     if area == 0:
         return False
     for v in range(offsets[t + 1] - offsets[t]):
         c = indices[offsets[t] + v]
-        px, py = win[c, 0] - win[c0, 0], win[c, 1] - win[c0, 1]
+        px, py = win[c, 0] - x0, win[c, 1] - y0
         b1 = (px * e2y - e2x * py) / area
         b2 = (e1x * py - px * e1y) / area
-        z = Qc[c0, 0] + b1 * (Qc[c1, 0] - Qc[c0, 0]) + b2 * (Qc[c2, 0] - Qc[c0, 0])
-        if abs(z - Qc[c, 0]) > tolerance:
+        z = z0 + b1 * dz1 + b2 * dz2
+        # the barycentrics within 5 roundings of their terms, the plane form within 4 of its
+        db = 5 * u * (abs(px * e2y) + abs(e2x * py) + abs(e1x * py) + abs(px * e1y)) / abs(area)
+        rounding = 4 * u * (abs(z0) + abs(b1 * dz1) + abs(b2 * dz2)) + db * (abs(dz1) + abs(dz2))
+        if abs(z - Qc[c, 0]) > tolerance + rounding:
             return False
     return True
 
@@ -384,7 +386,7 @@ def _note_tie(p, q, indices, offsets, snapped, win, Qc, band, refused):
     q = np.int64(q)
     if refused[0] >= 0 or _same_triangle(p, q, indices, offsets, snapped, Qc, tolerance):
         return
-    if _coplanar(p, q, indices, offsets, win, Qc, COPLANAR_BANDS * tolerance):
+    if _coplanar(p, q, indices, offsets, win, Qc, 2 * tolerance):
         refused[0], refused[1] = q, p
 
 

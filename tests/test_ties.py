@@ -141,3 +141,12 @@ def test_the_band_is_the_rounding_it_guards_against(tmp_path):
         bound = ties.depth_error(clip, m.mesh.positions, m.transforms.model, m.transforms.view_projection,
                                  model.rotate, "standard", np.float64)
         assert 2.2e-16 < bound < 1e-13
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_models_that_cross_are_not_refused(tmp_path, precision):
+    # Two quads through the same centre at an angle: their depths tie only along the line they
+    # cross on, and they are no coplanar overlap; each shows on its own side of it.
+    path = _scene(tmp_path, second_rotate=(30.0, -20.0, 0.0))
+    later, covered = _later_wins(path, CpuOptions(precision=precision))
+    assert 0.2 * covered < later < 0.8 * covered
