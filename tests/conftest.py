@@ -12,6 +12,10 @@ import pytest
 from phongref.gpu.context import get_context
 from phongref.runtime import limits
 
+# pytester for every module that runs pytest on a suite of its own (the plugin, the fixtures):
+# declared here, not in the modules, so that a module run alone has it too.
+pytest_plugins = ["pytester"]
+
 # A test whose frames together need more than this (a 1728x1728 frame at
 # limits.FRAME_BYTES_PER_PIXEL) is memory-heavy: it holds the memory lock
 # below while it runs.  The suite's other frames are at most 1024x1024 (86 MiB

@@ -23,7 +23,6 @@ from phongref.cpu_ref.scene import Scene
 from phongref.cpu_ref.scene_file import load_scene
 from test_jit_cache import read_only
 
-pytest_plugins = ["pytester"]
 
 TRIANGLE_OBJ = "v -1 -1 0\nv 1 -1 0\nv 0 1 0\nf 1 2 3\n"
 SMALL = "[image]\nwidth = 16\nheight = 16\n"

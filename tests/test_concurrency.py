@@ -20,7 +20,6 @@ from phongref.runtime import tempfiles
 from phongref.cpu_ref.output import Frame, read_image, write_image
 from phongref.validate import references, report as html_report
 
-pytest_plugins = ["pytester"]
 
 SCENE = "[image]\nwidth = 16\nheight = 16\n[model]\nrotate = [{r}, {r}, 0]\n"
 NAME = "s{i}.phong.perspective.phong.16x16.exr"

@@ -13,7 +13,6 @@ from phongref.cli import main
 from phongref.validate import ci, compare
 from phongref.validate.results import wide_bound_notes
 
-pytest_plugins = ["pytester"]
 
 SHADERS = Path(__file__).parent.parent / "shaders"
 PHONG_OUTPUT = "frag_color = vec4(I, 1.0);"

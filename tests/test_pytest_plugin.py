@@ -9,7 +9,6 @@ from pathlib import Path
 
 import pytest
 
-pytest_plugins = ["pytester"]
 
 SHADERS = Path(__file__).parent.parent / "shaders"
 SCENE = "[image]\nwidth = 64\nheight = 64\n[lights]\npoints = [{ position = [0, 0, 2] }]\n"

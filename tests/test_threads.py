@@ -17,7 +17,6 @@ from phongref.cpu_ref.pipeline import CpuOptions, prepare, render
 from phongref.cpu_ref.scene import Image, Model, Scene, Shading
 from phongref.validate import workers
 
-pytest_plugins = ["pytester"]
 
 SCENE = Path(__file__).parent / "fixtures" / "vectors" / "seed_phong.toml"
 COUNTS = sorted({1, 2, threads.max_threads()})  # 2 is capped on a one-core machine
