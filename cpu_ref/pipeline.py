@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from ..runtime.jit_cache import numba  # numba, once its first kernel runs
 import numpy as np
 
-from . import raster, representable
+from . import raster, representable, silhouette
 from . import ties as depth_ties
 from ..runtime import threads
 from .clip import clip, clip_planes
@@ -216,18 +216,39 @@ class WindowGeometry:
     primitives : Primitives
     cull : bool
     edge_fragments : EdgeFragments or None   when the render was given an edge margin
+    subpixel_bits : int      the grid the rasterizer snapped to
+    model_corners : tuple of int or None     corners per model, model after model (None: one model)
+    clip_created : (C,) bool or None         the corners clipping created (None: none)
     """
 
     win: np.ndarray
     primitives: Primitives
     cull: bool
     edge_fragments: EdgeFragments | None = None
+    subpixel_bits: int = raster.SUBPIXEL_BITS
+    model_corners: tuple[int, ...] | None = None
+    clip_created: np.ndarray | None = None
 
     def edge_pixels(self, height: int, width: int, margin: float) -> np.ndarray:
         """(H, W) bool, row 0 at the top: centres within `margin` pixels of a drawn edge."""
         mask = np.zeros((height, width), bool)
         raster.mark_edge_pixels(self.win.astype(np.float64), self.primitives.indices, self.primitives.offsets,
                                 self.cull, float(margin), mask)
+        return mask[::-1]
+
+    def silhouette_pixels(self, height: int, width: int, margin: float) -> np.ndarray:
+        """(H, W) bool, row 0 at the top: centres within `margin` pixels of a silhouette edge
+        (:mod:`cpu_ref.silhouette`): a drawn edge that no other drawn triangle shares from its
+        other side, or an edge of a triangle that rounding may draw on one renderer and not
+        the other.  Away from these, the union of the drawn triangles covers a pixel on every
+        renderer or on none."""
+        mask = np.zeros((height, width), bool)
+        win = self.win.astype(np.float64)
+        origin = silhouette.corner_origin(len(win), self.model_corners, self.clip_created)
+        starts, ends = silhouette.silhouette_edges(
+            win, silhouette.triangles_of(self.primitives.indices, self.primitives.offsets), origin, self.cull,
+            self.subpixel_bits, width, height)
+        raster.mark_segment_pixels(win, starts, ends, float(margin), mask)
         return mask[::-1]
 
 
@@ -314,10 +335,11 @@ def _model_primitives(prepared: PreparedModel, prog: Program, qual: np.ndarray, 
     var = np.concatenate([outputs[v.name].reshape(len(gl_Position), v.size) for v in prog.vertex_outputs], axis=1)
 
     # 3. Clip against near, far and the guard band; fan-split again what clipping produced.
+    unclipped = gl_Position
     gl_Position, var, prims = clip(gl_Position, var, qual, inputs.primitives, planes)
     if options.primitive == "triangles" and np.any(np.diff(prims.offsets) != 3):
         prims = Primitives.triangles(prims.indices[fan_triangles(prims.indices, prims.offsets)])
-    return gl_Position, var, prims, u
+    return gl_Position, var, prims, u, silhouette.clip_created(unclipped, gl_Position)
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:
@@ -396,7 +418,7 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
     parts = [_model_primitives(m, prog, qual, options, i, dtype, planes, values)
              for m, i in zip(prepared.models, inputs)]
     if len(parts) == 1:
-        gl_Position, var, prims, _ = parts[0]
+        gl_Position, var, prims = parts[0][:3]
     else:
         gl_Position, var, prims = _concatenate(parts)
 
@@ -472,7 +494,17 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
                    np.ascontiguousarray(colour), visible, row_start, image, alpha, z)
     rgb = image if channels == 3 else grey_to_rgb(image[:, :, 0])
     frame = Frame(rgb=rgb, alpha=alpha, depth=z)
-    return frame, WindowGeometry(win, prims, scene.shading.cull, edges)
+    return frame, WindowGeometry(win, prims, scene.shading.cull, edges, options.snap_bits, *_corner_models(parts))
+
+
+def _corner_models(parts) -> tuple[tuple[int, ...] | None, np.ndarray | None]:
+    """(corners per model or None for one model, the corners clipping created or None), for WindowGeometry."""
+    created = [p[4] for p in parts]
+    if all(c is None for c in created):
+        created = None
+    else:
+        created = np.concatenate([np.zeros(len(p[0]), bool) if c is None else c for p, c in zip(parts, created)])
+    return (None if len(parts) == 1 else tuple(len(p[0]) for p in parts)), created
 
 
 def _ties(prepared: PreparedScene, parts, depth_mode: str, dtype, bands: int):

@@ -634,6 +634,32 @@ def mark_edge_pixels(win, indices, offsets, cull, margin, mask):
 
 
 @numba.njit(cache=True)
+def mark_segment_pixels(win, starts, ends, margin, mask):
+    """Mark pixels whose centre lies within `margin` pixels of one of the given segments.
+
+    What :func:`mark_edge_pixels` does for every edge of the drawn polygons,
+    for a chosen set of edges (:mod:`cpu_ref.silhouette`'s silhouettes).
+
+    Parameters
+    ----------
+    win : (C, 4) float       window coordinates as given to :func:`rasterize`
+    starts, ends : (S,) int64  the segments' corners, from win[starts[s]] to win[ends[s]]
+    margin : float           distance in pixels
+    mask : (H, W) bool       set to True in place (window rows, y up)
+    """
+    H, W = mask.shape
+    for s in range(starts.shape[0]):
+        a, b = starts[s], ends[s]
+        x0, y0, x1, y1 = win[a, 0], win[a, 1], win[b, 0], win[b, 1]
+        j0, j1 = _band_rows(y0, y1, margin, H)
+        for j in range(j0, j1):
+            i0, i1 = _band_columns(x0, y0, x1, y1, margin, j, W)
+            for i in range(i0, i1):
+                if _point_segment_distance(i + 0.5, j + 0.5, x0, y0, x1, y1) <= margin:
+                    mask[j, i] = True
+
+
+@numba.njit(cache=True)
 def _band_rows(y0, y1, margin, H):
     """Rows [j0, j1) that may hold centres within `margin` of the segment from y0 to y1."""
     return max(int(np.floor(min(y0, y1) - margin)), 0), min(int(np.ceil(max(y0, y1) + margin)), H)

@@ -204,8 +204,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="replace the derived float32 bound with R * |CPU value| on top of the absolute threshold "
                         "(0: absolute only)")
     c.add_argument("--min-coverage", type=int, metavar="PIXELS",
-                   help="a case fails when the CPU reference covers fewer pixels (default 1: empty frames fail)")
-    c.add_argument("--allow-empty", action="store_true", help="let cases whose frame covers no pixel pass")
+                   help="a case fails when the CPU reference or the GPU covers fewer pixels, or the CPU "
+                        "reference is 0 on every pixel it covers (default 1: empty frames fail)")
+    c.add_argument("--allow-empty", action="store_true",
+                   help="let cases whose frame covers no pixel, or is 0 on every pixel, pass")
     c.add_argument("--unverifiable-above", metavar="F",
                    help="a covered pixel whose float32 bound in some channel exceeds F * max(1, |CPU value|) is "
                         "unverifiable, and its case UNVERIFIED (exit 3) unless none fails (default 1/256)")

@@ -14,8 +14,8 @@ from tolerances import GPU_AGREEMENT_TOL, MEASURED_DIFF_REL, METRICS_F64_REL, SH
 VECTORS = Path(__file__).parent / "fixtures" / "vectors"
 SHADERS = Path(__file__).parent.parent / "shaders"
 CONTRACT_FIELDS = ["scene", "shading", "interpolation", "specular", "vert", "frag", "renderer", "width", "height",
-                   "covered", "coverage_mismatch", "alpha_mismatch", "depth_mismatch", "nonfinite", "max_abs", "mean_abs",
-                   "rms", "psnr", "max_at", "worst", "nfail", "threshold", "relative_threshold", "scale_threshold",
+                   "covered", "gpu_covered", "coverage_mismatch", "alpha_mismatch", "depth_mismatch", "nonfinite",
+                   "max_abs", "mean_abs", "rms", "psnr", "max_at", "worst", "nfail", "threshold", "relative_threshold", "scale_threshold",
                    "scale_threshold_rgb", "min_coverage", "passed", "reasons", "gpu_ms", "cpu_ms", "cpu_checked", "notes",
                    "verdict", "unverified", "unverifiable_above", "unverified_allowed", "bound", "worst_unverified"]
 COMPARISON_IMAGES = ["cpu.exr", "cpu.png", "diff.exr", "diff_heat.png", "diff_legend.png", "gpu.exr", "gpu.png"]

@@ -56,6 +56,8 @@ class CpuRender:
     fragments : EdgeFragments   what nearby triangles give at the edge pixels
     depth_bound : (H, W) float  the allowance on |GPU depth - CPU depth| per pixel
                                 (:func:`phongref.validate.depth.scene_depth_bound`); None: the scene-free one
+    silhouette : (H, W) bool    pixels within the edge margin of a silhouette edge, the only
+                                ones whose coverage may differ (None: every edge pixel's may)
     """
 
     frame: Frame
@@ -64,11 +66,13 @@ class CpuRender:
     options: pipeline.CpuOptions = pipeline.CpuOptions()
     fragments: pipeline.EdgeFragments | None = None
     depth_bound: np.ndarray | None = None
+    silhouette: np.ndarray | None = None
 
 
 def render_cpu(prepared: pipeline.PreparedScene, options: pipeline.CpuOptions,
                target: pipeline.RasterTarget | None = None) -> CpuRender:
-    """Render the CPU reference with its edge pixels and edge fragments, then time a warm frame.
+    """Render the CPU reference with its edge pixels, silhouette pixels and edge fragments, then
+    time a warm frame.
 
     The first render is the warm-up of the timed one: it runs every kernel the timed frame
     runs (compiling them in a fresh process) and sizes the target's buffers.  Given a
@@ -84,7 +88,8 @@ def render_cpu(prepared: pipeline.PreparedScene, options: pipeline.CpuOptions,
                                           edge_margin=margin)
     H, W = frame.alpha.shape
     return CpuRender(frame, geometry.edge_pixels(H, W, margin), ms, options, geometry.edge_fragments,
-                     depth.scene_depth_bound(prepared, frame.depth, geometry, target.prim_id, options.snap_bits))
+                     depth.scene_depth_bound(prepared, frame.depth, geometry, target.prim_id, options.snap_bits),
+                     silhouette=geometry.silhouette_pixels(H, W, margin))
 
 
 def driver_options(options: pipeline.CpuOptions, ctx) -> pipeline.CpuOptions:
@@ -134,7 +139,7 @@ def compare_case(path: Path, scene: Scene, renderer: str, gpu: Frame, gpu_ms: fl
     allowance = case_allowance(scene, cpu.frame, relative)
     result, diff = compare.compare(gpu, cpu.frame, cpu.edge, threshold, min_coverage, fragments=cpu.fragments,
                                    unverifiable=unverifiable, allow_unverified=allow_unverified,
-                                   depth_bound=cpu.depth_bound, **allowance)
+                                   depth_bound=cpu.depth_bound, silhouette=cpu.silhouette, **allowance)
     mask = compare.unverifiable_pixels(cpu.frame, unverifiable, **allowance) if result.unverified else None
     case = Case(
         scene=str(path),

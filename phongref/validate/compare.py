@@ -59,13 +59,32 @@ prints them); what it misses is added here:
 
   Every other pixel must have the same coverage and every channel within
   the threshold;
-- a frame whose CPU reference covers fewer than ``min_coverage`` pixels fails
-  (an empty frame proves nothing); ``Comparison.reasons`` says which rules a
-  failing case broke.
+- coverage may differ only at a *silhouette* pixel (``silhouette``, from
+  :meth:`~phongref.cpu_ref.pipeline.WindowGeometry.silhouette_pixels`: its
+  centre within the edge margin of a drawn edge no other drawn triangle
+  shares from its other side, or of a sliver rounding may draw on one
+  renderer only; :mod:`phongref.cpu_ref.silhouette`).  On an edge shared by
+  two drawn triangles one of them covers the pixel on any renderer, so an
+  uncovered GPU pixel there fails, and so does a GPU pixel covered where the
+  CPU covers nothing away from a silhouette, whatever the edge allowance
+  above says (neither the fragments nor the 3x3 neighbourhood re-admit it;
+  the value of a covered edge pixel may still be either triangle's).  With
+  no ``silhouette`` (stored references, plain arrays: no geometry) every
+  edge pixel counts as one;
+- the GPU's covered count must lie within [CPU covered - silhouette pixels
+  the CPU covers, CPU covered + silhouette pixels it does not]
+  (``Comparison.gpu_covered``, ``covered_slack``);
+- a frame whose CPU reference or GPU frame covers fewer than
+  ``min_coverage`` pixels fails (an empty frame proves nothing), and so does
+  a CPU reference that is 0 in every channel on every pixel it covers (no
+  light and no ambient: an all-zero frame proves nothing either), unless
+  ``min_coverage`` is 0; ``Comparison.reasons`` says which rules a failing
+  case broke.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -159,6 +178,10 @@ class Comparison:
     unverified_allowed: bool = False  # check --allow-unverified: the pixels are counted, the case passes
     worst_unverified: PixelBound | None = None
     depth_mismatch: int = 0  # pixels both cover whose depth differs by more than its bound (_depth_off)
+    # The coverage counts (see compare's docstring); None: not counted (a case that was not compared).
+    gpu_covered: int | None = None  # pixels the GPU covers
+    covered_slack: tuple[int, int] = (0, 0)  # silhouette pixels the CPU covers, and those it does not
+    cpu_nonzero: int | None = None  # pixels the CPU covers with a channel of R, G, B not 0
 
     @property
     def scale_threshold(self) -> float:
@@ -210,6 +233,7 @@ class Comparison:
         if self.covered < self.min_coverage:
             reasons.append(f"the CPU reference covers {self.covered} pixels, fewer than the minimum "
                            f"{self.min_coverage}: an empty frame proves nothing")
+        reasons += self._coverage_reasons()
         if self.nfail:
             reasons.append(f"{self.nfail} pixels fail (|difference| > {self.rule}, or coverage or alpha differs)")
         if self.alpha_mismatch:
@@ -219,6 +243,31 @@ class Comparison:
         if self.depth_mismatch:
             reasons.append(f"{self.depth_mismatch} pixels: depth (Z) differs from the CPU's by more than the depth "
                            "buffer's resolution and float32's error there")
+        return reasons
+
+    @property
+    def gpu_covered_range(self) -> tuple[int, int]:
+        """(fewest, most) pixels the GPU may cover: the CPU's count less the silhouette pixels it
+        covers, and plus those it does not (only there may rounding move coverage)."""
+        return self.covered - self.covered_slack[0], self.covered + self.covered_slack[1]
+
+    def _coverage_reasons(self) -> list[str]:
+        """The coverage-count rules broken: the GPU's count within :attr:`gpu_covered_range`, and
+        (unless ``min_coverage`` is 0) the GPU's count and the CPU's non-zero pixels not short of it."""
+        reasons = []
+        enough = self.min_coverage and self.covered >= self.min_coverage
+        if enough and self.gpu_covered is not None and self.gpu_covered < self.min_coverage:
+            reasons.append(f"the GPU covers {self.gpu_covered} pixels, fewer than the minimum "
+                           f"{self.min_coverage}: an empty frame proves nothing")
+        if enough and self.cpu_nonzero == 0:
+            reasons.append(f"the CPU reference is 0 in R, G and B on all its {self.covered} covered pixels "
+                           "(no light and no ambient reaches them): an all-zero frame proves nothing")
+        if self.gpu_covered is not None:
+            lo, hi = self.gpu_covered_range
+            if not lo <= self.gpu_covered <= hi:
+                reasons.append(f"the GPU covers {self.gpu_covered} pixels, outside [{lo}, {hi}]: the CPU's "
+                               f"{self.covered} less the {self.covered_slack[0]} silhouette pixels it covers, "
+                               f"plus the {self.covered_slack[1]} it does not")
         return reasons
 
     @property
@@ -305,7 +354,8 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
             min_coverage: int = DEFAULT_MIN_COVERAGE, relative: float = 0.0,
             scale: float | tuple[float, float, float] = 0.0, fragments=None, bound: np.ndarray | None = None,
             unverifiable: float | None = UNVERIFIABLE, allow_unverified: bool = False,
-            depth_bound: np.ndarray | None = None) -> tuple[Comparison, np.ndarray]:
+            depth_bound: np.ndarray | None = None,
+            silhouette: np.ndarray | None = None) -> tuple[Comparison, np.ndarray]:
     """Compare two frames of the same size.
 
     Parameters
@@ -313,7 +363,8 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
     gpu, cpu : Frame     rgb (H, W, 3) and alpha (H, W) each
     edge : (H, W) bool   edge pixels (row 0 at the top), from WindowGeometry.edge_pixels
     threshold : float    absolute difference allowed in each channel, the smallest allowance
-    min_coverage : int   the case fails when ``cpu`` covers fewer pixels (0: never)
+    min_coverage : int   the case fails when ``cpu`` or ``gpu`` covers fewer pixels, or ``cpu`` is 0 on
+                         every pixel it covers (0: never)
     relative : float
     scale : float or (R, G, B)
         the frame-level parts (:mod:`phongref.validate.bounds`), used where
@@ -338,6 +389,11 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
         the allowance on |GPU depth - CPU depth| per pixel
         (:func:`phongref.validate.depth.scene_depth_bound`); default the
         scene-free :func:`phongref.validate.depth.depth_bound` of the CPU's depth
+    silhouette : (H, W) bool, optional
+        the silhouette pixels (row 0 at the top), from
+        WindowGeometry.silhouette_pixels with the margin ``edge`` was made
+        with: only there may the GPU's coverage differ from the CPU's (None:
+        at every edge pixel).  They get the edge allowance too.
 
     Returns
     -------
@@ -354,6 +410,7 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
     """
     H, W = cpu.alpha.shape
     gc, cc = gpu.covered, cpu.covered
+    edge, silhouette = _silhouette(edge, silhouette)
     scale = per_channel(scale)
     if bound is None:
         bound = getattr(cpu, "bound", None)
@@ -376,6 +433,7 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
                        c_rgb, np.asarray(cpu.alpha[at], np.float64), cc[at],
                        nonfinite[at], edge[at], threshold + allowance, 0.0, _fragments_within(fragments, box),
                        alpha_floor=threshold)
+        rules = _coverage_rule(rules, gc[at], cc[at], silhouette[at])
         diff[at] = rules.diff
         nfail, alpha_mismatch = int(np.count_nonzero(rules.failed)), int(np.count_nonzero(rules.alpha_off))
         metrics = _metrics(gpu.rgb[at], cpu.rgb[at], gc[at] & cc[at] & ~nonfinite[at], threshold, H * W)
@@ -417,6 +475,7 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
         unverifiable_above=unverifiable,
         unverified_allowed=bool(allow_unverified),
         worst_unverified=verdict[1],
+        **_coverage_counts(gpu, cpu, silhouette),
     )
     return comparison, diff
 
@@ -536,6 +595,35 @@ def _edge_allowance(allowed, ys: np.ndarray, xs: np.ndarray):
             ny, nx = np.clip(ys + dy, 0, H - 1), np.clip(xs + dx, 0, W - 1)
             np.maximum(out, allowed[ny, nx], out=out)
     return out
+
+
+def _silhouette(edge: np.ndarray, silhouette: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """(edge, silhouette): with no silhouette, every edge pixel may change coverage (the rule
+    for plain arrays and stored references); a silhouette pixel is an edge pixel too."""
+    if silhouette is None:
+        return edge, edge
+    silhouette = np.asarray(silhouette, bool)
+    return edge | silhouette, silhouette
+
+
+def _coverage_rule(rules: "_PixelRules", gc: np.ndarray, cc: np.ndarray, silhouette: np.ndarray) -> "_PixelRules":
+    """The rules with every pixel whose coverage differs away from a silhouette failed, whatever
+    the edge allowance said: on an edge two drawn triangles share, one of them covers the pixel
+    on any renderer, and where the CPU covers nothing near no silhouette, neither may the GPU."""
+    off = (gc != cc) & ~silhouette
+    if not off.any():
+        return rules
+    return dataclasses.replace(rules, failed=rules.failed | off)
+
+
+def _coverage_counts(gpu: Frame, cpu: Frame, silhouette: np.ndarray) -> dict:
+    """Comparison's coverage counts: the GPU's covered pixels, the silhouette pixels the CPU covers
+    and those it does not, the CPU's covered pixels with a channel not 0."""
+    gc, cc = gpu.covered, cpu.covered
+    rgb = cpu.rgb[cc]
+    return {"gpu_covered": int(np.count_nonzero(gc)),
+            "covered_slack": (int(np.count_nonzero(silhouette & cc)), int(np.count_nonzero(silhouette & ~cc))),
+            "cpu_nonzero": int(np.count_nonzero(np.any(rgb != 0, axis=-1)))}
 
 
 def per_channel(scale: float | tuple[float, float, float]) -> tuple[float, float, float]:

@@ -67,8 +67,8 @@ class Case:
         c = asdict(self.comparison)
         doc = {"scene": self.scene, "shading": self.shading, "interpolation": self.interpolation,
                "specular": self.specular, "vert": self.vert, "frag": self.frag, "renderer": self.renderer}
-        doc.update({k: c[k] for k in ("width", "height", "covered", "coverage_mismatch", "alpha_mismatch",
-                                      "depth_mismatch", "nonfinite")})
+        doc.update({k: c[k] for k in ("width", "height", "covered", "gpu_covered", "coverage_mismatch",
+                                      "alpha_mismatch", "depth_mismatch", "nonfinite")})
         doc.update({k: _finite_or_none(c[k]) for k in ("max_abs", "mean_abs", "rms", "psnr")})
         doc["max_at"] = self.comparison.max_at  # the worst pixel and channel, as idiff prints it
         doc["worst"] = None if self.worst is None else self.worst.as_json()  # and its values, when the case fails
