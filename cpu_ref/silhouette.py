@@ -147,7 +147,7 @@ def silhouette_edges(win: np.ndarray, triangles: np.ndarray, origin: np.ndarray,
     ends = [np.roll(triangles[uncertain], -1, axis=1).reshape(-1)]
     drawn = triangles[sure]
     if len(drawn):
-        vid = _vertex_ids(snapped, origin)
+        vid = _vertex_ids(snapped, origin, xy, unstable.any(axis=1))
         a, b = drawn.reshape(-1), np.roll(drawn, -1, axis=1).reshape(-1)
         side = np.repeat(sign[sure], 3)  # +1: the triangle lies left of a -> b
         va, vb = vid[a], vid[b]
@@ -219,20 +219,38 @@ def _classify(snapped, unstable, xy, error_px, triangles, cull, sign, never):
         sign[t] = (1 if area > 0 else -1) if sure else 0
 
 
-def _vertex_ids(snapped: np.ndarray, origin: np.ndarray) -> np.ndarray:
-    """(C,) int64: one id per distinct (model, snapped x, snapped y); each created corner its own."""
-    lo = snapped.min(axis=0)
-    nx, ny = (snapped.max(axis=0) - lo + 1).tolist()
+def _vertex_ids(snapped: np.ndarray, origin: np.ndarray, xy: np.ndarray, unstable: np.ndarray) -> np.ndarray:
+    """(C,) int64: one id per distinct (model, snapped x, snapped y); each created corner its own.
+
+    A corner a GPU may snap a step away (``unstable``) is one vertex with another only where
+    their window positions are the same bit for bit (copies of one vertex, which the GPU
+    computes alike): two positions that snap together on the reference's grid may snap apart
+    on the GPU's.
+    """
+    vid = _ids(snapped, np.where(unstable, -1, origin))
+    if unstable.any():
+        bits = np.ascontiguousarray(xy[unstable]).view(np.int64)
+        own = _ids(bits, origin[unstable], packed=False)
+        vid[unstable] = vid.max() + 1 + own
+    return vid
+
+
+def _ids(keys: np.ndarray, origin: np.ndarray, packed: bool = True) -> np.ndarray:
+    """(C,) int64: one id per distinct (origin, keys[:, 0], keys[:, 1]); each origin -1 its own."""
+    if not len(keys):
+        return np.zeros(0, np.int64)
+    lo = keys.min(axis=0)
+    nx, ny = (keys.max(axis=0) - lo + 1).tolist() if packed else (2 ** 62, 2 ** 62)
     models = int(origin.max()) + 2
     if nx * ny * models < 2 ** 62:  # one packed key: one sort instead of three
-        key = ((origin + 1) * ny + (snapped[:, 1] - lo[1])) * nx + (snapped[:, 0] - lo[0])
+        key = ((origin + 1) * ny + (keys[:, 1] - lo[1])) * nx + (keys[:, 0] - lo[0])
         order = np.argsort(key)
         k = key[order]
         new = np.ones(len(order), bool)
         new[1:] = k[1:] != k[:-1]
     else:
-        order = np.lexsort((snapped[:, 1], snapped[:, 0], origin))
-        s, o = snapped[order], origin[order]
+        order = np.lexsort((keys[:, 1], keys[:, 0], origin))
+        s, o = keys[order], origin[order]
         new = np.ones(len(order), bool)
         new[1:] = (o[1:] != o[:-1]) | (s[1:, 0] != s[:-1, 0]) | (s[1:, 1] != s[:-1, 1])
     new |= origin[order] < 0

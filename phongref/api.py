@@ -68,6 +68,10 @@ class Image:
         CPU renders: what the triangles near those pixels give there
         (:class:`phongref.cpu_ref.pipeline.EdgeFragments`); :func:`compare`
         accepts an edge pixel that shows one of them.
+    silhouette : (H, W) bool or None
+        CPU renders: the pixels within the same margin of a silhouette edge
+        (``WindowGeometry.silhouette_pixels``), the only ones where
+        :func:`compare` lets the other image's coverage differ.
     """
 
     rgba: np.ndarray
@@ -78,6 +82,7 @@ class Image:
     scene: Scene | None = None
     edges: np.ndarray | None = field(default=None, repr=False)
     edge_fragments: Any = field(default=None, repr=False)
+    silhouette: np.ndarray | None = field(default=None, repr=False)
     _made_with: dict[str, Any] = field(default_factory=dict, repr=False)  # options or shaders, for provenance
 
     @property
@@ -264,7 +269,8 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
         with render_threads(threads=threads):
             frame, geometry = pipeline.render_frame(prepared, options, target=_raster_target(), edge_margin=margin)
         return _image(frame, "cpu", CPU_RENDERER, scene, geometry.edge_pixels(*frame.alpha.shape, margin),
-                      {"options": options}, geometry.edge_fragments)
+                      {"options": options}, geometry.edge_fragments,
+                      geometry.silhouette_pixels(*frame.alpha.shape, margin))
     from phongref.gpu import context
     from phongref.gpu import render as gpu_render
 
@@ -324,7 +330,7 @@ def _raster_target():
 
 
 def _image(frame, backend: str, renderer: str, scene: Scene, edges, made_with: dict[str, Any],
-           edge_fragments=None) -> Image:
+           edge_fragments=None, silhouette=None) -> Image:
     """An Image from a pipeline Frame: contiguous RGBA, depth and coverage."""
     import numpy as np
 
@@ -333,7 +339,8 @@ def _image(frame, backend: str, renderer: str, scene: Scene, edges, made_with: d
     rgba[..., :3] = frame.rgb
     rgba[..., 3] = frame.alpha
     return Image(rgba, np.ascontiguousarray(frame.depth, dtype=np.float32), rgba[..., 3] > 0.5,
-                 backend, renderer, scene, edges, edge_fragments=edge_fragments, _made_with=made_with)
+                 backend, renderer, scene, edges, edge_fragments=edge_fragments, silhouette=silhouette,
+                 _made_with=made_with)
 
 
 def _frame(image: Image):
@@ -376,9 +383,12 @@ def compare(a: Image | np.ndarray, b: Image | np.ndarray, *, threshold: float | 
         Image was rendered from: its own when it is a CPU Image, within 4/256
         px of a drawn edge on the default 8 sub-pixel bits), which also pass
         when ``a`` leaves them uncovered or shows one of the reference's edge
-        fragments there; for plain arrays with no scene, the pixels whose 3x3
-        neighbourhood in either image mixes covered and uncovered ones
-        (silhouettes only).
+        fragments there (coverage may differ only at the reference's
+        silhouette pixels: on an edge two drawn triangles share, one of them
+        covers the pixel); for plain arrays with no scene, the pixels whose
+        3x3 neighbourhood in either image mixes covered and uncovered ones
+        (silhouettes only).  Given ``edges``, and for plain arrays, every edge
+        pixel may change coverage.
     bound : (H, W, 3) float, optional
         The allowance on top of ``threshold`` per pixel and channel (b's
         float32 bound, >= 0), replacing the default (the frame's own bound
@@ -406,14 +416,14 @@ def compare(a: Image | np.ndarray, b: Image | np.ndarray, *, threshold: float | 
     fa, fb = _as_frame(a, "a"), _as_frame(b, "b")
     if fa.alpha.shape != fb.alpha.shape:
         raise ValueError(f"compare: a and b differ in size: {fa.alpha.shape[::-1]} and {fb.alpha.shape[::-1]} (W, H)")
-    fragments = None
+    fragments = silhouette = None
     if edges is not None:
         edges = np.asarray(edges)
         if edges.dtype != bool or edges.shape != fa.alpha.shape:
             raise ValueError(f"compare: edges must be an (H, W) bool array of the images' size {fa.alpha.shape}, "
                              f"got {edges.dtype} {edges.shape}")
     else:
-        edges, fragments = _find_edges(a, b, scene, fa, fb)
+        edges, fragments, silhouette = _find_edges(a, b, scene, fa, fb)
     scale = 0.0
     known = _known_scene(a, b, scene)
     if derive and known is not None:
@@ -427,7 +437,7 @@ def compare(a: Image | np.ndarray, b: Image | np.ndarray, *, threshold: float | 
         bound = rules.allowance_image(fb.rgb, relative, scale)
     return rules.compare(fa, fb, edges, threshold, relative=relative, scale=scale, fragments=fragments,
                          bound=bound, unverifiable=unverifiable, allow_unverified=allow_unverified,
-                         depth_bound=_depth_bound(known, fb))[0]
+                         depth_bound=_depth_bound(known, fb), silhouette=silhouette)[0]
 
 
 def _depth_bound(scene: Scene | None, reference) -> np.ndarray | None:
@@ -478,9 +488,10 @@ def _as_frame(x: Image | np.ndarray, name: str):
     return _frame(Image(np.concatenate([rgb, alpha[..., None]], axis=2), np.ones((H, W), np.float32), alpha > 0.5))
 
 
-def _find_edges(a, b, scene, fa, fb) -> tuple[np.ndarray, Any]:
-    """The edge pixels and the edge fragments: of a scene's CPU render when one is known
-    (the Image's own, or rendered here), else the silhouettes and None."""
+def _find_edges(a, b, scene, fa, fb) -> tuple[np.ndarray, Any, np.ndarray | None]:
+    """The edge pixels, the edge fragments and the silhouette pixels: of a scene's CPU render
+    when one is known (the Image's own, or rendered here), else the pixels next to a change of
+    coverage, None and None (every edge pixel may change coverage)."""
     import numpy as np
 
     scene = _known_scene(a, b, scene)
@@ -490,12 +501,12 @@ def _find_edges(a, b, scene, fa, fb) -> tuple[np.ndarray, Any]:
                        and x.edges.shape == (H, W)), None)
         if stored is None:
             stored = render(scene.with_overrides(image={"width": W, "height": H}), "cpu")
-        return stored.edges, stored.edge_fragments
+        return stored.edges, stored.edge_fragments, stored.silhouette
     covered = np.stack([fa.covered, fb.covered])
     padded = np.pad(covered, ((0, 0), (1, 1), (1, 1)), mode="edge")
     windows = np.lib.stride_tricks.sliding_window_view(padded, (3, 3), axis=(1, 2))
     mixed = windows.any(axis=(-1, -2)) & ~windows.all(axis=(-1, -2))
-    return mixed.any(axis=0), None
+    return mixed.any(axis=0), None, None
 
 
 # --- meshes from arrays -----------------------------------------------------

@@ -240,6 +240,7 @@ class _Rendered:
     cpu_ms: float
     gpu_attributes: dict
     cpu_attributes: dict
+    silhouette: object = None  # (H, W) bool: the only pixels whose coverage may differ
 
 
 def check_environment() -> None:
@@ -361,7 +362,7 @@ class Phongref:
                          evaluation=options.evaluation, subpixel_bits=options.subpixel_bits)
         end = time.perf_counter()
         return _Rendered(gpu.frame, cpu.frame, cpu.edges, cpu.edge_fragments, gpu.renderer, (middle - start) * 1e3,
-                         (end - middle) * 1e3, gpu.provenance(), cpu.provenance())
+                         (end - middle) * 1e3, gpu.provenance(), cpu.provenance(), cpu.silhouette)
 
     def _against_cpu(self, label: str, scene: Scene, r: _Rendered, threshold: float, min_coverage: int,
                      vert, frag, verdict: dict):
@@ -379,6 +380,7 @@ class Phongref:
 
         allowance = case_allowance(scene, r.cpu, verdict["relative"])
         result, diff = compare(r.gpu, r.cpu, r.edge, threshold, min_coverage, fragments=r.fragments,
+                               silhouette=r.silhouette,
                                unverifiable=verdict["unverifiable"], allow_unverified=verdict["allow_unverified"],
                                depth_bound=_depth_bound(scene, r.cpu), **allowance)
         mask = unverifiable_pixels(r.cpu, verdict["unverifiable"], **allowance) if result.unverified else None

@@ -1,5 +1,6 @@
 """The Python API: import phongref, load a scene, render it on both backends, compare."""
 
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -115,8 +116,11 @@ def test_compare_finds_the_edge_pixels_of_the_scene_an_image_came_from(scene_fil
     scene = phongref.load_scene(scene_file, shading={"model": "flat"})
     gpu, cpu = phongref.render(scene, "gpu"), phongref.render(scene, "cpu")
     given = phongref.compare(gpu, cpu, edges=cpu.edges)
-    assert phongref.compare(gpu, cpu) == given
-    assert phongref.compare(gpu.rgba, cpu.rgba, scene=scene) == given
+    found = phongref.compare(gpu, cpu)
+    # Found, the silhouettes come with the edges: fewer pixels may change coverage.
+    assert dataclasses.replace(given, covered_slack=found.covered_slack) == found
+    assert found.covered_slack[0] <= given.covered_slack[0]
+    assert phongref.compare(gpu.rgba, cpu.rgba, scene=scene) == found
 
 
 @pytest.mark.parametrize("a, b, message", [

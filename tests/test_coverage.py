@@ -102,6 +102,17 @@ def test_the_same_quad_with_separate_corners_shares_its_diagonal():
     assert len(_edges(_geometry(xy, [(0, 1, 2), (3, 4, 5)]), 16)) == 4
 
 
+def test_corners_that_snap_together_are_one_vertex_unless_a_gpu_may_snap_them_apart():
+    half = 0.5 / 256
+    for dy, shared in ((0.25 / 256, True), (half, False)):  # 2.5 + dy: far from a half-step, or on one
+        top = (13.5, 13.5 + dy)
+        nearby = (13.5, 13.5 + dy - 1e-9)  # another position that snaps with it
+        xy = [QUAD[0], QUAD[1], top, QUAD[0], nearby, QUAD[3]]
+        assert (frozenset((QUAD[0], top)) not in _edges(_geometry(xy, [(0, 1, 2), (3, 4, 5)]), 16)) == shared
+        same = [QUAD[0], QUAD[1], top, QUAD[0], top, QUAD[3]]  # copies of one vertex: one on any GPU
+        assert frozenset((QUAD[0], top)) not in _edges(_geometry(same, [(0, 1, 2), (3, 4, 5)]), 16)
+
+
 def test_two_triangles_on_the_same_side_of_an_edge_leave_its_other_side_open():
     g = _geometry(QUAD + [(9.0, 5.0)], [(0, 1, 2), (2, 0, 4)])
     assert frozenset((QUAD[0], QUAD[2])) in _edges(g, 16)
@@ -306,3 +317,18 @@ def test_a_reference_lit_on_one_pixel_is_not_all_zero():
     result = compare.compare(dark, dark, cpu.edge, silhouette=cpu.silhouette)[0]
     assert not result.passed and "an all-zero frame proves nothing" in result.reasons[0]
     assert compare.compare(dark, dark, cpu.edge, silhouette=cpu.silhouette, min_coverage=0)[0].passed
+
+
+def test_the_api_compares_coverage_by_the_silhouettes_too():
+    import phongref
+
+    scene = Scene().with_overrides(image={"width": 32, "height": 32}, model={"mesh": "icosphere:5"})
+    cpu = phongref.render(scene, "cpu")
+    assert cpu.silhouette is not None and cpu.silhouette.shape == (32, 32)
+    assert phongref.compare(cpu, cpu).passed
+    rgba = np.array(cpu.rgba)
+    interior_edge = np.argwhere(cpu.edges & ~cpu.silhouette & cpu.coverage)
+    r, c = interior_edge[0]
+    rgba[r, c] = 0.0
+    result = phongref.compare(rgba, cpu)  # the reference's silhouettes: an interior edge pixel
+    assert not result.passed and (result.max_y, result.max_x) == (r, c) and result.gpu_covered == result.covered - 1
