@@ -31,11 +31,17 @@ class Frame:
                                readback; copy it to modify it
     alpha : (H, W) float32     1 where a polygon covers the pixel, else 0
     depth : (H, W) float32     window depth in [0, 1]; 1 on the background
+    bound : (H, W, 3) float64 or None   per pixel and channel, the bound on |GPU value -
+                               exact value| that float32 rounding on a GLSL-conformant
+                               GPU can cause, >= 0, 0 on the background; None: not
+                               computed (the CPU reference's, ``render_with_geometry(...,
+                               bound=True)``)
     """
 
     rgb: np.ndarray
     alpha: np.ndarray
     depth: np.ndarray
+    bound: np.ndarray | None = None
 
     @property
     def covered(self) -> np.ndarray:

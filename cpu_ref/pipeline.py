@@ -200,12 +200,15 @@ class EdgeFragments:
     depth : (N,) float64 or None
         their window depth in the standard convention (as ``Frame.depth``), the
         triangle's depth plane at the centre; None: not known
+    bound : (N, 3) float64 or None   their float32 rounding bounds (the program's
+                              :meth:`Program.bound`), when the render computed them
     """
 
     rows: np.ndarray
     cols: np.ndarray
     rgb: np.ndarray
     depth: np.ndarray | None = None
+    bound: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -311,14 +314,18 @@ def render(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
 def render_with_geometry(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
                          inputs: VertexInputs | Sequence[VertexInputs] | None = None,
                          target: RasterTarget | None = None,
-                         edge_margin: float | None = None) -> tuple[Frame, WindowGeometry]:
+                         edge_margin: float | None = None, bound: bool = False) -> tuple[Frame, WindowGeometry]:
     """Render, and also return the window-space primitives that were rasterized (every model's)
     and, given ``edge_margin`` (pixels), the :class:`EdgeFragments` within it.
+
+    ``bound``: the frame also carries ``frame.bound``, per pixel and channel the bound on
+    what float32 rounding on a GLSL-conformant GPU can do to the value (the program's
+    :meth:`Program.bound`), and the edge fragments theirs.
 
     The frame runs under the thread settings of :mod:`runtime.threads`.
     """
     with threads.render_threads():
-        return render_frame(prepared, options, inputs, target, edge_margin)
+        return render_frame(prepared, options, inputs, target, edge_margin, bound)
 
 
 def _model_primitives(prepared: PreparedModel, prog: Program, qual: np.ndarray, options: CpuOptions,
@@ -382,6 +389,18 @@ def _fragment_stage(prog: Program, fragments: dict, u: Uniforms, count: int, dty
     return colour.astype(dtype, copy=False)
 
 
+def _bound_stage(prog: Program, fragments: dict, u: Uniforms, colour: np.ndarray) -> np.ndarray:
+    """The program's declared bound of its fragments, (count, 3) float64, checked: (count, 3)
+    or, for a grey program, (count, 1); finite and >= 0."""
+    count = len(colour)
+    bound = np.asarray(prog.bound(fragments, u, colour), dtype=np.float64)
+    if bound.shape not in ((count, 3), (count, prog.channels)):
+        raise _stage_error(prog, "bound", f"returned shape {bound.shape}, expected ({count}, 3)")
+    if not np.all(bound >= 0):  # NaN too
+        raise _stage_error(prog, "bound", "returned a negative or NaN bound")
+    return np.broadcast_to(bound, (count, 3))
+
+
 def _concatenate(parts) -> tuple[np.ndarray, np.ndarray, Primitives]:
     """The models' corners and primitives as one draw list, model after model."""
     corner_base = np.cumsum([0] + [len(p[0]) for p in parts])
@@ -395,7 +414,7 @@ def _concatenate(parts) -> tuple[np.ndarray, np.ndarray, Primitives]:
 def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
                  inputs: VertexInputs | Sequence[VertexInputs] | None = None,
                  target: RasterTarget | None = None,
-                 edge_margin: float | None = None) -> tuple[Frame, WindowGeometry]:
+                 edge_margin: float | None = None, bound: bool = False) -> tuple[Frame, WindowGeometry]:
     """:func:`render_with_geometry` under the thread settings in force (numba's count
     for this thread, the BLAS pools as they are): for callers that set them."""
     scene = prepared.scene
@@ -405,6 +424,8 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
     ft = dtype.type
     W, H = scene.image.width, scene.image.height
     prog = program(scene, prepared.channels)
+    if bound:
+        prog.carry_bound()
     values = uniform_values(type(prog), scene, dtype)
     qual = qualifiers(prog, scene.shading.interpolation)
     if inputs is None or isinstance(inputs, VertexInputs):
@@ -467,6 +488,7 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
     channels = prog.channels
     # The colours of the visible pixels in raster order: one model's are its fragment stage's result.
     colour = np.empty((len(visible), channels), dtype) if len(parts) > 1 else None
+    bounds = np.zeros((len(visible), 3)) if bound else None
     for k, (pixels, part) in enumerate(zip(won, parts)):
         if len(pixels) == 0:
             continue
@@ -476,6 +498,9 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
             raster.gather(flat_out, pixels, start, fragments[v.name])
             start += v.size
         model_colour = _fragment_stage(prog, fragments, part[3], len(pixels), dtype)
+        if bound:
+            bounds[owner == k if len(parts) > 1 else slice(None)] = _bound_stage(prog, fragments, part[3],
+                                                                                 model_colour)
         if colour is None:
             colour = model_colour
         else:
@@ -493,7 +518,12 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
     raster.resolve(standard_depth(-depth, depth_mode) if reversed_z else depth,
                    np.ascontiguousarray(colour), visible, row_start, image, alpha, z)
     rgb = image if channels == 3 else grey_to_rgb(image[:, :, 0])
-    frame = Frame(rgb=rgb, alpha=alpha, depth=z)
+    bound_image = None
+    if bound:  # scattered as the colours are: window row j is the frame's row H - 1 - j
+        bound_image = np.zeros((H * W, 3))
+        bound_image[visible] = bounds
+        bound_image = np.ascontiguousarray(bound_image.reshape(H, W, 3)[::-1])
+    frame = Frame(rgb=rgb, alpha=alpha, depth=z, bound=bound_image)
     return frame, WindowGeometry(win, prims, scene.shading.cull, edges, options.snap_bits, *_corner_models(parts))
 
 
@@ -553,16 +583,22 @@ def _edge_fragments(prog: Program, qual: np.ndarray, parts, raster_win: np.ndarr
         capacity = n
     pixel, model, out = pixel[:n], _model_of(parts, owner[tri[:n]]), out[:n, 0]
     rgb = np.empty((n, 3), var.dtype)
+    bound = np.zeros((n, 3)) if prog.bounded else None
     for k, part in enumerate(parts):
         rows = np.flatnonzero(model == k)
         fragments, start = {}, 0
         for v in prog.fragment_inputs:
             fragments[v.name] = np.ascontiguousarray(out[rows, start:start + v.size])
             start += v.size
-        rgb[rows] = prog.fragment(fragments, part[3]) if len(rows) else 0.0  # (n, 1) grey broadcasts
+        if not len(rows):
+            continue
+        colour = prog.fragment(fragments, part[3])
+        rgb[rows] = colour  # (n, 1) grey broadcasts
+        if bound is not None:
+            bound[rows] = _bound_stage(prog, fragments, part[3], np.asarray(colour))
     j, i = np.divmod(pixel, W)
     z = _fragment_depth(raster_win, triangles[tri[:n]], i, j)
-    return EdgeFragments(rows=H - 1 - j, cols=i, rgb=rgb, depth=1.0 + z if reversed_z else z)
+    return EdgeFragments(rows=H - 1 - j, cols=i, rgb=rgb, depth=1.0 + z if reversed_z else z, bound=bound)
 
 
 def _fragment_depth(win: np.ndarray, corners: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:

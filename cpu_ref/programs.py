@@ -22,7 +22,9 @@ A program class declares, as class attributes, with the GLSL names:
 
 and two stages over whole batches (numpy, numba optional):
 ``vertex(attrs, u) -> (gl_Position (C, 4), {varying: (C, size)})`` and
-``fragment(varyings, u) -> colour (N, channels)``.  ``u`` is the
+``fragment(varyings, u) -> colour (N, channels)``; optionally a third,
+``bound(varyings, u, colour) -> (N, 3)``, the twin's declared float32 error
+per fragment (see :meth:`Program.bound`).  ``u`` is the
 :class:`Uniforms`: the transforms, ``u.lighting`` and the model's own uniforms
 as attributes (``u.u_bands``), each in the frame's precision;
 ``self.defines`` holds every define the GLSL program is compiled with (the
@@ -53,7 +55,8 @@ from typing import Any
 import numpy as np
 
 from ..runtime.errors import InputError
-from .lighting import LightingUniforms, intensity, interpolated_normal, normalize
+from . import rounding
+from .lighting import LightingUniforms, intensity, intensity_and_bound, interpolated_normal, normalize
 from .scene import MODEL_SPEC, SHADING_MODELS, Scene
 
 # GLSL types a user uniform may have: (components, scalar kind).
@@ -142,6 +145,17 @@ class Program:
 
     An instance is built per frame for its channels and defines:
     ``vertex_outputs`` and ``fragment_inputs`` are ``varyings`` sized for them.
+
+    A twin declares the error float32 rounding on a GLSL-conformant GPU may
+    cause in its shader by :meth:`bound`, per fragment; one that does not
+    declares none and its frames are held to the comparison's floor alone,
+    never to an allowance worked out from scene keys it may not read.  A
+    bound that needs values from the vertex stage (a vertex-lit model's
+    vertex bounds, to be interpolated) names them in ``bound_varyings``:
+    CPU-only varyings, not part of the GLSL interface, which the vertex stage
+    writes (and the fragment stage gets) only when the frame's bound is asked
+    for (``self.bounded``, set by :meth:`carry_bound`), so that plain frames
+    pay nothing for them.
     """
 
     name: str = ""
@@ -152,11 +166,21 @@ class Program:
     uniforms: Mapping[str, str] = {}
     grey: bool = False  # True: computes one channel for a grey scene (the built-ins)
     source: str = ""  # the file the class comes from (set by program_class), for messages
+    bound_varyings: tuple[Varying, ...] = ()  # CPU-only, written when self.bounded
+    bounded: bool = False  # the frame asks for the bound: the vertex stage writes bound_varyings
 
     def __init__(self, channels: int = 3, defines: Mapping[str, str] | None = None) -> None:
         self.channels = channels if self.grey else 3
         self.defines = dict(defines or {})
         self.vertex_outputs = self.fragment_inputs = tuple(v.sized(self.channels) for v in self.varyings)
+
+    def carry_bound(self) -> None:
+        """Prepare a frame that computes the bound: ``bounded`` True, and ``bound_varyings``
+        carried from the vertex stage to the fragment stage after the declared varyings."""
+        self.bounded = True
+        extra = tuple(v.sized(self.channels) for v in self.bound_varyings)
+        self.vertex_outputs = (*self.vertex_outputs, *extra)
+        self.fragment_inputs = (*self.fragment_inputs, *extra)
 
     def vertex(self, attrs: dict[str, np.ndarray], u: Uniforms):
         """Returns gl_Position (C, 4) and {varying name: (C, size)}."""
@@ -166,6 +190,19 @@ class Program:
         """Returns the colour (N, C) of N fragments from their varyings (N, size); C = self.channels."""
         raise NotImplementedError
 
+    def bound(self, varyings: dict[str, np.ndarray], u: Uniforms, colour: np.ndarray) -> np.ndarray:
+        """The bound (N, 3), >= 0, on |GPU colour - exact colour| that float32 rounding in this
+        model's GLSL can cause at each of N fragments, R, G, B; ``colour`` is what
+        :meth:`fragment` returned for them.
+
+        The default declares nothing: zeros, so the comparison's floor alone applies.  A
+        twin whose model amplifies rounding (a sharp exponent, a 1/m^2 roughness) declares
+        it from the blocks of :mod:`phongref.cpu_ref.rounding` (directions, dots, powers
+        with their amplification); docs/shading-models.md has the Cook-Torrance case.  A
+        grey built-in (``channels == 1``) may return (N, 1), replicated into R, G, B.
+        """
+        return np.zeros((len(colour), 3))
+
 
 class Gouraud(Program):
     """Vertex-lit: the equation at each vertex, the colour (C channels) interpolated."""
@@ -173,14 +210,25 @@ class Gouraud(Program):
     name = "gouraud"
     vertex_shader, fragment_shader = "gouraud.vert", "gouraud.frag"
     varyings = (Varying("v_intensity", 3, colour=True),)
+    bound_varyings = (Varying("v_intensity_bound", 3, colour=True),)
     grey = True
 
     def vertex(self, attrs, u):
         P, N = world(attrs, u)
-        return clip_position(attrs, u, P), {"v_intensity": intensity(P, N, u.lighting)}
+        if not self.bounded:
+            return clip_position(attrs, u, P), {"v_intensity": intensity(P, N, u.lighting)}
+        I, B = intensity_and_bound(P, N, u.lighting, rounding.VERTEX_POSITION, rounding.VERTEX_NORMAL)
+        # Interpolated with the intensity (weights >= 0 inside a triangle bound the interpolated
+        # error by the interpolated bound), with the interpolation's own rounding of |I|.
+        return clip_position(attrs, u, P), {"v_intensity": I,
+                                            "v_intensity_bound": B + rounding.INTERPOLATED * np.abs(I)}
 
     def fragment(self, varyings, u):
         return varyings["v_intensity"]
+
+    def bound(self, varyings, u, colour):
+        """The vertices' bounds, interpolated (their interpolation's rounding included)."""
+        return varyings["v_intensity_bound"]
 
 
 class Phong(Program):
@@ -211,6 +259,16 @@ class Phong(Program):
         # interpolated_normal does; (0, 0, 0) if they cancel.
         return intensity(P, varyings["v_normal"], u.lighting, renormalize=True)
 
+    def bound(self, varyings, u, colour):
+        """Per pixel, at the interpolated P and N, with their interpolation's rounding: P's
+        relative to its magnitude, N's over its interpolated length."""
+        P = varyings["v_position"]
+        position = rounding.VERTEX_POSITION + rounding.INTERPOLATED
+        if self.ambient_only:
+            return intensity_and_bound(P, np.zeros(P.shape, P.dtype), u.lighting, position, 0.0)[1]
+        normal = rounding.VERTEX_NORMAL + rounding.SQRT3 * rounding.INTERPOLATED
+        return intensity_and_bound(P, varyings["v_normal"], u.lighting, position, normal, renormalize=True)[1]
+
 
 class Flat(Program):
     """Once per polygon: at the average of its vertices, with its Newell normal."""
@@ -219,14 +277,22 @@ class Flat(Program):
     vertex_shader, fragment_shader = "flat.vert", "flat.frag"
     attributes = ("in_position", "in_normal", "in_face_center")
     varyings = (Varying("v_intensity", 3, flat=True, colour=True),)
+    bound_varyings = (Varying("v_intensity_bound", 3, flat=True, colour=True),)
     grey = True
 
     def vertex(self, attrs, u):
         P, N = world(attrs, u, position="in_face_center")
-        return clip_position(attrs, u), {"v_intensity": intensity(P, N, u.lighting)}
+        if not self.bounded:
+            return clip_position(attrs, u), {"v_intensity": intensity(P, N, u.lighting)}
+        I, B = intensity_and_bound(P, N, u.lighting, rounding.VERTEX_POSITION, rounding.VERTEX_NORMAL)
+        return clip_position(attrs, u), {"v_intensity": I, "v_intensity_bound": B}
 
     def fragment(self, varyings, u):
         return varyings["v_intensity"]
+
+    def bound(self, varyings, u, colour):
+        """The face's bound."""
+        return varyings["v_intensity_bound"]
 
 
 PROGRAMS: dict[str, type[Program]] = {"phong": Phong, "gouraud": Gouraud, "flat": Flat}

@@ -27,9 +27,11 @@ uniform vec3 u_Kd;
 uniform vec3 u_Ks;
 uniform float u_n;  // specular exponent, >= 0
 
-// A vector whose largest component is at most TINY times the largest component
-// of the points it was made from is treated as zero: its direction would be
-// float32 rounding (2^-22 is four float32 steps at 1).
+// A sum of unit vectors (L + V, interpolated normals) whose largest component
+// is at most TINY is treated as zero: its direction would be float32 rounding
+// (2^-22 is four float32 steps at 1).  A light within TINY times the points'
+// magnitude (|light| + |P|) of P, or of its tangent plane, is at it or in it:
+// four unit roundoffs, what float32 rounding of the points moves light - P by.
 const float TINY = 2.384185791015625e-7;
 
 // The largest |component|, the scale TINY is taken against.
@@ -39,11 +41,11 @@ float magnitude(vec3 v)
 }
 
 // v divided by its largest component, then normalized (no square overflows or
-// underflows in float32); vec3(0) when that component is <= TINY * ref.
-vec3 unit_or_zero(vec3 v, float ref)
+// underflows in float32); vec3(0) when that component is <= limit.
+vec3 unit_or_zero(vec3 v, float limit)
 {
     float m = magnitude(v);
-    if (!(m > TINY * ref))
+    if (!(m > limit))
         return vec3(0.0);
     v = v / m;
     return normalize(v);
@@ -52,7 +54,7 @@ vec3 unit_or_zero(vec3 v, float ref)
 // Interpolated unit normals made unit again; vec3(0) where they cancel.
 vec3 interpolated_normal(vec3 v)
 {
-    return unit_or_zero(v, 1.0);
+    return unit_or_zero(v, TINY);
 }
 
 // log(1 - d) for 0 <= d < 1 without the cancellation of forming 1 - d near 1.
@@ -87,26 +89,25 @@ vec3 intensity(vec3 P, vec3 N)
     vec3 V = unit_or_zero(u_eye - P, 0.0);
     bool has_V = V != vec3(0.0);
     for (int i = 0; i < NUM_LIGHTS; ++i) {
-        // L = normalize(light - P), scaled first; a light at P contributes nothing
+        // L = normalize(light - P), scaled first; a light at P contributes nothing:
+        // within band of it, TINY times the points' magnitude, float32's rounding of them
         vec3 Q = u_light_position[i];
-        // TINY is taken against the points' eye-relative magnitude, so that the
-        // rule does not depend on where the origin is (relative mode agrees).
-        float ref = max(magnitude(Q - u_eye), magnitude(P - u_eye));
-        vec3 L = unit_or_zero(Q - P, ref);
+        float band = TINY * magnitude(Q) + TINY * magnitude(P);  // no overflow at float32's largest
+        vec3 L = unit_or_zero(Q - P, band);
         if (L == vec3(0.0))
             continue;
         float NdotL = dot(N, L);
-        // A light within TINY * ref of the tangent plane, N.(light - P) <= TINY * ref,
+        // A light within band of the tangent plane, N.(light - P) <= band,
         // is in it: the side it is on would be rounding, and the specular, which does
         // not vanish as N.L -> 0+, would come and go with it.  Scaled as L is.
         float m = magnitude(Q - P);
-        bool above = NdotL > 0.0 && dot(N, (Q - P) / m) > TINY * (ref / m);
+        bool above = NdotL > 0.0 && dot(N, (Q - P) / m) > band / m;
         float specular = 0.0;
 #ifndef NO_SPECULAR
         bool defined = has_V;  // the eye at P: no specular
 #ifdef SPECULAR_BLINN
         // H = normalize(L + V); (N.H)^n, the seed's equation 1.7; L = -V: no specular
-        vec3 H = unit_or_zero(L + V, 1.0);
+        vec3 H = unit_or_zero(L + V, TINY);
         defined = defined && H != vec3(0.0);
         vec3 D = N - H;  // 1 - N.H = |N - H|^2 / 2
         float s = max(dot(N, H), 0.0);

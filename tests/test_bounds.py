@@ -11,6 +11,7 @@ import pytest
 
 import phongref
 from phongref.cli import main
+from phongref.cpu_ref import rounding
 from phongref.cpu_ref.output import Frame
 from phongref.validate import bounds, compare
 
@@ -46,7 +47,7 @@ def test_the_derived_bound_follows_the_counted_ulps():
     scene = phongref.load_scene(SEED.format(ip=1.0), shading={"specular_eval": "naive"})
     b = bounds.derived(scene)
     u = 2.0**-24
-    assert bounds.DOT == 38 * u and bounds.SPECULAR_BASE["phong"] == 133.5 * u
+    assert rounding.DOT == 38 * u and rounding.SPECULAR_BASE["phong"] == 133.5 * u
     expected = (10 + 6 + 4 + 1) * u + 100 * (133.5 * u + 2.0**-21 * math.log(2))
     assert b.relative == pytest.approx(expected, rel=1e-12)
     assert 8e-4 < b.relative < 8.5e-4  # below a quarter of an 8-bit step, relative
@@ -59,17 +60,17 @@ def test_the_derived_bound_follows_the_counted_ulps():
 
 
 def test_the_stable_forms_bound_is_absolute_and_grows_as_the_root_of_n():
-    from phongref.validate.bounds import specular_bound
+    from phongref.cpu_ref.rounding import specular_bound
 
     u = 2.0**-24
     scene = phongref.load_scene(SEED.format(ip=1.0))  # stable, the default
     b = bounds.derived(scene)
     assert b.relative == pytest.approx((10 + 6 + 4 + 1) * u, rel=1e-12)
-    assert b.scale == pytest.approx([0.5 * bounds.DOT + 0.5 * specular_bound(100.0)] * 3, rel=1e-12)
+    assert b.scale == pytest.approx([0.5 * rounding.DOT + 0.5 * specular_bound(100.0)] * 3, rel=1e-12)
     steep = bounds.derived(scene.with_overrides(material={"n": 1e6}))
     assert steep.relative == b.relative  # no exponent amplification
     assert steep.scale[0] / b.scale[0] == pytest.approx(
-        (0.5 * bounds.DOT + 0.5 * specular_bound(1e6)) / (0.5 * bounds.DOT + 0.5 * specular_bound(100.0)))
+        (0.5 * rounding.DOT + 0.5 * specular_bound(1e6)) / (0.5 * rounding.DOT + 0.5 * specular_bound(100.0)))
     naive = bounds.derived(scene.with_overrides(material={"n": 1e6}, shading={"specular_eval": "naive"}))
     assert naive.relative > 0.5 > 100 * max(steep.scale)  # the naive bound passes nearly anything there
 
@@ -216,10 +217,10 @@ RED_LIGHT = ("[image]\nwidth = 96\nheight = 96\n[material]\nka = 0.2\nkd = 0.5\n
 
 
 def test_the_scale_part_is_each_channels_own():
-    from phongref.validate.bounds import specular_bound
+    from phongref.cpu_ref.rounding import specular_bound
 
     grey = bounds.derived(phongref.load_scene(SEED.format(ip=1.0)))
-    one = 0.5 * bounds.DOT + 0.5 * specular_bound(100.0)  # the one number of a grey scene, as before
+    one = 0.5 * rounding.DOT + 0.5 * specular_bound(100.0)  # the one number of a grey scene, as before
     assert grey.scale[0] == grey.scale[1] == grey.scale[2] == pytest.approx(one, rel=1e-15)
     red = bounds.derived(phongref.load_scene(RED_LIGHT))
     assert red.relative == grey.relative
@@ -227,7 +228,7 @@ def test_the_scale_part_is_each_channels_own():
     assert red.scale[0] == pytest.approx(1000 * grey.scale[0], rel=1e-12)
     # Each channel's own Kd and Ks too: a material without green's specular term.
     plain = bounds.derived(phongref.load_scene(SEED.format(ip=1.0), material={"ks": [0.5, 0.0, 0.5]}))
-    assert plain.scale[1] == pytest.approx(0.5 * bounds.DOT, rel=1e-12) and plain.scale[0] == grey.scale[0]
+    assert plain.scale[1] == pytest.approx(0.5 * rounding.DOT, rel=1e-12) and plain.scale[0] == grey.scale[0]
 
 
 def test_a_red_light_passes_the_correct_shader(tmp_path, capsys):

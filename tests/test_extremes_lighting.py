@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import phongref
-from phongref.validate.bounds import specular_bound
+from phongref.cpu_ref.rounding import specular_bound
 from study.extremes.lighting import (ANALYTIC_ABS, ANALYTIC_REL, BY_NAME, PEAK, REFUSED, RENDERED, hand, measure,
                                      refusal)
 from tolerances import DIFFUSE_F32_TOL

@@ -6,7 +6,7 @@ import pytest
 
 import phongref
 from phongref.cpu_ref.lighting import TINY, LightingUniforms, _log1m, intensity, interpolated_normal
-from phongref.validate.bounds import specular_bound
+from phongref.cpu_ref.rounding import specular_bound
 from phongref.cpu_ref.scene import Lights, Material, PointLight, Scene, Shading
 from phongref.gpu.programs import scene_defines
 from tolerances import (AMBIENT_ONLY_TOL, DIFFUSE_F32_TOL, EXACT_TOL, FAR_LIGHT_TOL, FLOAT32_TOL,
@@ -177,14 +177,21 @@ def test_a_light_at_the_shaded_point_contributes_nothing(ft):
     assert intensity(P, UP.astype(ft), at)[0, 0] == pytest.approx(0.2, abs=EXACT_TOL)
 
 
-def test_a_light_within_tiny_of_the_point_contributes_nothing_and_one_beyond_does():
-    # the rule: |light - P| <= TINY * the points' largest component measured from the eye
-    # counts as at the point; the eye at (0, 0, 5) makes that 4 TINY here
+def test_a_light_within_its_precisions_band_of_the_point_contributes_nothing_and_one_beyond_does():
+    # the rule: |light - P| <= BAND (four unit roundoffs of the precision) times |light| + |P|
+    # counts as at the point: 2 TINY here in float32, 2^-50 in float64, so a light 1.5 TINY
+    # away is at the point in float32 and lit in float64, as each precision resolves it
     P = np.array([[0.0, 0.0, 1.0]])
-    inside = uniforms([(0.0, 0.0, 1.0 + 3.5 * TINY)], eye=(0.0, 0.0, 5.0))
-    outside = uniforms([(0.0, 0.0, 1.0 + 8 * TINY)], eye=(0.0, 0.0, 5.0))
-    assert intensity(P, UP, inside)[0, 0] == pytest.approx(0.2, abs=EXACT_TOL)
-    assert intensity(P, UP, outside)[0, 0] == pytest.approx(1.2, abs=LIGHT_BEYOND_TINY_TOL)
+    near = uniforms([(0.0, 0.0, 1.0 + 1.5 * TINY)], eye=(0.0, 0.0, 5.0))
+    beyond = uniforms([(0.0, 0.0, 1.0 + 4 * TINY)], eye=(0.0, 0.0, 5.0))
+    assert intensity(P.astype(np.float32), UP.astype(np.float32), near)[0, 0] == pytest.approx(0.2, abs=EXACT_TOL)
+    assert intensity(P, UP, near)[0, 0] == pytest.approx(1.2, abs=LIGHT_BEYOND_TINY_TOL)
+    assert intensity(P.astype(np.float32), UP.astype(np.float32), beyond)[0, 0] == pytest.approx(1.2, abs=1e-6)
+    assert intensity(P, UP, beyond)[0, 0] == pytest.approx(1.2, abs=LIGHT_BEYOND_TINY_TOL)
+    # float64 at its own band: 1.5 of it is at the point, 4 of it lit
+    band = 2.0 ** -51 * 2
+    assert intensity(P, UP, uniforms([(0.0, 0.0, 1.0 + 0.5 * band)], eye=(0.0, 0.0, 5.0)))[0, 0] == \
+        pytest.approx(0.2, abs=EXACT_TOL)
 
 
 @pytest.mark.parametrize("normals", ["face", "averaged"])

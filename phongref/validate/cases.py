@@ -71,8 +71,8 @@ class CpuRender:
 
 def render_cpu(prepared: pipeline.PreparedScene, options: pipeline.CpuOptions,
                target: pipeline.RasterTarget | None = None) -> CpuRender:
-    """Render the CPU reference with its edge pixels, silhouette pixels and edge fragments, then
-    time a warm frame.
+    """Render the CPU reference with its edge pixels, silhouette pixels, edge fragments and float32
+    bound image (``frame.bound``), then time a warm frame.
 
     The first render is the warm-up of the timed one: it runs every kernel the timed frame
     runs (compiling them in a fresh process) and sizes the target's buffers.  Given a
@@ -81,11 +81,12 @@ def render_cpu(prepared: pipeline.PreparedScene, options: pipeline.CpuOptions,
     margin = compare.edge_margin(options.snap_bits)
     if target is None:
         target = pipeline.RasterTarget()
-        frame, geometry = pipeline.render_with_geometry(prepared, options, target=target, edge_margin=margin)
+        frame, geometry = pipeline.render_with_geometry(prepared, options, target=target, edge_margin=margin,
+                                                        bound=True)
         _, ms = _timed_ms(pipeline.render_with_geometry, prepared, options, target=target)
     else:
         (frame, geometry), ms = _timed_ms(pipeline.render_with_geometry, prepared, options, target=target,
-                                          edge_margin=margin)
+                                          edge_margin=margin, bound=True)
     H, W = frame.alpha.shape
     return CpuRender(frame, geometry.edge_pixels(H, W, margin), ms, options, geometry.edge_fragments,
                      depth.scene_depth_bound(prepared, frame.depth, geometry, target.prim_id, options.snap_bits),

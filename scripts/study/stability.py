@@ -7,7 +7,7 @@ through the peak, where R = V) at n = 1e4, 1e6 and 1e8: for each
 ``specular_eval``, the GPU (float32) and the CPU reference in float32 against
 the CPU reference in float64 with the stable form, max |difference| over
 covered pixels and the count of non-finite pixels, beside the bound
-``specular_bound(n)`` of cpu_ref/lighting.py.  One point of the highlight is
+``specular_bound(n)`` of cpu_ref/rounding.py.  One point of the highlight is
 also evaluated with mpmath (50 digits) to show that the float64 reference is
 right there: the float64 equation against it, both forms.
 """
@@ -22,7 +22,7 @@ import numpy as np
 
 import phongref
 from phongref.cpu_ref.lighting import LightingUniforms, intensity
-from phongref.validate.bounds import specular_bound
+from phongref.cpu_ref.rounding import specular_bound
 
 EXPONENTS = (1e4, 1e6, 1e8)
 
