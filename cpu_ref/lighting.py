@@ -297,6 +297,7 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
     # the bound, in float64: each channel's error and the magnitude of its sum
     er = eg = eb = 0.0
     ar, ag, ab = abs(np.float64(r)), abs(np.float64(g)), abs(np.float64(b))
+    terms = 1  # the ambient, then each light that contributes (adding 0 rounds nothing)
     lights = u_light_position.shape[0] if diffuse_on or specular_on else 0  # else ambient only
     Vx = Vy = Vz = ft(0)
     has_V = False
@@ -317,6 +318,7 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
         Lx, Ly, Lz, has_L = _unit(Qx - Px, Qy - Py, Qz - Pz, limit, ft)
         if not has_L:
             if bounded:  # float32 may light it from any direction: its whole contribution
+                terms += 1
                 er, ar = _undecided(er, ar, u_light_ip[i, 0], u_Kd[0], u_Ks[0], 1.0, 0.0, 1.0)
                 if rgb:
                     eg, ag = _undecided(eg, ag, u_light_ip[i, 1], u_Kd[1], u_Ks[1], 1.0, 0.0, 1.0)
@@ -405,6 +407,7 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
                 else:
                     error_S = power(np.float64(s), error_s, np.float64(u_n))
                 spec_hi = np.float64(specular) + error_S
+        terms += 1
         if above and NL > undecided:
             er, ar = _lit(er, ar, u_light_ip[i, 0], u_Kd[0], u_Ks[0], NL, error_NL, specular, error_S)
             if rgb:
@@ -419,7 +422,7 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
     if rgb:
         I[k, 1], I[k, 2] = g, b
     if bounded:
-        terms = lights + 1  # the sum's rounding: relative to its terms' magnitudes
+        # the sum's rounding: relative to its terms' magnitudes
         B[k, 0] = er + sum_rounding(ar, terms)
         if rgb:
             B[k, 1], B[k, 2] = eg + sum_rounding(ag, terms), eb + sum_rounding(ab, terms)

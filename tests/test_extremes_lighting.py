@@ -38,13 +38,24 @@ def test_extreme_lighting_scene_beyond_the_renderers_is_refused(name, model, tmp
         assert runs["cpu"]["code"] == 2 and case.refused in runs["cpu"]["err"] and not runs["cpu"]["written"]
 
 
+# The light 1e-9 off the face's plane or above its centre: float32 cannot resolve it where it
+# lights the face (flat's centre is in the plane: both give the in-plane value).
+UNRESOLVED = {("off_plane_1e-9_n_1", "phong"), ("off_plane_1e-9_n_1", "gouraud"), ("off_plane_1e-9", "flat")}
+
+
 @pytest.mark.parametrize("name,model", RENDERED, ids=[f"{n}-{m}" for n, m in RENDERED])
 def test_extreme_lighting_scene(name, model, gl_context):
     case = BY_NAME[name]
     m = measure(case, model)
     assert m.covered > 0
     assert m.nonfinite == 0
-    assert m.passed and m.max_abs <= m.bound, (m.max_abs, m.bound)
+    if (name, model) in UNRESOLVED:
+        # float32 cannot tell where the light is; the float64 reference is exact (below), the
+        # GPU within the reference's per-pixel bound, and the pixels unverifiable, not passed
+        assert m.within_bound and m.unverifiable > 0, (m.within_bound, m.unverifiable)
+    else:
+        assert m.passed and m.max_abs <= m.bound, (m.max_abs, m.bound)
+        assert m.within_bound
     # coverage is the lighting's business only through the geometry, the same in every case:
     # mismatches only at edge pixels
     assert m.off_edge_mismatch == 0, m.coverage_mismatch

@@ -17,7 +17,6 @@ from typing import Callable
 import numpy as np
 
 import phongref
-from phongref.cpu_ref.lighting import TINY
 from phongref.cpu_ref.mesh import load_mesh
 
 # GPU against the CPU reference in float64 is held to check's derived rule (phongref.compare with
@@ -90,15 +89,12 @@ def hand(scene: dict, point=FACE_CENTRE, normal=FACE_NORMAL) -> np.ndarray:
     for light in points:
         Q = mpmath.matrix([mpmath.mpf(c) for c in light["position"]])
         d = Q - P
-        # a light within TINY of the point (against the points' largest component relative to the
-        # eye) is at it: nothing
-        magnitude = max(max(abs(x) for x in Q - E), max(abs(x) for x in P - E))
-        if max(abs(x) for x in d) <= TINY * magnitude:
+        # exactly: a light at the point contributes nothing, one behind or in the tangent plane nothing
+        if all(x == 0 for x in d):
             continue
         L = d / mpmath.norm(d)
         NL = sum(N[i] * L[i] for i in range(3))
-        # behind the surface, or within TINY of its plane (N.d against the same magnitude): nothing
-        if NL <= 0 or sum(N[i] * d[i] for i in range(3)) <= TINY * magnitude:
+        if NL <= 0:
             continue
         R = 2 * NL * N - L
         RV = sum(R[i] * V[i] for i in range(3))
@@ -200,18 +196,19 @@ CASES = [
          "light in the face's plane, 3 away, n = 1", expected=hand, expected_models=MODELS),
     Case("off_plane_1e-9_n_1", _with({"model": CUBE}, material={"n": 1.0},
                                      lights={"points": [{"position": [3.0, 0.5, HALF + 1e-9]}]}),
-         "light 1e-9 off the face's plane, 3 away, n = 1 (within TINY: in it)", expected=hand, expected_models=MODELS),
+         "light 1e-9 off the face's plane, 3 away, n = 1 (float32 cannot tell: unverifiable)", expected=hand,
+         expected_models=("flat",)),
     Case("off_plane_1e-5_n_1", _with({"model": CUBE}, material={"n": 1.0},
                                      lights={"points": [{"position": [3.0, 0.5, HALF + 1e-5]}]}),
-         "light 1e-5 off the face's plane, 3 away, n = 1 (beyond TINY: lit)", expected=hand,
+         "light 1e-5 off the face's plane, 3 away, n = 1 (lit)", expected=hand,
          expected_models=("flat",)),
     Case("off_plane_1e-9", _with({"model": CUBE}, lights={"points": [{"position": [0.0, 0.0, HALF + 1e-9]}]}),
-         "light 1e-9 above the face centre (within TINY: at the point)", expected=hand, expected_models=("flat",)),
+         "light 1e-9 above the face centre (float32 cannot tell: unverifiable)", expected=hand, expected_models=("flat",)),
     Case("above_1e-6", _with({"model": CUBE}, lights={"points": [{"position": [0.0, 0.0, HALF + 1e-6]}]}),
-         "light 1e-6 above the face centre (within TINY of the eye-relative magnitude, 1.3e-6: at it)",
+         "light 1e-6 above the face centre (lit along the normal)",
          expected=hand, expected_models=("flat",)),
     Case("above_1e-5", _with({"model": CUBE}, lights={"points": [{"position": [0.0, 0.0, HALF + 1e-5]}]}),
-         "light 1e-5 above the face centre (beyond TINY: lit along the normal)", expected=hand,
+         "light 1e-5 above the face centre (lit along the normal)", expected=hand,
          expected_models=("flat",)),
     Case("at_vertex", _vertex_light, "light on the tilted cube's nearest vertex",
          expected=ambient, expected_models=("gouraud", "flat")),
@@ -268,6 +265,9 @@ class Measured:
     off_edge_mismatch: int  # of them, pixels that are not edge pixels
     vs_expected: float | None  # max |CPU float64 - hand value| over covered pixels
     expected_tol: float | None
+    # the per-pixel rule: GPU within 1e-3 + the reference's bound image at every pixel both cover
+    within_bound: bool = True
+    unverifiable: int = 0  # pixels whose bound exceeds an 8-bit step (1/256) in some channel
 
 
 def measure(case: Case, model: str, specular_eval: str = "stable") -> Measured:
@@ -287,9 +287,23 @@ def measure(case: Case, model: str, specular_eval: str = "stable") -> Measured:
         value = case.expected(source)
         vs_expected = float(np.abs(cpu_rgb - value).max())
         tol = ANALYTIC_ABS + ANALYTIC_REL * float(np.abs(value).max()) + case.expected_extra
+    within, unverifiable = _per_pixel(source, gpu, reference)
     return Measured(int(reference.coverage.sum()), float(result.max_abs),
                     result.threshold + result.scale_threshold + result.relative_threshold * top, result.passed,
-                    nonfinite, int(mismatch.sum()), int((mismatch & ~reference.edges).sum()), vs_expected, tol)
+                    nonfinite, int(mismatch.sum()), int((mismatch & ~reference.edges).sum()), vs_expected, tol,
+                    within, unverifiable)
+
+
+def _per_pixel(source: dict, gpu, reference) -> tuple[bool, int]:
+    """(GPU within 1e-3 + the CPU reference's bound image wherever both cover, the count of
+    unverifiable pixels: a bound above 1/256 in some channel)."""
+    from phongref.cpu_ref import pipeline
+
+    frame, _ = pipeline.render_with_geometry(pipeline.prepare(phongref.load_scene(source)), bound=True)
+    both = gpu.coverage & reference.coverage
+    diff = np.abs(gpu.rgba[..., :3].astype(np.float64) - reference.rgba[..., :3].astype(np.float64))[both]
+    bound = frame.bound[both]
+    return bool(np.all(diff <= 1e-3 + bound)), int(np.count_nonzero((frame.bound > 1 / 256).any(axis=-1)))
 
 
 def refusal(case: Case, model: str, folder) -> dict:
