@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from ..runtime.jit_cache import numba  # numba, once its first kernel runs
 import numpy as np
 
-from . import raster, representable, silhouette
+from . import raster, representable, rounding, silhouette
 from . import ties as depth_ties
 from ..runtime import threads
 from .clip import clip, clip_planes
@@ -523,6 +523,12 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
         bound_image = np.zeros((H * W, 3))
         bound_image[visible] = bounds
         bound_image = np.ascontiguousarray(bound_image.reshape(H, W, 3)[::-1])
+        if prog.declares_bound and np.any(qual != raster.FLAT):
+            # interpolated varyings: the vertices' window positions round too, which moves
+            # where in the triangle a pixel samples (a twin declaring nothing gets nothing)
+            owner = np.full(H * W, -1, np.int64)
+            owner[visible] = 0 if len(parts) == 1 else _model_of(parts, prim_id.reshape(-1)[visible])
+            bound_image += rounding.window_shift(rgb, owner.reshape(H, W)[::-1], max(W, H))
     frame = Frame(rgb=rgb, alpha=alpha, depth=z, bound=bound_image)
     return frame, WindowGeometry(win, prims, scene.shading.cull, edges, options.snap_bits, *_corner_models(parts))
 

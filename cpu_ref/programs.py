@@ -203,6 +203,12 @@ class Program:
         """
         return np.zeros((len(colour), 3))
 
+    @property
+    def declares_bound(self) -> bool:
+        """Whether the class declares its error (overrides :meth:`bound`): then the pipeline
+        adds what the rounding of the vertices' window positions does to interpolated values."""
+        return type(self).bound is not Program.bound
+
 
 class Gouraud(Program):
     """Vertex-lit: the equation at each vertex, the colour (C channels) interpolated."""
@@ -221,7 +227,7 @@ class Gouraud(Program):
         # Interpolated with the intensity (weights >= 0 inside a triangle bound the interpolated
         # error by the interpolated bound), with the interpolation's own rounding of |I|.
         return clip_position(attrs, u, P), {"v_intensity": I,
-                                            "v_intensity_bound": B + rounding.INTERPOLATED * np.abs(I)}
+                                            "v_intensity_bound": B + rounding.PLANE * np.abs(I)}
 
     def fragment(self, varyings, u):
         return varyings["v_intensity"]
@@ -263,10 +269,10 @@ class Phong(Program):
         """Per pixel, at the interpolated P and N, with their interpolation's rounding: P's
         relative to its magnitude, N's over its interpolated length."""
         P = varyings["v_position"]
-        position = rounding.VERTEX_POSITION + rounding.INTERPOLATED
+        position = rounding.VERTEX_POSITION + rounding.PLANE
         if self.ambient_only:
             return intensity_and_bound(P, np.zeros(P.shape, P.dtype), u.lighting, position, 0.0)[1]
-        normal = rounding.VERTEX_NORMAL + rounding.SQRT3 * rounding.INTERPOLATED
+        normal = rounding.VERTEX_NORMAL + rounding.SQRT3 * rounding.PLANE
         return intensity_and_bound(P, varyings["v_normal"], u.lighting, position, normal, renormalize=True)[1]
 
 

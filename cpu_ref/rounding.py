@@ -131,11 +131,21 @@ TRANSFORM = 4 * U + ROUNDED
 # (lighting.glsl's scaling) 2.5 ULP = 5u, dot(v, v) 3u halved by the root, inversesqrt 2 ULP
 # = 4u, the product 1u.
 NORMALIZE = 1 * U + 5 * U + 1.5 * U + 4 * U + 1 * U
+# An interpolated attribute per pixel, relative to its magnitude: a rasterizer's plane
+# equations for a/w and 1/w evaluated from the window's or a tile's origin, where they may be
+# larger than at the pixel (llvmpipe measured 25u on a constant attribute), more than the
+# frame-level INTERPOLATED's 10u of weights normalized at the pixel.
+PLANE = 32 * U
 # A vertex's world position, absolute per component: TRANSFORM times its largest component.
 VERTEX_POSITION = TRANSFORM
 # A vertex's world normal normalize(u_normal_matrix * in_normal), in norm: its input and the
 # product's rounding (sqrt(3) components), then normalize's own.
 VERTEX_NORMAL = NORMALIZE + SQRT3 * TRANSFORM
+# A vertex's window position (gl_Position, the divide by w, the viewport), absolute in pixels
+# relative to the viewport's larger side: the clip transform 5u, the division 5u, the viewport's
+# scale and offset 2u.  The attributes a fragment gets are those of a point that far off, and
+# a triangle's three corners move independently: twice it, times the value's gradient.
+WINDOW_POSITION = 12 * U
 # The smallest distance a block divides by: below it every direction is unknown anyway.
 _NEAR_ZERO = 1e-300
 _BELOW_ONE = 1.0 - 2.0**-53  # log1p(-d) stays finite; the clamp makes d >= 1 give 0
@@ -164,7 +174,7 @@ def specular_bound(n: float) -> float:
 
 
 @numba.njit(cache=True)
-def attribute(magnitude, relative=VERTEX_POSITION + INTERPOLATED):
+def attribute(magnitude, relative=VERTEX_POSITION + PLANE):
     """Absolute error per component of a point of largest component ``magnitude``:
     ``relative`` times it (default: a vertex position, then interpolated)."""
     return relative * magnitude
@@ -282,3 +292,30 @@ def sum_rounding(magnitude, terms):
     ``magnitude`` (the sum of the terms' absolute values): the uniforms' rounding
     (three per product), the products and the sums."""
     return (3 * ROUNDED + PRODUCTS + terms * U) * magnitude
+
+
+def window_shift(value: np.ndarray, owner: np.ndarray, size: int) -> np.ndarray:
+    """Bound (H, W, C) on what the float32 rounding of the vertices' window positions can do to
+    interpolated values: the value's gradient (the largest difference to a neighbour pixel of
+    the same model, along x and along y) times ``2 * WINDOW_POSITION * size`` pixels.
+
+    value : (H, W, C) float    the frame's values (0 where ``owner`` < 0)
+    owner : (H, W) int         the model each pixel shows, -1 on the background
+    size : int                 the viewport's larger side, pixels
+
+    Plain numpy, not a kernel: it runs once per bound frame.
+    """
+    value = np.asarray(value, np.float64)
+    gradient = np.zeros(value.shape)
+    for axis in (0, 1):
+        steepest = np.zeros(value.shape)
+        n = value.shape[axis]
+        for a, b in ((slice(1, n), slice(0, n - 1)), (slice(0, n - 1), slice(1, n))):
+            here, there = [slice(None)] * 2, [slice(None)] * 2
+            here[axis], there[axis] = a, b
+            here, there = tuple(here), tuple(there)
+            same = (owner[here] == owner[there]) & (owner[here] >= 0)
+            difference = np.abs(value[here] - value[there]) * same[..., None]
+            steepest[here] = np.maximum(steepest[here], difference)
+        gradient += steepest
+    return gradient * (2 * WINDOW_POSITION * size)

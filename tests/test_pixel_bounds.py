@@ -61,7 +61,7 @@ def test_the_bound_covers_a_float32_render_at_every_pixel_and_channel(name, buil
 
 def test_the_bound_is_not_absurdly_loose_on_the_demos():
     # measured over the 24 demo renders (8 demos x phong, gouraud, flat at 48x48): error / bound
-    # median 0.02, 99th percentile 0.15, max 0.20 (the float32 CPU as the GPU)
+    # median 0.011, 99th percentile 0.038, max 0.069 (the float32 CPU as the GPU)
     r = np.concatenate([ratios(*render_pair(d.scene(m, (SIZE, SIZE)))).ravel() for d in DEMOS for m in MODELS])
     print(f"demos: error / bound median {np.median(r):.3g}, p99 {np.percentile(r, 99):.3g}, max {r.max():.3g}")
     assert r.max() <= 1.0
@@ -114,10 +114,12 @@ def test_a_sharp_exponent_widens_only_where_the_specular_is_visible(specular_eva
     sharp, _, inside = render_pair(scene(1e4))
     diffuse, _, _ = render_pair(scene(1e4, ks=0.0))
     specular = (sharp.rgb - diffuse.rgb)[..., 0]  # Ks Ip (R.V)^n
+    # at the pixel or a neighbour: the window-position term takes the value's gradient from them
+    near = lambda mask: mask | np.roll(mask, 1, 0) | np.roll(mask, -1, 0) | np.roll(mask, 1, 1) | np.roll(mask, -1, 1)  # noqa: E731
     widened = (sharp.bound - diffuse.bound)[..., 0] > 1e-6
-    assert widened.any() and not np.any(widened & (specular < 1e-7))
+    assert widened.any() and not np.any(widened & ~near(specular >= 1e-7))
     # ambient and diffuse are not amplified: where the specular is invisible the bound is theirs
-    dark = sharp.covered & (specular < 1e-30)
+    dark = sharp.covered & ~near(specular >= 1e-30)
     assert dark.any() and np.allclose(sharp.bound[dark], diffuse.bound[dark], rtol=1e-6, atol=1e-12)
     if specular_eval == "naive":  # the power's amplification where it shows: n e s^(n-1)
         assert sharp.bound[..., 0].max() > 1e-3 > diffuse.bound[..., 0].max()
@@ -254,3 +256,25 @@ def test_render_cpu_of_check_carries_the_bound():
     prepared = pipeline.prepare(phongref.load_scene(SEED))
     cpu = cases.render_cpu(prepared, pipeline.CpuOptions())
     assert cpu.frame.bound is not None and cpu.fragments.bound is not None
+
+
+def test_the_cook_torrance_twin_declares_the_1_over_m2_amplification_of_its_highlight(gl_context):
+    # issue 17 item 5: at roughness 0.05 the correct shader is off by more than the floor (1.3e-3
+    # at 128x128, 3.5e-3 at 512x512 on llvmpipe: D's exponent amplifies N.H's error by 2/(m^2 c^3));
+    # the twin's bound covers it at every pixel, and leaves most of the image verifiable
+    from pathlib import Path
+
+    from phongref.gpu import render as gpu_render
+    folder = Path(__file__).resolve().parent.parent / "examples" / "cook_torrance"
+    scene = phongref.load_scene(folder / "scene.toml", image={"width": 128, "height": 128})
+    prepared = pipeline.prepare(scene)
+    f64, geometry = pipeline.render_with_geometry(prepared, bound=True)
+    f32 = pipeline.render(prepared, pipeline.CpuOptions(precision="float32"))
+    gpu = gpu_render.render(prepared, gl_context)
+    inside = f64.covered & gpu.covered & ~geometry.edge_pixels(128, 128, EDGE_MARGIN)
+    error = np.abs(np.asarray(gpu.rgb, np.float64) - f64.rgb)[inside]
+    assert error.max() > 1e-3  # the floor alone fails the correct shader
+    assert np.all(error <= f64.bound[inside])
+    assert ratios(f64, f32, inside).max() <= 1.0
+    unverifiable = (f64.bound[inside] > UNVERIFIABLE).any(axis=-1)
+    assert 0 < unverifiable.sum() < 0.02 * inside.sum()  # the highlight's peak only
