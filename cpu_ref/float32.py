@@ -3,7 +3,7 @@
 The GLSL programs compute in float32, and so does the CPU reference with
 ``precision = "float32"``; the scene loader, the float32 refusals
 (:mod:`.representable`) and the float32 rounding bounds
-(:mod:`phongref.validate.bounds`) are derived from these constants.  Plain
+(:mod:`.rounding`, :mod:`phongref.validate.bounds`) are derived from these constants.  Plain
 numbers, no numpy, so that anything may import them (the command line's
 ``--help`` included).
 """

@@ -170,13 +170,14 @@ def _evaluate(P, N, u: LightingUniforms, renormalize: bool, errors: tuple[float,
     flat_N = np.ascontiguousarray(N.reshape(-1, 3), dtype=P.dtype)
     I = np.empty((len(flat_P), C), dtype=P.dtype)
     bounded = errors is not None
-    # the bound's image, or a stand-in the kernel does not write: plain frames pay nothing for it
-    B = np.empty((len(flat_P) if bounded else 1, C), np.float64)
+    # the bound's image, or None: the kernels are compiled without the bound's code for None
+    # (numba prunes `B is not None` by the argument's type), so plain frames pay nothing for it
+    B = np.empty((len(flat_P), C), np.float64) if bounded else None
     position_error, normal_error = errors if bounded else (0.0, 0.0)
     _intensity_batch(
         flat_P, flat_N, u.u_eye.astype(P.dtype), u.u_light_position.astype(P.dtype), cast(u.u_light_ip).reshape(-1, C),
         values(u.u_Ia), values(u.u_Ka), values(u.u_Kd), values(u.u_Ks), ft(u.u_n), u.blinn, u.stable,
-        u.diffuse_on, u.specular_on, renormalize, ft, I, ft(BAND[P.dtype]), bounded, position_error, normal_error, B,
+        u.diffuse_on, u.specular_on, renormalize, ft, I, ft(BAND[P.dtype]), position_error, normal_error, B,
     )
     shape = P.shape[:-1]
     return I.reshape(*shape, C), (B.reshape(*shape, C) if bounded else None)
@@ -261,7 +262,7 @@ def interpolated_normal(v: np.ndarray) -> np.ndarray:
 
 @numba.njit(cache=True)
 def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u_Ia, u_Ka, u_Kd, u_Ks, u_n, blinn,
-                  stable, diffuse_on, specular_on, ft, I, k, band, bounded, position_error, error_N, B):
+                  stable, diffuse_on, specular_on, ft, I, k, band, position_error, error_N, B):
     """The equation at one point into I[k, :C]; the same steps as shaders/lighting.glsl.
 
     u_light_ip : (L, C) array, u_Ia ... u_Ks : C-tuples; the geometry once per
@@ -285,7 +286,7 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
     as |R - V|^2 / 2 (1 - N.H as |N - H|^2 / 2), no cancellation; otherwise
     the seed's pow(max(R.V, 0), n).
 
-    bounded: also B[k, :C], float64, the float32 rounding bound of the value
+    B not None: also B[k, :C], float64, the float32 rounding bound of the value
     (:func:`intensity_and_bound`; P's error ``position_error`` relative to its
     largest component, N's ``error_N`` in norm), from the blocks of
     :mod:`.rounding`, per light from what it contributes here.
@@ -305,7 +306,7 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
     if lights:
         # V = normalize(u_eye - P), scaled first; zero only with the eye exactly at P
         Vx, Vy, Vz, has_V = _unit(u_eye[0] - Px, u_eye[1] - Py, u_eye[2] - Pz, ft(0), ft)
-        if bounded:
+        if B is not None:
             error_P = position_error * np.float64(_magnitude(Px, Py, Pz))
             error_V = direction(error_P, ROUNDED * np.float64(_magnitude(u_eye[0], u_eye[1], u_eye[2])),
                                 _distance(u_eye[0], u_eye[1], u_eye[2], Px, Py, Pz))
@@ -317,7 +318,7 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
         limit = band * _magnitude(Qx, Qy, Qz) + band * _magnitude(Px, Py, Pz)  # no overflow
         Lx, Ly, Lz, has_L = _unit(Qx - Px, Qy - Py, Qz - Pz, limit, ft)
         if not has_L:
-            if bounded:  # float32 may light it from any direction: its whole contribution
+            if B is not None:  # float32 may light it from any direction: its whole contribution
                 terms += 1
                 er, ar = _undecided(er, ar, u_light_ip[i, 0], u_Kd[0], u_Ks[0], 1.0, 0.0, 1.0)
                 if rgb:
@@ -342,7 +343,7 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
             Dx, Dy, Dz = Nx - Hx, Ny - Hy, Nz - Hz  # 1 - N.H = |N - H|^2 / 2
             if not stable:
                 s = max(Nx * Hx + Ny * Hy + Nz * Hz, ft(0))
-            if bounded:
+            if B is not None:
                 Hlength = _distance(Lx, Ly, Lz, -Vx, -Vy, -Vz)
         elif defined:
             # R = 2 (N.L) N - L, the mirror direction of L about N; (R.V) clamped (eq. 1.5)
@@ -350,9 +351,10 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
             Dx, Dy, Dz = Rx - Vx, Ry - Vy, Rz - Vz  # 1 - R.V = |R - V|^2 / 2
             if not stable:
                 s = max(Rx * Vx + Ry * Vy + Rz * Vz, ft(0))
-        d = ft(0.5) * (Dx * Dx + Dy * Dy + Dz * Dz)
+        d = ft(0)
         if defined:
             if stable:
+                d = ft(0.5) * (Dx * Dx + Dy * Dy + Dz * Dz)
                 # d >= 1 is R.V <= 0: no specular (the clamp); n = 0 gives 1 below
                 specular = np.exp(u_n * _log1m(d, ft)) if d < ft(1) else ft(0)
             else:
@@ -373,7 +375,7 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
             if rgb:
                 g += u_light_ip[i, 1] * (u_Kd[1] * NdotL + u_Ks[1] * specular)
                 b += u_light_ip[i, 2] * (u_Kd[2] * NdotL + u_Ks[2] * specular)
-        if not bounded:
+        if B is None:
             continue
         # The bound of this light's term: N.L's error from N, L (P and the light rounded at
         # their magnitudes, over |light - P|), the specular's over the interval its base may
@@ -421,7 +423,7 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
     I[k, 0] = r
     if rgb:
         I[k, 1], I[k, 2] = g, b
-    if bounded:
+    if B is not None:
         # the sum's rounding: relative to its terms' magnitudes
         B[k, 0] = er + sum_rounding(ar, terms)
         if rgb:
@@ -454,7 +456,7 @@ def _undecided(error, magnitude, ip, kd, ks, NL, error_NL, spec_hi):
 
 @numba.njit(cache=True, parallel=True)
 def _intensity_batch(P, N, u_eye, u_light_position, u_light_ip, u_Ia, u_Ka, u_Kd, u_Ks, u_n, blinn, stable,
-                     diffuse_on, specular_on, renormalize, ft, I, band, bounded, position_error, normal_error, B):
+                     diffuse_on, specular_on, renormalize, ft, I, band, position_error, normal_error, B):
     # renormalize is a runtime switch (one compiled kernel either way); fused here,
     # Phong's normal is made unit in registers instead of in a pass over memory of
     # its own (a 1024x1024 frame's ~600k normals read and written once more).
@@ -462,12 +464,12 @@ def _intensity_batch(P, N, u_eye, u_light_position, u_light_ip, u_Ia, u_Ka, u_Kd
         Nx, Ny, Nz = N[k, 0], N[k, 1], N[k, 2]
         error_N = normal_error
         if renormalize:
-            if bounded:  # the interpolated normal's error, over its length
+            if B is not None:  # the interpolated normal's error, over its length
                 error_N = normal(normal_error, _distance(Nx, Ny, Nz, ft(0), ft(0), ft(0)))
             Nx, Ny, Nz, _ = _unit(Nx, Ny, Nz, ft(TINY), ft)
         _intensity_at(P[k, 0], P[k, 1], P[k, 2], Nx, Ny, Nz, u_eye, u_light_position,
                       u_light_ip, u_Ia, u_Ka, u_Kd, u_Ks, u_n, blinn, stable, diffuse_on, specular_on, ft, I, k,
-                      band, bounded, position_error, error_N, B)
+                      band, position_error, error_N, B)
 
 
 @numba.njit(cache=True, parallel=True)

@@ -63,7 +63,7 @@ RELATIVE_F64_TOL = 1e-12
 FAR_F64_TOL = 2.4e-7
 # The stable specular form on the zoomed highlight (fov 0.016 deg), float32
 # (GPU and CPU) against the CPU reference in float64: Ks Ip times
-# validate.bounds.specular_bound(n) = (sqrt(3) 16 e^-1/2 sqrt(n) + 7) u,
+# cpu_ref.rounding.specular_bound(n) = (sqrt(3) 16 e^-1/2 sqrt(n) + 7) u,
 # derived there from the GLSL precision rules, plus the diffuse and ambient
 # terms' float32 rounding (16 u of Kd Ip + Ka Ia <= 1.2: 1.2e-6).  Measured at
 # 128x128: GPU 9.5e-7 / 1.1e-5 / 5.0e-5 and CPU float32 2.7e-6 / 7.7e-5 /
