@@ -34,8 +34,8 @@ from ..runtime.jit_cache import numba  # numba, once its cache folder is settled
 import numpy as np
 
 from .float32 import U
-from .rounding import (ROUNDED, SQRT3, direction, dot, half_square, halfway, normal, power, power_stable, reflect,
-                       sum_rounding)
+from .rounding import (ROUNDED, SQRT3, direction, dot, dot_unit, half_square, halfway, normal, power, power_stable,
+                       reflect, sum_rounding)
 from .scene import Material, Scene, is_grey, rgb
 
 
@@ -382,8 +382,8 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
         # lie in (the exponent's amplification, on the specular only).
         distance = _distance(Qx, Qy, Qz, Px, Py, Pz)
         error_L = direction(error_P, ROUNDED * np.float64(_magnitude(Qx, Qy, Qz)), distance)
-        error_NL = dot(error_N, error_L)
         NL = np.float64(NdotL)
+        error_NL = dot_unit(NL, error_N, error_L)
         # where float32 may decide the other side: N.L within its error, or within the GLSL's
         # own band (TINY of the points' magnitude) of the plane
         magnitudes = np.float64(_magnitude(Qx, Qy, Qz)) + np.float64(_magnitude(Px, Py, Pz))
@@ -398,7 +398,7 @@ def _intensity_at(Px, Py, Pz, Nx, Ny, Nz, u_eye, u_light_position, u_light_ip, u
                 if blinn:
                     error_H = halfway(error_L, error_V, Hlength)
                     error_D = error_N + error_H + 2 * U
-                    error_s = dot(error_N, error_H)
+                    error_s = dot_unit(np.float64(s), error_N, error_H)
                 else:
                     error_R = reflect(error_NL, error_N, error_L)
                     error_D = error_R + error_V + 2 * U

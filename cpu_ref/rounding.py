@@ -88,8 +88,8 @@ diffuse have no exponent).  Used by the lighting kernel per point, they make
 the bound image of ``render_with_geometry(..., bound=True)``.
 
 A twin's example, Cook-Torrance's Beckmann distribution D = exp(-t^2 / m^2)
-/ (pi m^2 c^4), t^2 = (1 - c^2) / c^2, c = N.H: with ``e = dot(normal(...),
-halfway(...))`` the error of c, D's relative error is about
+/ (pi m^2 c^4), t^2 = (1 - c^2) / c^2, c = N.H: with ``e = dot_unit(c,
+normal(...), halfway(...))`` the error of c, D's relative error is about
 2 e (1 + t^2) / (m^2 c) + 4 e / c (the 1/m^2 amplification of a rough
 exponent), so its ``bound`` returns ``Ip * Ks * F G / (4 N.L N.V) * D *
 that``, plus the sum's rounding (:func:`sum_rounding`).
@@ -208,6 +208,17 @@ def dot(error_a, error_b):
     """Absolute error of the dot of two unit vectors with errors (in norm) error_a and error_b:
     each moves it by at most its error, the products and sums by 3u."""
     return error_a + error_b + 3 * U
+
+
+@numba.njit(cache=True)
+def dot_unit(cosine, error_a, error_b):
+    """Absolute error of the dot of two *normalized* vectors at angle arccos(``cosine``), with
+    errors (in norm) error_a and error_b: an error along a vector changes only its length,
+    which normalize holds to NORMALIZE, so it moves the dot by that times |cosine|; an error
+    across it moves the dot by sin(angle) times itself.  Near cosine 1 (a highlight's peak,
+    a light along the normal) this is far below :func:`dot`'s; at the terminator the same."""
+    sine = np.sqrt(np.maximum(1.0 - cosine * cosine, 0.0))
+    return np.minimum(np.abs(cosine) * 2 * NORMALIZE + sine * (error_a + error_b), error_a + error_b) + 3 * U
 
 
 @numba.njit(cache=True)

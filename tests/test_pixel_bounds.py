@@ -261,7 +261,7 @@ def test_render_cpu_of_check_carries_the_bound():
 def test_the_cook_torrance_twin_declares_the_1_over_m2_amplification_of_its_highlight(gl_context):
     # issue 17 item 5: at roughness 0.05 the correct shader is off by more than the floor (1.3e-3
     # at 128x128, 3.5e-3 at 512x512 on llvmpipe: D's exponent amplifies N.H's error by 2/(m^2 c^3));
-    # the twin's bound covers it at every pixel, and leaves most of the image verifiable
+    # the twin's bound covers it at every pixel, and check passes it
     from pathlib import Path
 
     from phongref.gpu import render as gpu_render
@@ -276,5 +276,7 @@ def test_the_cook_torrance_twin_declares_the_1_over_m2_amplification_of_its_high
     assert error.max() > 1e-3  # the floor alone fails the correct shader
     assert np.all(error <= f64.bound[inside])
     assert ratios(f64, f32, inside).max() <= 1.0
-    unverifiable = (f64.bound[inside] > UNVERIFIABLE).any(axis=-1)
-    assert 0 < unverifiable.sum() < 0.02 * inside.sum()  # the highlight's peak only
+    # N.H's error near c = 1 is its length's only (rounding.dot_unit): verifiable at the peak too
+    assert np.all(f64.bound[inside] <= UNVERIFIABLE * np.maximum(1.0, np.abs(f64.rgb[inside])))
+    from phongref.cli import main
+    assert main(["check", str(folder / "scene.toml"), "--size", "128x128"]) == 0  # PASS

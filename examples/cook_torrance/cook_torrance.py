@@ -96,11 +96,11 @@ class CookTorrance(Program):
             NdotL, NdotV, c, VdotH, specular = map(as64, (NdotL, NdotV, c, VdotH, specular))
             ip = np.abs(ip)
             error_L = r.direction(error_P, r.ROUNDED * np.max(np.abs(position)), length(position - P64))
-            error_NL = r.dot(error_N, error_L)
+            error_NL = r.dot_unit(NdotL, error_N, error_L)
             error_H = r.halfway(error_L, error_V, length(as64(L) + as64(V)))
-            error_c = r.dot(error_N, error_H)
-            error_VH = r.dot(error_V, error_H)
-            error_NV = r.dot(error_N, error_V)
+            error_c = r.dot_unit(c, error_N, error_H)
+            error_VH = r.dot_unit(VdotH, error_V, error_H)
+            error_NV = r.dot_unit(NdotV, error_N, error_V)
             # relative errors of D (its exponent's 1/m^2 amplification, exp's own), F, G and 1/N.V
             x = np.abs((c * c - 1) / (m2 * c * c))
             relative = (error_c * (2 / (m2 * c ** 3) + 4 / c) + (6 + 4 * x) * r.U
