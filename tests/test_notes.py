@@ -17,9 +17,12 @@ from phongref.validate.results import wide_bound_notes
 SHADERS = Path(__file__).parent.parent / "shaders"
 PHONG_OUTPUT = "frag_color = vec4(I, 1.0);"
 
-# The seed's scene (n = 100, one light at Ip = 1) at 48x48, and the two forms at an exponent
+# The seed's scene (n = 100, one light at Ip = 1) at 49x49, and the two forms at an exponent
 # where their bound is too wide: the naive pow's relative part, the stable form's absolute part.
-SEED = ("[image]\nwidth = 48\nheight = 48\n[material]\nka = 0.2\nkd = 0.5\nks = 0.5\nn = {n}\n"
+# Odd: the centre pixel's centre is on the highlight's peak, where the CPU frame's per-pixel
+# bound is that wide (elsewhere the highlight is too narrow to be seen at all); Ks 0.3 keeps
+# the peak Ka + Kd + Ks at 1, so the notes name no brightness scale.
+SEED = ("[image]\nwidth = 49\nheight = 49\n[material]\nka = 0.2\nkd = 0.5\nks = 0.3\nn = {n}\n"
         "[lights]\npoints = [{{ position = [0, 0, 2], ip = 1.0 }}]\n[shading]\nspecular_eval = \"{form}\"\n")
 SCENES = {"seed": (100, "stable"), "naive": (3e5, "naive"), "stable": (1e20, "stable")}
 PART = {"naive": "relative", "stable": "absolute"}  # which part each wide scene is noted for
@@ -92,7 +95,7 @@ def test_every_output_of_check_says_unverified_and_only_there(scenes, tmp_path, 
     for name in PART:
         note = cases[str(scenes[name])]["notes"][0]
         assert (f"::warning file={ci.escape_property(str(scenes[name]))},title=phongref check::"
-                f"{ci.escape_data('phong/perspective/phong 48x48: UNVERIFIED ' + note)}") in warnings
+                f"{ci.escape_data('phong/perspective/phong 49x49: UNVERIFIED ' + note)}") in warnings
     # The HTML report: the note beside its case, its status, the mask's caption.
     page = (report / "index.html").read_text()
     assert page.count('<ul class="notes">') == 2 and page.count("pixels unverifiable") >= 2

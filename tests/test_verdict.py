@@ -302,7 +302,8 @@ def test_check_does_not_pass_a_wrong_shader_under_a_light_behind_the_model(tmp_p
 
 # --- the command line ---------------------------------------------------------------
 
-SEED = ("[image]\nwidth = 32\nheight = 32\n[material]\nka = 0.2\nkd = 0.5\nks = 0.5\nn = {n}\n"
+# Odd: the centre pixel is on the highlight's peak, where n = 1e20's per-pixel bound is wide.
+SEED = ("[image]\nwidth = 33\nheight = 33\n[material]\nka = 0.2\nkd = 0.5\nks = 0.5\nn = {n}\n"
         "[lights]\npoints = [{{ position = [0, 0, 2], ip = 1.0 }}]\n")
 
 
@@ -356,10 +357,11 @@ def test_check_json_says_the_verdict_the_count_and_the_bound_summary(scenes, cap
     assert list(seed["bound"]["max_at"]) == ["x", "y", "channel"]
     assert 0 < seed["bound"]["median"] <= seed["bound"]["max"] < 1e-4
     assert seed["bound"]["per_pixel"] is BOUND_IMAGE
-    assert wide["verdict"] == "UNVERIFIED" and wide["unverified"] == wide["covered"] and wide["reasons"] == []
+    # the CPU frame's per-pixel bound: only the highlight's peak is beyond float32 at n = 1e20
+    assert wide["verdict"] == "UNVERIFIED" and 0 < wide["unverified"] < wide["covered"] and wide["reasons"] == []
     assert wide["unverifiable_above"] == F and wide["unverified_allowed"] is False
     assert list(wide["worst_unverified"]) == ["x", "y", "channel", "bound", "cpu"]
-    assert wide["bound"]["max"] > 1000
+    assert wide["bound"]["max"] > 0.1  # the peak's specular may be anything in Ks [0, 1] (the frame-level part was 5e3)
     code, out, _ = run(capsys, "check", scenes["seed"], scenes["wide"], "--json", "--allow-unverified")
     doc = json.loads(out)
     assert code == EXIT_PASSED and doc["verdict"] == "PASS" and doc["passed"] is True
@@ -402,7 +404,7 @@ def test_the_report_masks_unverifiable_pixels(scenes, tmp_path, capsys):
     case = json.loads(out)["cases"][1]
     page = (report / "index.html").read_text()
     assert '<span class="badge">UNVERIFIED</span>' in page and "1 unverified" in page
-    assert page.count("cyan: ") == 1 and f"cyan: {case['unverified']} unverifiable pixels" in page
+    assert page.count("cyan: ") == 1 and f"cyan: {case['unverified']} unverifiable pixel" in page
     assert "<dt>bound</dt><dd>median " in page
     # The wide case's heat map: its unverifiable pixels, and only they, in the mask's colour.
     heats = re.findall(r'id="diff-\d+" class="px" src="data:image/png;base64,([^"]+)"', page)
