@@ -5,7 +5,7 @@ Precision" rules: + - * correctly rounded, inversesqrt 2 ULP, a/b 2.5 ULP,
 log2 an absolute 2^-21 inside [0.5, 2] (3 ULP outside), exp2 (3 + 2|x|) ULP,
 pow(x, y) inherited from exp2(y * log2(x)).  The analysis is first order and
 worst case (errors add linearly, as the CTS's interval checks do), in units of
-u = 2^-24 (:data:`phongref.cpu_ref.float32.U`), the relative error of one
+u = 2^-24 (``U`` of :mod:`phongref.cpu_ref.float32`), the relative error of one
 correct rounding (1 ULP <= 2u relative).
 
 Two kinds of blocks live here:
