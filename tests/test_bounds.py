@@ -79,16 +79,16 @@ def test_the_stable_forms_bound_is_absolute_and_grows_as_the_root_of_n():
 @pytest.mark.parametrize("ip", [1000, 1e6])
 def test_a_bright_scene_passes_on_rounding_alone(ip, specular_eval, tmp_path, capsys):
     scene = _scene(tmp_path, ip, specular_eval=specular_eval)
-    # No false failure.  The frame-level bound (no Frame.bound yet) is wider than an 8-bit step on
-    # the dim pixels, which are then unverifiable: allowed here, this test is about failures.
+    # No false failure.  At Ip = 1e6 the per-pixel bound is wider than an 8-bit step where the
+    # light is that bright: allowed here, this test is about failures.
     code, out, err = run(capsys, "check", scene, "--json", "--allow-unverified")
     assert code == 0, out
     case = json.loads(out)["cases"][0]
     assert case["nfail"] == 0 and case["verdict"] == "PASS"
-    b = bounds.derived(phongref.load_scene(scene))
     assert case["threshold"] == compare.DEFAULT_THRESHOLD
-    assert case["relative_threshold"] == b.relative and case["scale_threshold"] == max(b.scale)
-    assert case["scale_threshold_rgb"] == list(b.scale)
+    # the CPU frame's per-pixel bound image, not the frame-level parts, is the allowance
+    assert case["relative_threshold"] == 0 and case["scale_threshold"] == 0
+    assert case["bound"]["max"] > 0
     # Above the floor, the scale-aware parts are what pass it: the seed's naive
     # pow at Ip = 1000 (the reported false failure, measured max 0.012) and
     # either form at Ip = 1e6; the stable form at Ip = 1000 stays under the
@@ -197,10 +197,11 @@ def test_scene_bounds_derives_unless_a_relative_part_is_given():
 
 def test_the_summary_notes_a_bound_too_wide_to_check_much(tmp_path, capsys):
     path = tmp_path / "sharp.toml"
-    sharp = SEED.format(ip=1.0).replace("n = 100", "n = 100000")
+    # an odd size: the centre pixel is on the highlight's peak, where the per-pixel bound is wide
+    sharp = SEED.format(ip=1.0).replace("n = 100", "n = 100000").replace("= 96", "= 97")
     path.write_text(sharp + '[shading]\nspecular_eval = "naive"\n')
     code, out, err = run(capsys, "check", path)
-    # The naive pow's relative part at n = 1e5 is wider than an 8-bit step on the bright pixels.
+    # The naive pow's amplification at n = 1e5 is wider than an 8-bit step at the highlight.
     line, = (line for line in out.splitlines() if line.startswith(f"UNVERIFIED {path} ["))
     assert code == 3 and str(path) in line and "pixels unverifiable" in line and "cannot be told apart" in line
     assert "NOTE" not in out  # the UNVERIFIED line says it
@@ -234,14 +235,14 @@ def test_the_scale_part_is_each_channels_own():
 def test_a_red_light_passes_the_correct_shader(tmp_path, capsys):
     scene = tmp_path / "red.toml"
     scene.write_text(RED_LIGHT)
-    # No false failure; the frame-level bound (no Frame.bound yet) leaves red's dim pixels unverifiable.
+    # No false failure; the per-pixel bound is red's own where the light lights, and where it
+    # grazes the surface at Ip = 1000 (N.L within its error) red's pixels are unverifiable.
     code, out, err = run(capsys, "check", scene, "--json", "--report", tmp_path / "report", "--allow-unverified")
     case = json.loads(out)["cases"][0]
-    assert code == 0 and case["nfail"] == 0, out
-    b = bounds.derived(phongref.load_scene(RED_LIGHT))
-    assert case["scale_threshold_rgb"] == list(b.scale) and case["scale_threshold"] == b.scale[0]
+    assert code == 0 and case["nfail"] == 0 and case["verdict"] == "PASS", out
+    assert case["bound"]["max_at"]["channel"] == "R"
     page = (tmp_path / "report" / "index.html").read_text()
-    assert "<dt>scale_threshold_rgb</dt><dd>0.00635, 6.35e-06, 6.35e-06</dd>" in page
+    assert "PASS" in page
 
 
 def test_a_red_light_does_not_widen_greens_threshold(tmp_path, capsys):

@@ -268,6 +268,7 @@ class Measured:
     # the per-pixel rule: GPU within 1e-3 + the reference's bound image at every pixel both cover
     within_bound: bool = True
     unverifiable: int = 0  # pixels whose bound exceeds an 8-bit step (1/256) in some channel
+    verdict: str = ""  # phongref.compare's (the API's reference frame carries no bound image)
 
 
 def measure(case: Case, model: str, specular_eval: str = "stable") -> Measured:
@@ -291,7 +292,7 @@ def measure(case: Case, model: str, specular_eval: str = "stable") -> Measured:
     return Measured(int(reference.coverage.sum()), float(result.max_abs),
                     result.threshold + result.scale_threshold + result.relative_threshold * top, result.passed,
                     nonfinite, int(mismatch.sum()), int((mismatch & ~reference.edges).sum()), vs_expected, tol,
-                    within, unverifiable)
+                    within, unverifiable, result.verdict)
 
 
 def _per_pixel(source: dict, gpu, reference) -> tuple[bool, int]:
