@@ -175,9 +175,10 @@ def test_watch_runs_the_case_check_runs(monkeypatch, toon):
 
 
 def test_watch_exits_as_check_does_on_an_unverified_case(capsys, tmp_path):
-    # The stable form at n = 1e20: a bound too wide to show an error; check says UNVERIFIED, exit 3.
+    # The stable form at n = 1e20: a bound too wide to show an error at the highlight's peak (on
+    # the centre pixel at an odd size); check says UNVERIFIED, exit 3.
     scene = tmp_path / "wide.toml"
-    scene.write_text("[image]\nwidth = 32\nheight = 32\n[material]\nn = 1e20\n"
+    scene.write_text("[image]\nwidth = 33\nheight = 33\n[material]\nn = 1e20\n"
                      "[lights]\npoints = [{ position = [0, 0, 2], ip = 1.0 }]\n")
     assert main(["check", str(scene)]) == 3
     capsys.readouterr()
