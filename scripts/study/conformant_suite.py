@@ -1,0 +1,129 @@
+"""The emulated conformant GPUs over the agreement suite and generated scenes: verdicts and tightness.
+
+:func:`agreement_scenes` and :func:`generated_scenes` are the scenes (the
+suite's every case, model and interpolation, the seed's demos A to H among
+them; the seeded stream of :mod:`phongref.seed.generated`); :func:`measure`
+renders one scene's reference once and each emulated GPU's frame, and
+returns per arithmetic check's verdict and, on the pixels both cover off the
+edges, each pixel's actual error over its allowance (the float32 part, the
+per-pixel bound where the reference carries one; and over the whole
+threshold, the floor included): :class:`Tally` collects them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from phongref.cpu_ref import pipeline
+from phongref.cpu_ref.scene_file import load_scene, parse_scene
+from phongref.seed.generated import generated_scene
+from phongref.seed.suite import write_suite
+from phongref.validate import compare
+
+from study import conformant
+from study.conformant_ops import ARITHMETICS, Arithmetic
+
+
+def agreement_scenes(folder: Path, size: int) -> list[tuple[str, object]]:
+    """(name, Scene) of every agreement-suite case, model and interpolation, written into ``folder``."""
+    return [(p.stem, load_scene(p)) for p in write_suite(folder, size)]
+
+
+def generated_scenes(count: int, size: int, seed: int = 0) -> list[tuple[str, object]]:
+    """(name, Scene) of the generated stream's first ``count`` scenes at size x size."""
+    return [(f"generated_{i}", parse_scene(generated_scene(i, seed, size), f"generated {i}")) for i in range(count)]
+
+
+@dataclass
+class Outcome:
+    """One emulated frame's verdict and its pixels' error over allowance."""
+
+    passed: bool
+    reasons: list[str]
+    max_abs: float
+    ratio: np.ndarray  # per pixel off the edges, max over channels of |error| / float32 allowance
+    ratio_total: np.ndarray  # the same over the whole threshold (floor + allowance)
+    worst: tuple[int, int, str] | None  # (x, y, channel) of the largest ratio
+
+
+def measure(scene, arithmetics=ARITHMETICS, seed: int = 0) -> dict[str, Outcome]:
+    """{arithmetic label: Outcome} of one scene: its reference rendered once, each emulated GPU's frame.
+
+    ``seed`` is added to each arithmetic's own, so that random modes draw a stream per scene."""
+    prepared = pipeline.prepare(scene)
+    cpu = conformant.reference(prepared)
+    allow = conformant.allowance(scene, cpu)
+    exact = np.asarray(cpu.frame.rgb, np.float64)
+    out = {}
+    for a in arithmetics:
+        a = dataclasses.replace(a, seed=a.seed + seed)
+        gpu = conformant.emulated_frame(prepared, a)
+        c = conformant.verdict(scene, gpu, cpu)
+        inside = gpu.covered & cpu.frame.covered & ~cpu.edge
+        err = np.abs(np.asarray(gpu.rgb, np.float64) - exact)[inside]
+        al = allow[inside]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            per_channel = np.where(al > 0, err / al, np.where(err > 0, np.inf, 0.0))
+        ratio = per_channel.max(axis=1, initial=0.0)
+        ratio_total = (err / (compare.DEFAULT_THRESHOLD + al)).max(axis=1, initial=0.0)
+        worst = None
+        if ratio.size:
+            k = int(np.argmax(ratio))
+            ys, xs = np.nonzero(inside)
+            worst = (int(xs[k]), int(ys[k]), compare.CHANNELS[int(np.argmax(per_channel[k]))])
+        out[a.label] = Outcome(c.passed, c.reasons, c.max_abs, ratio, ratio_total, worst)
+    return out
+
+
+@dataclass
+class Tally:
+    """Per arithmetic: the cases run, those that fail, and every pixel's ratios."""
+
+    cases: dict[str, int] = field(default_factory=dict)
+    failures: dict[str, list[str]] = field(default_factory=dict)
+    ratios: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    totals: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    worst: dict[str, tuple[float, str, tuple | None]] = field(default_factory=dict)
+
+    def add(self, name: str, outcomes: dict[str, Outcome]) -> None:
+        for label, o in outcomes.items():
+            self.cases[label] = self.cases.get(label, 0) + 1
+            if not o.passed:
+                self.failures.setdefault(label, []).append(f"{name}: {'; '.join(o.reasons)}")
+            self.ratios.setdefault(label, []).append(o.ratio)
+            self.totals.setdefault(label, []).append(o.ratio_total)
+            top = float(o.ratio.max(initial=0.0))
+            if top >= self.worst.get(label, (-1.0,))[0]:
+                self.worst[label] = (top, name, o.worst)
+
+    def summary(self) -> dict[str, dict]:
+        """{label: {cases, false_failures, failing, pixels, ratio: {median, p99, max, where}, ...}}."""
+        out = {}
+        for label, n in self.cases.items():
+            r = np.concatenate(self.ratios[label])
+            t = np.concatenate(self.totals[label])
+            top, name, at = self.worst[label]
+            out[label] = {
+                "cases": n,
+                "false_failures": len(self.failures.get(label, [])),
+                "failing": self.failures.get(label, [])[:20],
+                "pixels": int(r.size),
+                "error_over_allowance": _quantiles(r) | {"where": {"case": name, "pixel": at}},
+                "error_over_threshold": _quantiles(t),
+                "above_allowance": int(np.count_nonzero(r > 1)),
+            }
+        return out
+
+
+def _quantiles(r: np.ndarray) -> dict[str, float]:
+    if not r.size:
+        return {"median": 0.0, "p99": 0.0, "max": 0.0}
+    return {"median": float(np.median(r)), "p99": float(np.quantile(r, 0.99)), "max": float(r.max())}
+
+
+def arithmetic_of(label: str) -> Arithmetic:
+    return next(a for a in ARITHMETICS if a.label == label)
