@@ -180,3 +180,10 @@ TINT_GPU_TOL = 1e-6
 # a tenth of each band and puts its pixels up to half a level off.  Measured at 128x128:
 # 88.1% of the covered pixels exactly on a level, 88.5% within 1e-3 (the test asks 75%).
 ON_A_LEVEL_TOL = 1e-3
+
+# The conformant-GPU emulator correctly rounded against the float32 pipeline, the same
+# program: they differ where the pipeline's numba float32 exp, log and 1/sqrt round
+# differently from the emulator's correctly rounded ones (an ULP or two, 1.2e-7 at 1),
+# which the specular power multiplies.  Measured (24x24, the demos, blinn, two_lights and
+# the colour cases, every model): 3.3e-7.
+EMULATOR_NEAREST_TOL = 1e-6

@@ -1,0 +1,264 @@
+"""check's verdict on conformant GPUs other than llvmpipe, emulated (scripts/study/conformant*.py).
+
+The built-in programs' float32 arithmetic is replayed with each operation
+moved within its GLSL allowance (up, down, random, towards the worst sign; FMA
+contraction on and off; the specification's division-based normalize) and the
+interpolated varyings moved by 10u.  Such a frame is one some conformant GPU
+may render: check must pass it (no false failure) on the agreement suite and
+on 500 generated scenes, its error must stay within the float32 bound (the
+floor aside), and the wrong shaders of issue 17 must fail.  The comparison is
+check's own (``cases.render_cpu``, ``cases.compare_case``), so it is made
+with the per-pixel bound once the reference carries one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+
+import numpy as np
+import pytest
+
+from phongref.cpu_ref import pipeline
+from phongref.cpu_ref.output import Frame
+from phongref.cpu_ref.scene_file import parse_scene
+from phongref.seed.suite import CASES, scene_doc
+from phongref.validate import compare
+from study import conformant, conformant_suite
+from study.conformant_ops import ARITHMETICS, INTERPOLATION, MODES, Arithmetic, Ops, ulp32
+from tolerances import EMULATOR_NEAREST_TOL
+
+SIZE = 24  # small frames: the emulator's cost is per operation, not per pixel
+GENERATED = 500
+
+# Today's threshold is frame-level (one allowance per channel for the whole frame):
+# the issue's wrong shaders that hide under it pass until the verdict is per pixel.
+PER_PIXEL_VERDICT = conformant.per_pixel_bound() and "bound" in inspect.signature(compare.compare).parameters
+frame_level_passes_it = pytest.mark.xfail(
+    not PER_PIXEL_VERDICT, strict=True,
+    reason="the frame-level float32 allowance passes it (issue 17); fails once compare takes the per-pixel bound")
+
+
+def _verdict(c: compare.Comparison) -> str:
+    """PASS, FAIL or (once check has it) UNVERIFIED."""
+    return getattr(c, "verdict", "PASS" if c.passed else "FAIL")
+
+
+# --- the operations -----------------------------------------------------------
+
+def _ops(mode: str, **kw) -> Ops:
+    return Ops(Arithmetic(mode, **kw), np.random.default_rng(1))
+
+
+X = np.random.default_rng(0).uniform(0.05, 4.0, 2000).astype(np.float32)
+Y = np.random.default_rng(1).uniform(0.05, 4.0, 2000).astype(np.float32)
+OPERATIONS = {  # name: (evaluate, exact in float64, allowance)
+    "div": (lambda o: o.div(o.input(X), o.input(Y)), X / Y.astype(np.float64), lambda e: 2.5 * ulp32(e)),
+    "inversesqrt": (lambda o: o.inversesqrt(o.input(X)), 1 / np.sqrt(X.astype(np.float64)), lambda e: 2 * ulp32(e)),
+    "log": (lambda o: o.log(o.input(X)), np.log(X.astype(np.float64)),
+            lambda e: np.where((X >= 0.5) & (X <= 2), 2.0**-21, 3 * ulp32(e))),
+    "exp": (lambda o: o.exp(o.input(X)), np.exp(X.astype(np.float64)), lambda e: (3 + 2 * X) * ulp32(e)),
+    "exp2": (lambda o: o.exp2(o.input(-X)), np.exp2(-X.astype(np.float64)), lambda e: (3 + 2 * X) * ulp32(e)),
+    "interpolated": (lambda o: o.interpolated(o.input(X)), X.astype(np.float64), lambda e: INTERPOLATION * e),
+}
+
+
+@pytest.mark.parametrize("mode", [m for m in MODES if not m.startswith("worst")])
+@pytest.mark.parametrize("name", OPERATIONS)
+def test_each_operation_stays_within_its_allowance_and_goes_where_the_mode_says(name, mode):
+    evaluate, exact, allowance = OPERATIONS[name]
+    got = evaluate(_ops(mode)).v.astype(np.float64)
+    assert got.dtype == np.float64 and np.all(np.abs(got - exact) <= allowance(exact))
+    if mode == "up":
+        assert np.all(got >= exact) and np.mean(got - exact > 0.5 * allowance(exact)) > 0.9
+    elif mode == "down":
+        assert np.all(got <= exact) and np.mean(exact - got > 0.5 * allowance(exact)) > 0.9
+    elif mode == "nearest":
+        assert np.array_equal(got, exact.astype(np.float32))  # correctly rounded
+    else:
+        assert np.mean(got > exact) > 0.3 and np.mean(got < exact) > 0.3
+
+
+def test_a_mul_add_is_rounded_once_under_contraction_and_twice_without():
+    a, b, c = X, Y, -np.float32(1.0)
+    fused = _ops("nearest", fma=True).muladd(a, b, c).v
+    split = _ops("nearest").muladd(a, b, c).v
+    exact = a.astype(np.float64) * b + c
+    assert np.array_equal(fused, exact.astype(np.float32))
+    assert np.array_equal(split, (a * b).astype(np.float32) + c) and np.any(fused != split)
+
+
+def test_the_worst_modes_move_each_operation_the_way_that_moves_the_result():
+    # exp(-x / y): up on the division moves the result down; worst+ moves it up.
+    def f(o):
+        return [o.exp(-(o.input(X) / o.input(Y)))]
+    first = Ops(Arithmetic("worst+"), tape=True)
+    signs = first.backward(f(first))
+    up = f(Ops(Arithmetic("worst+"), signs=signs))[0].v.astype(np.float64)
+    down = f(Ops(Arithmetic("worst-"), signs=signs))[0].v.astype(np.float64)
+    exact = np.exp(-(X.astype(np.float64) / Y))
+    assert np.all(signs[0] < 0) and np.all(signs[1] > 0)  # d/d(quotient) < 0, d/d(exp) > 0
+    assert np.all(up >= exact) and np.all(down <= exact)
+    assert np.all(up >= f(_ops("up"))[0].v)
+
+
+# --- the emulated programs ------------------------------------------------------
+
+def _scene(doc: dict, model: str = "phong", interpolation: str = "perspective", size: int = SIZE, **sections):
+    doc = scene_doc(doc, model, interpolation, size)
+    for name, values in sections.items():
+        doc.setdefault(name, {}).update(values)
+    return parse_scene(doc, "emulated")
+
+
+@pytest.mark.parametrize("model", ["phong", "gouraud", "flat"])
+@pytest.mark.parametrize("case", ["demo_A", "demo_E", "blinn", "two_lights", "colour_material", "colour_lights"])
+def test_correctly_rounded_the_emulator_is_the_float32_pipeline(case, model):
+    # The same program, operation for operation: only the transcendentals differ (the
+    # emulator's correctly rounded, the CPU reference's numba float32 ones, an ULP or two).
+    scene = _scene(CASES[case], model)
+    prepared = pipeline.prepare(scene)
+    emulated = conformant.emulated_frame(prepared, Arithmetic("nearest"))
+    plain = pipeline.render(prepared, conformant.FLOAT32)
+    assert np.array_equal(emulated.covered, plain.covered)
+    assert np.max(np.abs(emulated.rgb - np.asarray(plain.rgb, np.float64))) <= EMULATOR_NEAREST_TOL
+
+
+def test_the_worst_modes_move_the_frame_up_and_down():
+    prepared = pipeline.prepare(_scene(CASES["colour_material"]))
+    nearest, up, down = (np.asarray(conformant.emulated_frame(prepared, Arithmetic(m)).rgb, np.float64)
+                         for m in ("nearest", "worst+", "worst-"))
+    lit = nearest > 0.05
+    assert np.mean(up[lit] > nearest[lit]) > 0.95 and np.mean(down[lit] < nearest[lit]) > 0.95
+
+
+# --- (a) no false failure ---------------------------------------------------------
+
+def test_no_false_failure_on_the_agreement_suite_and_the_error_stays_within_the_float32_bound(tmp_path):
+    # Every case (the seed's demos A to H among them), model and interpolation, every
+    # emulated GPU.  The bound is derived for normalize as v * inversesqrt(dot(v, v)); the
+    # specification's v / length(v) may exceed it (by 1.2x measured), within the floor.
+    tally = conformant_suite.Tally()
+    for i, (name, scene) in enumerate(conformant_suite.agreement_scenes(tmp_path, SIZE)):
+        tally.add(name, conformant_suite.measure(scene, seed=i))
+    summary = tally.summary()
+    assert all(s["false_failures"] == 0 for s in summary.values()), {k: s["failing"] for k, s in summary.items()}
+    assert {label: s["cases"] for label, s in summary.items()} == {a.label: 126 for a in ARITHMETICS}
+    within = {label: s["error_over_allowance"] for label, s in summary.items() if "div" not in label}
+    assert all(s["max"] <= 1.0 for s in within.values()), within
+
+
+def _generated_arithmetics(index: int) -> list[Arithmetic]:
+    """Every perturbation mode, FMA contraction on every other scene, the worst sign
+    alternating up and down every two: each scene renders four GPUs."""
+    fma = index % 2 == 1
+    worst = "worst+" if index // 2 % 2 == 0 else "worst-"
+    return [Arithmetic(m, fma=fma) for m in ("up", "down", "random", worst)]
+
+
+def test_no_false_failure_on_500_generated_scenes():
+    failed = []
+    for i, (name, scene) in enumerate(conformant_suite.generated_scenes(GENERATED, SIZE)):
+        for label, o in conformant_suite.measure(scene, _generated_arithmetics(i), seed=i).items():
+            if not o.passed:
+                failed.append(f"{name} {label}: {'; '.join(o.reasons)}")
+    assert not failed, "\n".join(failed)
+
+
+# --- (c) the wrong shaders of the issue fail ---------------------------------------------
+
+def _frames(scene, arithmetic=Arithmetic("worst+")):
+    """(the reference, the emulated GPU's frame); the reference rendered once per scene."""
+    key = (repr(scene), arithmetic)
+    if key not in _FRAMES:
+        prepared = pipeline.prepare(scene)
+        cpu = _REFERENCES.get(repr(scene)) or _REFERENCES.setdefault(repr(scene), conformant.reference(prepared))
+        _FRAMES[key] = cpu, conformant.emulated_frame(prepared, arithmetic)
+    return _FRAMES[key]
+
+
+_FRAMES: dict = {}
+_REFERENCES: dict = {}
+
+
+def _altered(gpu: Frame, rgb) -> Frame:
+    return dataclasses.replace(gpu, rgb=np.where(gpu.covered[..., None], rgb, 0.0).astype(np.float32))
+
+
+SEED = CASES["demo_A"]  # Ka 0.2, Kd 0.5, Ks 0.5, light (0, 0, 2)
+NAIVE_N1000 = {"material": {"n": 1000.0}, "shading": {"specular_eval": "naive"}}
+RED_LIGHT = {"lights": {"points": [{"position": [0.0, 0.0, 2.0], "ip": [1000.0, 1.0, 1.0]}]}}
+LIGHT_BEHIND = {"lights": {"points": [{"position": [0.0, 0.0, 2.0], "ip": 1.0},
+                                      {"position": [0.0, 0.0, -5.0], "ip": 1000.0}]}}
+
+
+def _wrong(sections: dict, n: float | None = None):
+    sections = {k: dict(v) for k, v in sections.items()}
+    if n is not None:
+        sections.setdefault("material", {})["n"] = n
+    return _scene(SEED, **sections)
+
+
+@pytest.mark.parametrize("arithmetic", [Arithmetic("random"), Arithmetic("worst+"), Arithmetic("worst-", fma=True)],
+                         ids=lambda a: a.label)
+@pytest.mark.parametrize("sections, n", [(NAIVE_N1000, None), (RED_LIGHT, 1e4), (RED_LIGHT, 100.0),
+                                         (LIGHT_BEHIND, None)], ids=["naive-n1000", "red-n1e4", "red-n100", "behind"])
+def test_the_emulated_gpus_pass_the_wrong_shaders_scenes(sections, n, arithmetic):
+    scene = _wrong(sections, n)
+    cpu, gpu = _frames(scene, arithmetic)
+    assert _verdict(conformant.verdict(scene, gpu, cpu)) == "PASS"
+
+
+@frame_level_passes_it
+def test_a_shader_0_7_percent_too_bright_fails_at_n_1000():
+    scene = _wrong(NAIVE_N1000)
+    cpu, gpu = _frames(scene)
+    assert _verdict(conformant.verdict(scene, _altered(gpu, gpu.rgb * 1.007), cpu)) == "FAIL"
+
+
+@pytest.mark.parametrize("n, error", [(1e4, 0.04), (100.0, 0.006)])
+def test_green_off_under_a_red_light_fails(n, error):
+    scene = _wrong(RED_LIGHT, n)
+    cpu, gpu = _frames(scene)
+    rgb = np.array(gpu.rgb)
+    rgb[..., 1] += error
+    assert _verdict(conformant.verdict(scene, _altered(gpu, rgb), cpu)) == "FAIL"
+
+
+@frame_level_passes_it
+def test_a_shader_0_006_bright_fails_under_a_light_behind_the_model():
+    scene = _wrong(LIGHT_BEHIND)
+    cpu, gpu = _frames(scene)
+    assert _verdict(conformant.verdict(scene, _altered(gpu, gpu.rgb + 0.006), cpu)) == "FAIL"
+
+
+@frame_level_passes_it
+@pytest.mark.parametrize("sections, n", [({"shading": {"specular_eval": "naive"}}, 3e5), ({}, 1e20)],
+                         ids=["naive-n3e5", "stable-n1e20"])
+def test_a_black_shader_does_not_pass_at_large_n(sections, n):
+    # The float32 GPU cannot resolve such exponents: UNVERIFIED is an answer, PASS is not.
+    scene = _wrong(sections, n)
+    cpu, gpu = _frames(scene)
+    assert _verdict(conformant.verdict(scene, _altered(gpu, np.zeros_like(gpu.rgb)), cpu)) != "PASS"
+
+
+@pytest.mark.parametrize("arithmetic", [Arithmetic("nearest"), Arithmetic("worst+"), Arithmetic("worst-")],
+                         ids=lambda a: a.label)
+@pytest.mark.parametrize("channel", [0, 1, 2], ids=compare.CHANNELS)
+@pytest.mark.parametrize("case", ["colour_material", "colour_lights"])
+def test_twice_the_threshold_in_one_channel_fails_and_half_the_floor_passes(case, channel, arithmetic):
+    # The threshold at each pixel and channel is the floor plus the float32 allowance
+    # (the per-pixel bound where the reference carries one): a shader off by twice it
+    # fails at every pixel off the edges; off by half the floor, within it, passes.
+    scene = _scene(CASES[case])
+    cpu, gpu = _frames(scene, arithmetic)
+    allowance = conformant.allowance(scene, cpu)[..., channel]
+    interior = int(np.count_nonzero(cpu.frame.covered & ~cpu.edge))
+    for wrong, expected in ((2 * (compare.DEFAULT_THRESHOLD + allowance), "FAIL"),
+                            (0.5 * compare.DEFAULT_THRESHOLD, "PASS")):
+        rgb = np.array(gpu.rgb, np.float64)
+        rgb[..., channel] += wrong
+        c = conformant.verdict(scene, _altered(gpu, rgb), cpu)
+        assert _verdict(c) == expected, c.reasons
+        if expected == "FAIL":
+            assert c.nfail >= interior
