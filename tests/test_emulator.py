@@ -20,9 +20,6 @@ import numpy as np
 import pytest
 
 from phongref.cpu_ref import pipeline
-from phongref.cpu_ref.output import Frame
-from phongref.cpu_ref.scene_file import parse_scene
-from phongref.seed.suite import CASES, scene_doc
 from phongref.validate import compare
 from study import conformant, conformant_suite
 from study.conformant_ops import ARITHMETICS, INTERPOLATION, MODES, Arithmetic, Ops, ulp32
@@ -39,9 +36,7 @@ frame_level_passes_it = pytest.mark.xfail(
     reason="the frame-level float32 allowance passes it (issue 17); fails once compare takes the per-pixel bound")
 
 
-def _verdict(c: compare.Comparison) -> str:
-    """PASS, FAIL or (once check has it) UNVERIFIED."""
-    return getattr(c, "verdict", "PASS" if c.passed else "FAIL")
+_verdict = conformant_suite.verdict_of
 
 
 # --- the operations -----------------------------------------------------------
@@ -104,11 +99,8 @@ def test_the_worst_modes_move_each_operation_the_way_that_moves_the_result():
 
 # --- the emulated programs ------------------------------------------------------
 
-def _scene(doc: dict, model: str = "phong", interpolation: str = "perspective", size: int = SIZE, **sections):
-    doc = scene_doc(doc, model, interpolation, size)
-    for name, values in sections.items():
-        doc.setdefault(name, {}).update(values)
-    return parse_scene(doc, "emulated")
+def _scene(case: str, model: str = "phong"):
+    return conformant_suite.suite_scene(case, model, size=SIZE)
 
 
 @pytest.mark.parametrize("model", ["phong", "gouraud", "flat"])
@@ -116,7 +108,7 @@ def _scene(doc: dict, model: str = "phong", interpolation: str = "perspective", 
 def test_correctly_rounded_the_emulator_is_the_float32_pipeline(case, model):
     # The same program, operation for operation: only the transcendentals differ (the
     # emulator's correctly rounded, the CPU reference's numba float32 ones, an ULP or two).
-    scene = _scene(CASES[case], model)
+    scene = _scene(case, model)
     prepared = pipeline.prepare(scene)
     emulated = conformant.emulated_frame(prepared, Arithmetic("nearest"))
     plain = pipeline.render(prepared, conformant.FLOAT32)
@@ -125,7 +117,7 @@ def test_correctly_rounded_the_emulator_is_the_float32_pipeline(case, model):
 
 
 def test_the_worst_modes_move_the_frame_up_and_down():
-    prepared = pipeline.prepare(_scene(CASES["colour_material"]))
+    prepared = pipeline.prepare(_scene("colour_material"))
     nearest, up, down = (np.asarray(conformant.emulated_frame(prepared, Arithmetic(m)).rgb, np.float64)
                          for m in ("nearest", "worst+", "worst-"))
     lit = nearest > 0.05
@@ -181,65 +173,29 @@ _FRAMES: dict = {}
 _REFERENCES: dict = {}
 
 
-def _altered(gpu: Frame, rgb) -> Frame:
-    return dataclasses.replace(gpu, rgb=np.where(gpu.covered[..., None], rgb, 0.0).astype(np.float32))
-
-
-SEED = CASES["demo_A"]  # Ka 0.2, Kd 0.5, Ks 0.5, light (0, 0, 2)
-NAIVE_N1000 = {"material": {"n": 1000.0}, "shading": {"specular_eval": "naive"}}
-RED_LIGHT = {"lights": {"points": [{"position": [0.0, 0.0, 2.0], "ip": [1000.0, 1.0, 1.0]}]}}
-LIGHT_BEHIND = {"lights": {"points": [{"position": [0.0, 0.0, 2.0], "ip": 1.0},
-                                      {"position": [0.0, 0.0, -5.0], "ip": 1000.0}]}}
-
-
-def _wrong(sections: dict, n: float | None = None):
-    sections = {k: dict(v) for k, v in sections.items()}
-    if n is not None:
-        sections.setdefault("material", {})["n"] = n
-    return _scene(SEED, **sections)
+WRONG = conformant_suite.WRONG_SHADERS
+# Those today's frame-level allowance passes (issue 17); the others fail already.
+HIDDEN_BY_THE_FRAME_LEVEL_ALLOWANCE = {name for name in WRONG if "green" not in name}
 
 
 @pytest.mark.parametrize("arithmetic", [Arithmetic("random"), Arithmetic("worst+"), Arithmetic("worst-", fma=True)],
                          ids=lambda a: a.label)
-@pytest.mark.parametrize("sections, n", [(NAIVE_N1000, None), (RED_LIGHT, 1e4), (RED_LIGHT, 100.0),
-                                         (LIGHT_BEHIND, None)], ids=["naive-n1000", "red-n1e4", "red-n100", "behind"])
-def test_the_emulated_gpus_pass_the_wrong_shaders_scenes(sections, n, arithmetic):
-    scene = _wrong(sections, n)
+@pytest.mark.parametrize("name", [n for n in WRONG if "black" not in n])
+def test_the_emulated_gpus_pass_the_wrong_shaders_scenes(name, arithmetic):
+    scene, _ = conformant_suite.wrong_shader(name, SIZE)
     cpu, gpu = _frames(scene, arithmetic)
     assert _verdict(conformant.verdict(scene, gpu, cpu)) == "PASS"
 
 
-@frame_level_passes_it
-def test_a_shader_0_7_percent_too_bright_fails_at_n_1000():
-    scene = _wrong(NAIVE_N1000)
+@pytest.mark.parametrize("name", [pytest.param(n, marks=frame_level_passes_it)
+                                  if n in HIDDEN_BY_THE_FRAME_LEVEL_ALLOWANCE else n for n in WRONG])
+def test_the_wrong_shaders_of_the_issue_do_not_pass(name):
+    # Black at large n: the float32 GPU cannot resolve such exponents, so UNVERIFIED is
+    # an answer there; PASS is not.  The others are plainly wrong: FAIL.
+    scene, alter = conformant_suite.wrong_shader(name, SIZE)
     cpu, gpu = _frames(scene)
-    assert _verdict(conformant.verdict(scene, _altered(gpu, gpu.rgb * 1.007), cpu)) == "FAIL"
-
-
-@pytest.mark.parametrize("n, error", [(1e4, 0.04), (100.0, 0.006)])
-def test_green_off_under_a_red_light_fails(n, error):
-    scene = _wrong(RED_LIGHT, n)
-    cpu, gpu = _frames(scene)
-    rgb = np.array(gpu.rgb)
-    rgb[..., 1] += error
-    assert _verdict(conformant.verdict(scene, _altered(gpu, rgb), cpu)) == "FAIL"
-
-
-@frame_level_passes_it
-def test_a_shader_0_006_bright_fails_under_a_light_behind_the_model():
-    scene = _wrong(LIGHT_BEHIND)
-    cpu, gpu = _frames(scene)
-    assert _verdict(conformant.verdict(scene, _altered(gpu, gpu.rgb + 0.006), cpu)) == "FAIL"
-
-
-@frame_level_passes_it
-@pytest.mark.parametrize("sections, n", [({"shading": {"specular_eval": "naive"}}, 3e5), ({}, 1e20)],
-                         ids=["naive-n3e5", "stable-n1e20"])
-def test_a_black_shader_does_not_pass_at_large_n(sections, n):
-    # The float32 GPU cannot resolve such exponents: UNVERIFIED is an answer, PASS is not.
-    scene = _wrong(sections, n)
-    cpu, gpu = _frames(scene)
-    assert _verdict(conformant.verdict(scene, _altered(gpu, np.zeros_like(gpu.rgb)), cpu)) != "PASS"
+    got = _verdict(conformant.verdict(scene, conformant_suite.altered(gpu, alter(np.asarray(gpu.rgb, np.float64))), cpu))
+    assert got != "PASS" if "black" in name else got == "FAIL"
 
 
 @pytest.mark.parametrize("arithmetic", [Arithmetic("nearest"), Arithmetic("worst+"), Arithmetic("worst-")],
@@ -250,7 +206,7 @@ def test_twice_the_threshold_in_one_channel_fails_and_half_the_floor_passes(case
     # The threshold at each pixel and channel is the floor plus the float32 allowance
     # (the per-pixel bound where the reference carries one): a shader off by twice it
     # fails at every pixel off the edges; off by half the floor, within it, passes.
-    scene = _scene(CASES[case])
+    scene = _scene(case)
     cpu, gpu = _frames(scene, arithmetic)
     allowance = conformant.allowance(scene, cpu)[..., channel]
     interior = int(np.count_nonzero(cpu.frame.covered & ~cpu.edge))
@@ -258,7 +214,7 @@ def test_twice_the_threshold_in_one_channel_fails_and_half_the_floor_passes(case
                             (0.5 * compare.DEFAULT_THRESHOLD, "PASS")):
         rgb = np.array(gpu.rgb, np.float64)
         rgb[..., channel] += wrong
-        c = conformant.verdict(scene, _altered(gpu, rgb), cpu)
+        c = conformant.verdict(scene, conformant_suite.altered(gpu, rgb), cpu)
         assert _verdict(c) == expected, c.reasons
         if expected == "FAIL":
             assert c.nfail >= interior

@@ -21,7 +21,7 @@ import numpy as np
 from phongref.cpu_ref import pipeline
 from phongref.cpu_ref.scene_file import load_scene, parse_scene
 from phongref.seed.generated import generated_scene
-from phongref.seed.suite import write_suite
+from phongref.seed.suite import CASES, scene_doc, write_suite
 from phongref.validate import compare
 
 from study import conformant
@@ -125,5 +125,46 @@ def _quantiles(r: np.ndarray) -> dict[str, float]:
     return {"median": float(np.median(r)), "p99": float(np.quantile(r, 0.99)), "max": float(r.max())}
 
 
-def arithmetic_of(label: str) -> Arithmetic:
-    return next(a for a in ARITHMETICS if a.label == label)
+def suite_scene(case: str, model: str = "phong", interpolation: str = "perspective", size: int = 24,
+                **sections: dict):
+    """An agreement-suite case as a Scene, with the sections' keys replaced."""
+    doc = scene_doc(CASES[case], model, interpolation, size)
+    for name, values in sections.items():
+        doc.setdefault(name, {}).update(values)
+    return parse_scene(doc, case)
+
+
+# The wrong shaders of issue 17 that a frame-level allowance passes or might: the seed's
+# demo A (Ka 0.2, Kd 0.5, Ks 0.5, the light at (0, 0, 2)) with the sections replaced, and
+# what the shader does to the right colour.  check must not pass any of them.
+RED_LIGHT = {"points": [{"position": [0.0, 0.0, 2.0], "ip": [1000.0, 1.0, 1.0]}]}
+WRONG_SHADERS = {
+    "0.7% too bright, naive form, n = 1000": (
+        {"material": {"n": 1000.0}, "shading": {"specular_eval": "naive"}}, lambda rgb: rgb * 1.007),
+    "green +0.04 under Ip (1000, 1, 1), n = 1e4": (
+        {"material": {"n": 1e4}, "lights": RED_LIGHT}, lambda rgb: rgb + [0.0, 0.04, 0.0]),
+    "green +0.006 under Ip (1000, 1, 1), n = 100": (
+        {"material": {"n": 100.0}, "lights": RED_LIGHT}, lambda rgb: rgb + [0.0, 0.006, 0.0]),
+    "+0.006 with a light of Ip 1000 behind the model": (
+        {"lights": {"points": [{"position": [0.0, 0.0, 2.0], "ip": 1.0},
+                               {"position": [0.0, 0.0, -5.0], "ip": 1000.0}]}}, lambda rgb: rgb + 0.006),
+    "black, naive form, n = 3e5": (
+        {"material": {"n": 3e5}, "shading": {"specular_eval": "naive"}}, lambda rgb: 0.0 * rgb),
+    "black, stable form, n = 1e20": ({"material": {"n": 1e20}}, lambda rgb: 0.0 * rgb),
+}
+
+
+def wrong_shader(name: str, size: int = 24):
+    """(Scene, the alteration of a right frame's rgb) of one of :data:`WRONG_SHADERS`."""
+    sections, alter = WRONG_SHADERS[name]
+    return suite_scene("demo_A", size=size, **sections), alter
+
+
+def altered(gpu, rgb):
+    """The frame with its covered pixels' colour replaced by ``rgb`` (float32, 0 off the model)."""
+    return dataclasses.replace(gpu, rgb=np.where(gpu.covered[..., None], rgb, 0.0).astype(np.float32))
+
+
+def verdict_of(c: compare.Comparison) -> str:
+    """PASS, FAIL or (where check has it) UNVERIFIED."""
+    return getattr(c, "verdict", "PASS" if c.passed else "FAIL")
