@@ -29,10 +29,12 @@ SIZE = 24  # small frames: the emulator's cost is per operation, not per pixel
 GENERATED = 500
 
 # Today's threshold is frame-level (one allowance per channel for the whole frame):
-# the issue's wrong shaders that hide under it pass until the verdict is per pixel.
+# the issue's wrong shaders that hide under it pass until the verdict is per pixel.  Not
+# strict: with the verdict's UNVERIFIED and the frame-level bound as its image, some of
+# them stop passing before the reference carries its own bound image.
 PER_PIXEL_VERDICT = conformant.per_pixel_bound() and "bound" in inspect.signature(compare.compare).parameters
 frame_level_passes_it = pytest.mark.xfail(
-    not PER_PIXEL_VERDICT, strict=True,
+    not PER_PIXEL_VERDICT, strict=False,
     reason="the frame-level float32 allowance passes it (issue 17); fails once compare takes the per-pixel bound")
 
 
@@ -134,7 +136,8 @@ def test_no_false_failure_on_the_agreement_suite_and_the_error_stays_within_the_
     for i, (name, scene) in enumerate(conformant_suite.agreement_scenes(tmp_path, SIZE)):
         tally.add(name, conformant_suite.measure(scene, seed=i))
     summary = tally.summary()
-    assert all(s["false_failures"] == 0 for s in summary.values()), {k: s["failing"] for k, s in summary.items()}
+    assert all(s["false_failures"] == s["unverified"] == 0 for s in summary.values()), \
+        {k: s["failing"] for k, s in summary.items()}
     assert {label: s["cases"] for label, s in summary.items()} == {a.label: 126 for a in ARITHMETICS}
     within = {label: s["error_over_allowance"] for label, s in summary.items() if "div" not in label}
     assert all(s["max"] <= 1.0 for s in within.values()), within
@@ -152,9 +155,25 @@ def test_no_false_failure_on_500_generated_scenes():
     failed = []
     for i, (name, scene) in enumerate(conformant_suite.generated_scenes(GENERATED, SIZE)):
         for label, o in conformant_suite.measure(scene, _generated_arithmetics(i), seed=i).items():
-            if not o.passed:
+            if o.verdict != "PASS":
                 failed.append(f"{name} {label}: {'; '.join(o.reasons)}")
     assert not failed, "\n".join(failed)
+
+
+# Issue 17, item 7, the placements where an emulated GPU exceeds today's frame-level
+# allowance beyond the floor (1 to 4 pixels, up to 5.9e-3 at 48x48): the error of float32's
+# P at d = 400, relative to |light - P| = 0.01 to 0.05, which the frame-level bound omits.
+FAR_FALSE_FAILURES = [(400.0, 0.01, (0.0, 0.0)), (400.0, 0.01, (0.2, 0.1)), (400.0, 0.05, (0.2, 0.1))]
+
+
+@frame_level_passes_it.with_args(reason="the frame-level allowance omits P's rounding at its magnitude (issue 17, "
+                                        "item 7): a false failure until compare takes the per-pixel bound")
+@pytest.mark.parametrize("d, height, offset", FAR_FALSE_FAILURES)
+def test_no_false_failure_with_the_model_far_from_the_origin_and_the_light_close(d, height, offset):
+    # Where float32 cannot resolve the light's direction, UNVERIFIED is an answer; FAIL is not.
+    scene = conformant_suite.far_scene(d, height, offset)
+    outcomes = conformant_suite.measure(scene, [Arithmetic("worst+"), Arithmetic("worst-")])
+    assert all(o.verdict != "FAIL" for o in outcomes.values()), {k: o.reasons for k, o in outcomes.items()}
 
 
 # --- (c) the wrong shaders of the issue fail ---------------------------------------------

@@ -38,13 +38,41 @@ def generated_scenes(count: int, size: int, seed: int = 0) -> list[tuple[str, ob
     return [(f"generated_{i}", parse_scene(generated_scene(i, seed, size), f"generated {i}")) for i in range(count)]
 
 
+# Issue 17, item 7: the seed's dodecahedron (its top at z = 0.934) d from the origin along
+# DIRECTION (not camera-relative), the eye 1 in front of it and the light just above its
+# top, at a height and a sideways offset: float32 rounds P at its magnitude d, which
+# turns L = normalize(light - P) by ~d u / |light - P|.
+FAR_DIRECTION = (1.0, 0.6180339887498949, -0.41421356237309503)
+DODECAHEDRON_TOP = 0.9341723589627158
+
+
+def far_scene(d: float, height: float, offset=(0.0, 0.0), model: str = "phong", size: int = 48):
+    """The seed's scene moved ``d`` from the origin, its light ``height`` above the model's top."""
+    o = d * np.asarray(FAR_DIRECTION)
+    light = o + [offset[0], offset[1], DODECAHEDRON_TOP + height]
+    doc = {"image": {"width": size, "height": size}, "camera": {"vrp": [float(v) for v in o + [0, 0, 1]]},
+           "model": {"translate": [float(v) for v in o]}, "lights": {"points": [{"position": [float(v) for v in light]}]},
+           "shading": {"model": model}}
+    return parse_scene(doc, f"far {d:g}, light {height:g} above")
+
+
+FAR_CASES = [(d, h, off) for d in (200.0, 300.0, 400.0) for h in (0.01, 0.05) for off in ((0.0, 0.0), (0.2, 0.1))]
+
+
+def far_scenes(size: int = 48) -> list[tuple[str, object]]:
+    """(name, Scene) of every FAR_CASES placement with each built-in model."""
+    return [(f"far_{d:g}_h{h:g}_off{off[0]:g},{off[1]:g}.{model}", far_scene(d, h, off, model, size))
+            for d, h, off in FAR_CASES for model in ("phong", "gouraud", "flat")]
+
+
 @dataclass
 class Outcome:
     """One emulated frame's verdict and its pixels' error over allowance."""
 
-    passed: bool
+    verdict: str  # PASS, FAIL or (where check has it) UNVERIFIED
     reasons: list[str]
     max_abs: float
+    max_at: dict | None
     ratio: np.ndarray  # per pixel off the edges, max over channels of |error| / float32 allowance
     ratio_total: np.ndarray  # the same over the whole threshold (floor + allowance)
     worst: tuple[int, int, str] | None  # (x, y, channel) of the largest ratio
@@ -75,15 +103,16 @@ def measure(scene, arithmetics=ARITHMETICS, seed: int = 0) -> dict[str, Outcome]
             k = int(np.argmax(ratio))
             ys, xs = np.nonzero(inside)
             worst = (int(xs[k]), int(ys[k]), compare.CHANNELS[int(np.argmax(per_channel[k]))])
-        out[a.label] = Outcome(c.passed, c.reasons, c.max_abs, ratio, ratio_total, worst)
+        out[a.label] = Outcome(verdict_of(c), c.reasons, c.max_abs, c.max_at, ratio, ratio_total, worst)
     return out
 
 
 @dataclass
 class Tally:
-    """Per arithmetic: the cases run, those that fail, and every pixel's ratios."""
+    """Per arithmetic: the cases run, those that fail, those unverified, and every pixel's ratios."""
 
     cases: dict[str, int] = field(default_factory=dict)
+    unverified: dict[str, int] = field(default_factory=dict)
     failures: dict[str, list[str]] = field(default_factory=dict)
     ratios: dict[str, list[np.ndarray]] = field(default_factory=dict)
     totals: dict[str, list[np.ndarray]] = field(default_factory=dict)
@@ -92,8 +121,11 @@ class Tally:
     def add(self, name: str, outcomes: dict[str, Outcome]) -> None:
         for label, o in outcomes.items():
             self.cases[label] = self.cases.get(label, 0) + 1
-            if not o.passed:
-                self.failures.setdefault(label, []).append(f"{name}: {'; '.join(o.reasons)}")
+            if o.verdict == "UNVERIFIED":
+                self.unverified[label] = self.unverified.get(label, 0) + 1
+            if o.verdict == "FAIL":
+                self.failures.setdefault(label, []).append(
+                    f"{name}: {'; '.join(o.reasons)}; max |difference| {o.max_abs:.2g} at {o.max_at}")
             self.ratios.setdefault(label, []).append(o.ratio)
             self.totals.setdefault(label, []).append(o.ratio_total)
             top = float(o.ratio.max(initial=0.0))
@@ -101,7 +133,8 @@ class Tally:
                 self.worst[label] = (top, name, o.worst)
 
     def summary(self) -> dict[str, dict]:
-        """{label: {cases, false_failures, failing, pixels, ratio: {median, p99, max, where}, ...}}."""
+        """{label: {cases, false_failures, unverified, failing, pixels, error_over_allowance: {median,
+        p99, max, where}, error_over_threshold, above_allowance}}."""
         out = {}
         for label, n in self.cases.items():
             r = np.concatenate(self.ratios[label])
@@ -110,6 +143,7 @@ class Tally:
             out[label] = {
                 "cases": n,
                 "false_failures": len(self.failures.get(label, [])),
+                "unverified": self.unverified.get(label, 0),
                 "failing": self.failures.get(label, [])[:20],
                 "pixels": int(r.size),
                 "error_over_allowance": _quantiles(r) | {"where": {"case": name, "pixel": at}},

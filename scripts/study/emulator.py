@@ -3,7 +3,9 @@
     .venv/bin/python -P scripts study emulator [--size 24] [--count 500] [--seed 0] [--json FILE]
 
 Renders the agreement suite (every case, the seed's demos A to H among them,
-model and interpolation) and ``count`` generated scenes, size x size, with
+model and interpolation) and ``count`` generated scenes, size x size, and
+issue 17's item 7 (the seed's model 200 to 400 from the origin, the light
+0.01 to 0.05 above it; 48x48), with
 each emulated GPU of ``study.conformant_ops.ARITHMETICS`` (the built-in
 programs' float32 operations each moved within its GLSL allowance: nearest,
 up, down, random, worst+/-, FMA contraction on and off, the specification's
@@ -51,15 +53,22 @@ def main() -> int:
     results = {"allowance": allowance, "arithmetics": [a.label for a in ARITHMETICS]}
     with tempfile.TemporaryDirectory() as tmp:
         suites = {"agreement": conformant_suite.agreement_scenes(Path(tmp), args.size),
-                  "generated": conformant_suite.generated_scenes(args.count, args.size, args.seed)}
+                  "generated": conformant_suite.generated_scenes(args.count, args.size, args.seed),
+                  "far": conformant_suite.far_scenes()}
         for suite, scenes in suites.items():
             tally = conformant_suite.Tally()
             for i, (name, scene) in enumerate(scenes):
                 tally.add(name, conformant_suite.measure(scene, seed=i))
             results[suite] = tally.summary()
             _print(suite, len(scenes), results[suite])
+    # One flat row per suite and emulated GPU, for the documentation's tables.
+    results["records"] = [
+        {"suite": suite, "gpu": label, "cases": v["cases"], "false_failures": v["false_failures"],
+         "unverified": v["unverified"], "pixels": v["pixels"], **v["error_over_allowance"],
+         "above_allowance": v["above_allowance"], "max_over_threshold": v["error_over_threshold"]["max"]}
+        for suite in suites for label, v in results[suite].items()]
     results["wrong_shaders"] = _wrong_shaders(args.size)
-    false_failures = sum(s["false_failures"] for suite in ("agreement", "generated") for s in results[suite].values())
+    false_failures = sum(s["false_failures"] for suite in suites for s in results[suite].values())
     passed_wrong = [w for w in results["wrong_shaders"] if "PASS" in w["verdicts"].values()]
     results["seconds"] = round(time.perf_counter() - started, 1)
     print(f"\n{false_failures} false failures; {len(passed_wrong)} wrong shaders passed; {results['seconds']:.0f} s")
