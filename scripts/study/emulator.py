@@ -17,7 +17,7 @@ the edges (max over channels; the allowance is the float32 part of the
 threshold, the reference's per-pixel bound where it carries one, else the
 frame-level derived parts), then the verdict on each of issue 17's wrong
 shaders.  No GL context is used.  Exit status 1 when an emulated GPU fails a
-case falsely or a wrong shader passes.
+case falsely, the reference fails on a scene, or a wrong shader passes.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from phongref.cpu_ref import pipeline
+from phongref.runtime.errors import InputError
 from study import conformant, conformant_suite
 from study.conformant_ops import ARITHMETICS, Arithmetic
 from study.record import Record
@@ -56,10 +57,15 @@ def main() -> int:
                   "generated": conformant_suite.generated_scenes(args.count, args.size, args.seed),
                   "far": conformant_suite.far_scenes()}
         for suite, scenes in suites.items():
-            tally = conformant_suite.Tally()
+            tally, errors = conformant_suite.Tally(), []
             for i, (name, scene) in enumerate(scenes):
-                tally.add(name, conformant_suite.measure(scene, seed=i))
+                try:
+                    tally.add(name, conformant_suite.measure(scene, seed=i))
+                except InputError as exc:  # the reference itself refuses or fails: said, not hidden
+                    errors.append(f"{name}: {exc}")
+                    print(f"ERROR {name}: {exc}", flush=True)
             results[suite] = tally.summary()
+            results[f"{suite}_errors"] = errors
             _print(suite, len(scenes), results[suite])
     # One flat row per suite and emulated GPU, for the documentation's tables.
     results["records"] = [
@@ -69,11 +75,13 @@ def main() -> int:
         for suite in suites for label, v in results[suite].items()]
     results["wrong_shaders"] = _wrong_shaders(args.size)
     false_failures = sum(s["false_failures"] for suite in suites for s in results[suite].values())
+    errors = sum(len(results[f"{suite}_errors"]) for suite in suites)
     passed_wrong = [w for w in results["wrong_shaders"] if "PASS" in w["verdicts"].values()]
     results["seconds"] = round(time.perf_counter() - started, 1)
-    print(f"\n{false_failures} false failures; {len(passed_wrong)} wrong shaders passed; {results['seconds']:.0f} s")
+    print(f"\n{false_failures} false failures; {errors} scenes the reference failed on; "
+          f"{len(passed_wrong)} wrong shaders passed; {results['seconds']:.0f} s")
     record.write(results, None)
-    return 1 if false_failures or passed_wrong else 0
+    return 1 if false_failures or errors or passed_wrong else 0
 
 
 def _print(suite: str, count: int, summary: dict) -> None:
