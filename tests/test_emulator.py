@@ -220,12 +220,16 @@ def test_the_wrong_shaders_of_the_issue_do_not_pass(name):
 @pytest.mark.parametrize("arithmetic", [Arithmetic("nearest"), Arithmetic("worst+"), Arithmetic("worst-")],
                          ids=lambda a: a.label)
 @pytest.mark.parametrize("channel", [0, 1, 2], ids=compare.CHANNELS)
-@pytest.mark.parametrize("case", ["colour_material", "colour_lights"])
+@pytest.mark.parametrize("case", ["colour_material", "colour_lights", "red_light"])
 def test_twice_the_threshold_in_one_channel_fails_and_half_the_floor_passes(case, channel, arithmetic):
     # The threshold at each pixel and channel is the floor plus the float32 allowance
     # (the per-pixel bound where the reference carries one): a shader off by twice it
-    # fails at every pixel off the edges; off by half the floor, within it, passes.
-    scene = _scene(case)
+    # fails at every pixel off the edges; off by half the floor, within it, passes.  The
+    # red light (Ip 1000, 1, 1) makes R's allowance larger than the floor.
+    if case == "red_light":
+        scene, _ = conformant_suite.wrong_shader("green +0.006 under Ip (1000, 1, 1), n = 100", SIZE)
+    else:
+        scene = _scene(case)
     cpu, gpu = _frames(scene, arithmetic)
     allowance = conformant.allowance(scene, cpu)[..., channel]
     interior = int(np.count_nonzero(cpu.frame.covered & ~cpu.edge))
