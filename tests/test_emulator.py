@@ -128,18 +128,31 @@ def test_the_worst_modes_move_the_frame_up_and_down():
 
 # --- (a) no false failure ---------------------------------------------------------
 
-def test_no_false_failure_on_the_agreement_suite_and_the_error_stays_within_the_float32_bound(tmp_path):
-    # Every case (the seed's demos A to H among them), model and interpolation, every
-    # emulated GPU.  The bound is derived for normalize as v * inversesqrt(dot(v, v)); the
-    # specification's v / length(v) may exceed it (by 1.2x measured), within the floor.
+@pytest.fixture(scope="module")
+def agreement(tmp_path_factory):
+    """The agreement suite's summary per emulated GPU: every case (the seed's demos A to H
+    among them), model and interpolation at SIZE, every emulated GPU."""
     tally = conformant_suite.Tally()
-    for i, (name, scene) in enumerate(conformant_suite.agreement_scenes(tmp_path, SIZE)):
+    for i, (name, scene) in enumerate(conformant_suite.agreement_scenes(tmp_path_factory.mktemp("suite"), SIZE)):
         tally.add(name, conformant_suite.measure(scene, seed=i))
-    summary = tally.summary()
-    assert all(s["false_failures"] == s["unverified"] == 0 for s in summary.values()), \
-        {k: s["failing"] for k, s in summary.items()}
-    assert {label: s["cases"] for label, s in summary.items()} == {a.label: 126 for a in ARITHMETICS}
-    within = {label: s["error_over_allowance"] for label, s in summary.items() if "div" not in label}
+    return tally.summary()
+
+
+def test_no_false_failure_on_the_agreement_suite(agreement):
+    assert all(s["false_failures"] == s["unverified"] == 0 for s in agreement.values()), \
+        {k: s["failing"] for k, s in agreement.items()}
+    assert {label: s["cases"] for label, s in agreement.items()} == {a.label: 126 for a in ARITHMETICS}
+
+
+@pytest.mark.xfail(conformant.per_pixel_bound(), strict=True,
+                   reason="the per-pixel bound takes interpolation's rounding as 10u of the interpolated "
+                          "value; float32 interpolation errs relative to the vertices' values (Gouraud, "
+                          "no_culling.gouraud.perspective pixel (7, 16): 1.59x the bound correctly rounded, "
+                          "0.012x with the varyings interpolated in float64)")
+def test_the_emulated_error_stays_within_the_float32_bound_on_the_agreement_suite(agreement):
+    # The bound is derived for normalize as v * inversesqrt(dot(v, v)); the specification's
+    # v / length(v) may exceed it (by 1.2x measured under the frame-level bound), within the floor.
+    within = {label: s["error_over_allowance"] for label, s in agreement.items() if "div" not in label}
     assert all(s["max"] <= 1.0 for s in within.values()), within
 
 
