@@ -13,7 +13,6 @@ with the per-pixel bound once the reference carries one.
 
 from __future__ import annotations
 
-import dataclasses
 import inspect
 
 import numpy as np

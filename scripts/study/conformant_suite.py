@@ -25,7 +25,7 @@ from phongref.seed.suite import CASES, scene_doc, write_suite
 from phongref.validate import compare
 
 from study import conformant
-from study.conformant_ops import ARITHMETICS, Arithmetic
+from study.conformant_ops import ARITHMETICS
 
 
 def agreement_scenes(folder: Path, size: int) -> list[tuple[str, object]]:
