@@ -213,9 +213,12 @@ HIDDEN_BY_THE_FRAME_LEVEL_ALLOWANCE = {name for name in WRONG if "green" not in 
                          ids=lambda a: a.label)
 @pytest.mark.parametrize("name", [n for n in WRONG if "black" not in n])
 def test_the_emulated_gpus_pass_the_wrong_shaders_scenes(name, arithmetic):
+    # Never FAIL; UNVERIFIED where the bound is too wide to show an error, as the
+    # frame-level bound is in these scenes; with the per-pixel bound, PASS (measured).
     scene, _ = conformant_suite.wrong_shader(name, SIZE)
     cpu, gpu = _frames(scene, arithmetic)
-    assert _verdict(conformant.verdict(scene, gpu, cpu)) == "PASS"
+    allowed = {"PASS"} if conformant.per_pixel_bound() else {"PASS", "UNVERIFIED"}
+    assert _verdict(conformant.verdict(scene, gpu, cpu)) in allowed
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=frame_level_passes_it)
@@ -236,8 +239,9 @@ def test_the_wrong_shaders_of_the_issue_do_not_pass(name):
 def test_twice_the_threshold_in_one_channel_fails_and_half_the_floor_passes(case, channel, arithmetic):
     # The threshold at each pixel and channel is the floor plus the float32 allowance
     # (the per-pixel bound where the reference carries one): a shader off by twice it
-    # fails at every pixel off the edges; off by half the floor, within it, passes.  The
-    # red light (Ip 1000, 1, 1) makes R's allowance larger than the floor.
+    # fails at every pixel off the edges; off by half the floor, within it, changes
+    # nothing (PASS, or UNVERIFIED where the bound is too wide to show an error, as it is
+    # under the red light, Ip (1000, 1, 1), whose R allowance exceeds the floor).
     if case == "red_light":
         scene, _ = conformant_suite.wrong_shader("green +0.006 under Ip (1000, 1, 1), n = 100", SIZE)
     else:
@@ -245,8 +249,10 @@ def test_twice_the_threshold_in_one_channel_fails_and_half_the_floor_passes(case
     cpu, gpu = _frames(scene, arithmetic)
     allowance = conformant.allowance(scene, cpu)[..., channel]
     interior = int(np.count_nonzero(cpu.frame.covered & ~cpu.edge))
+    right = _verdict(conformant.verdict(scene, gpu, cpu))
+    assert right in ("PASS", "UNVERIFIED")
     for wrong, expected in ((2 * (compare.DEFAULT_THRESHOLD + allowance), "FAIL"),
-                            (0.5 * compare.DEFAULT_THRESHOLD, "PASS")):
+                            (0.5 * compare.DEFAULT_THRESHOLD, right)):
         rgb = np.array(gpu.rgb, np.float64)
         rgb[..., channel] += wrong
         c = conformant.verdict(scene, conformant_suite.altered(gpu, rgb), cpu)
