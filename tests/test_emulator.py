@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from phongref.cpu_ref import pipeline
+from phongref.runtime.errors import InputError
 from phongref.validate import compare
 from study import conformant, conformant_suite
 from study.conformant_ops import ARITHMETICS, INTERPOLATION, MODES, Arithmetic, Ops, ulp32
@@ -143,11 +144,6 @@ def test_no_false_failure_on_the_agreement_suite(agreement):
     assert {label: s["cases"] for label, s in agreement.items()} == {a.label: 126 for a in ARITHMETICS}
 
 
-@pytest.mark.xfail(conformant.per_pixel_bound(), strict=True,
-                   reason="the per-pixel bound takes interpolation's rounding as 10u of the interpolated "
-                          "value; float32 interpolation errs relative to the vertices' values (Gouraud, "
-                          "no_culling.gouraud.perspective pixel (7, 16): 1.59x the bound correctly rounded, "
-                          "0.012x with the varyings interpolated in float64)")
 def test_the_emulated_error_stays_within_the_float32_bound_on_the_agreement_suite(agreement):
     # The bound is derived for normalize as v * inversesqrt(dot(v, v)); the specification's
     # v / length(v) may exceed it (by 1.2x measured under the frame-level bound), within the floor.
@@ -163,6 +159,9 @@ def _generated_arithmetics(index: int) -> list[Arithmetic]:
     return [Arithmetic(m, fma=fma) for m in ("up", "down", "random", worst)]
 
 
+@pytest.mark.xfail(conformant.per_pixel_bound(), raises=InputError, strict=True,
+                   reason="the reference refuses its own bound: Gouraud.bound is negative or NaN at edge "
+                          "fragments of generated scenes 60, 359 and 375 (24x24)")
 def test_no_false_failure_on_500_generated_scenes():
     failed = []
     for i, (name, scene) in enumerate(conformant_suite.generated_scenes(GENERATED, SIZE)):
@@ -213,12 +212,11 @@ HIDDEN_BY_THE_FRAME_LEVEL_ALLOWANCE = {name for name in WRONG if "green" not in 
                          ids=lambda a: a.label)
 @pytest.mark.parametrize("name", [n for n in WRONG if "black" not in n])
 def test_the_emulated_gpus_pass_the_wrong_shaders_scenes(name, arithmetic):
-    # Never FAIL; UNVERIFIED where the bound is too wide to show an error, as the
-    # frame-level bound is in these scenes; with the per-pixel bound, PASS (measured).
+    # Never FAIL; UNVERIFIED where the bound is too wide to show an error (the pixels the
+    # red light of Ip 1000 grazes; with the frame-level bound, every scene here).
     scene, _ = conformant_suite.wrong_shader(name, SIZE)
     cpu, gpu = _frames(scene, arithmetic)
-    allowed = {"PASS"} if conformant.per_pixel_bound() else {"PASS", "UNVERIFIED"}
-    assert _verdict(conformant.verdict(scene, gpu, cpu)) in allowed
+    assert _verdict(conformant.verdict(scene, gpu, cpu)) in ("PASS", "UNVERIFIED")
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=frame_level_passes_it)

@@ -57,10 +57,11 @@ def normalize(o: Ops, v: Vec) -> Vec:
     return tuple(c * r for c in v)
 
 
-def unit_or_zero(o: Ops, v: Vec, ref) -> tuple[Vec, np.ndarray]:
-    """(v / magnitude, normalized; or 0) and whether it is non-zero, as lighting.glsl's."""
+def unit_or_zero(o: Ops, v: Vec, limit) -> tuple[Vec, np.ndarray]:
+    """(v / magnitude, normalized; or 0 where the magnitude is <= limit) and whether it is
+    non-zero, as lighting.glsl's."""
     m = magnitude(o, v)
-    nonzero = np.asarray(m.v > o.value(o.const(TINY) * ref))
+    nonzero = np.asarray(m.v > o.value(limit))
     u = normalize(o, tuple(c / m for c in v))
     return tuple(o.where(nonzero, c, 0.0) for c in u), nonzero
 
@@ -93,19 +94,19 @@ def intensity(o: Ops, P: Vec, N: Vec, light, defines) -> list[F]:
     for i in range(lights):
         Q = [np.float32(x) for x in light.u_light_position[i]]
         Ip = c(light.u_light_ip[i])
-        ref = o.max(magnitude(o, tuple(o.const(Q[k]) - eye[k] for k in range(3))),
-                    magnitude(o, tuple(P[k] - eye[k] for k in range(3))))
+        # band: TINY times the points' magnitude, float32's rounding of them
+        band = o.const(TINY) * magnitude(o, tuple(o.const(q) for q in Q)) + o.const(TINY) * magnitude(o, P)
         QP = tuple(Q[k] - P[k] for k in range(3))
-        L, has_L = unit_or_zero(o, QP, ref)  # a light at P: `continue`, nothing added
+        L, has_L = unit_or_zero(o, QP, band)  # a light at P: `continue`, nothing added
         NdotL = dot(o, N, L)
         m = magnitude(o, QP)
         scaled = dot(o, N, tuple(q / m for q in QP))
-        above = has_L & (NdotL > 0.0) & np.asarray(scaled.v > o.value(o.const(TINY) * (ref / m)))
+        above = has_L & (NdotL > 0.0) & np.asarray(scaled.v > o.value(band / m))
         specular = o.const(0.0)
         if not no_specular:
             defined = has_V
             if blinn:
-                H, has_H = unit_or_zero(o, tuple(L[k] + V[k] for k in range(3)), 1.0)
+                H, has_H = unit_or_zero(o, tuple(L[k] + V[k] for k in range(3)), TINY)
                 defined = defined & has_H
                 D = tuple(N[k] - H[k] for k in range(3))
                 s = o.max(dot(o, N, H), 0.0)
@@ -215,7 +216,7 @@ class EmulatedPhong(_Emulated, Phong):
             if self.ambient_only:
                 N = (o.const(0.0),) * 3
             else:
-                N, _ = unit_or_zero(o, _columns(N, o, interpolated=True), 1.0)
+                N, _ = unit_or_zero(o, _columns(N, o, interpolated=True), TINY)
             return intensity(o, P, N, u.lighting, self.defines)
         P = varyings["v_position"]
         return self._evaluate(stage, P, varyings.get("v_normal", np.zeros_like(P)))
