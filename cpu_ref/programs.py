@@ -233,8 +233,13 @@ class Gouraud(Program):
         return varyings["v_intensity"]
 
     def bound(self, varyings, u, colour):
-        """The vertices' bounds, interpolated (their interpolation's rounding included)."""
-        return varyings["v_intensity_bound"]
+        """The vertices' bounds, interpolated (their interpolation's rounding included).
+
+        At an edge fragment (a pixel centre just outside the triangle, which a GPU that
+        snaps the corners differently may hand to it) the interpolation extrapolates, and
+        a steep bound can go a little below 0 there: it is 0 at least (the comparison
+        takes the larger of a fragment's bound and the bounds of the pixels around it)."""
+        return np.maximum(varyings["v_intensity_bound"], 0.0)
 
 
 class Phong(Program):

@@ -109,7 +109,7 @@ def test_a_wrong_shader_still_fails(ip, tmp_path, capsys):
     code, out, err = run(capsys, "check", _scene(tmp_path, ip), "--frag", frag, "--json")
     case = json.loads(out)["cases"][0]
     assert code == 1 and case["nfail"] > 100, out
-    assert "0.001 + bound (median " in case["reasons"][0]
+    assert "max(0.001, bound) (bound median " in case["reasons"][0]
 
 
 def test_an_error_of_the_bright_scenes_size_fails_at_ip_1(tmp_path, capsys):
@@ -122,13 +122,13 @@ def test_an_error_of_the_bright_scenes_size_fails_at_ip_1(tmp_path, capsys):
 
 def _exact_and_injected(scene, factor):
     """The CPU frame of the scene, and a copy with the brightest pixel's R off by
-    factor times the relative bound (relative to its value, on top of the floor)."""
+    factor times its allowance, max(floor, scale + relative * |value|)."""
     cpu = phongref.render(scene, "cpu")
     rgb = np.array(cpu.frame.rgb, np.float64)
     b = bounds.derived(scene)
     y, x = np.unravel_index(np.argmax(rgb[..., 0] * cpu.frame.covered), rgb.shape[:2])
     value = rgb[y, x, 0]
-    rgb[y, x, 0] += compare.DEFAULT_THRESHOLD + b.scale[0] + factor * b.relative * abs(value)
+    rgb[y, x, 0] += factor * max(compare.DEFAULT_THRESHOLD, b.scale[0] + b.relative * abs(value))
     f = cpu.frame
     return cpu, Frame(rgb, f.alpha, f.depth), b, value
 
@@ -152,13 +152,13 @@ def _flat(value, other):
 
 
 def test_the_relative_part_must_fail_and_must_pass():
-    # 1000 +- 1e-3 + 1e-4 * 1000 = 0.101 allowed
-    gpu, cpu, edge = _flat(1000.0, 1000.0 + 0.1)
+    # 1000 +- max(1e-3, 1e-4 * 1000) = 0.1 allowed
+    gpu, cpu, edge = _flat(1000.0, 1000.0 + 0.099)
     assert compare.compare(gpu, cpu, edge, 1e-3, relative=1e-4)[0].passed
-    gpu, cpu, edge = _flat(1000.0, 1000.0 + 0.102)
+    gpu, cpu, edge = _flat(1000.0, 1000.0 + 0.101)
     result = compare.compare(gpu, cpu, edge, 1e-3, relative=1e-4)[0]
     assert not result.passed and result.nfail == 16
-    assert "0.001 + bound (median 0.1, max 0.1 at (0, 0) R)" in result.reasons[0]
+    assert "max(0.001, bound) (bound median 0.1, max 0.1 at (0, 0) R)" in result.reasons[0]
     # Relative to the CPU value: the same difference at value 1 fails.
     gpu, cpu, edge = _flat(1.0, 1.0 + 0.1)
     assert not compare.compare(gpu, cpu, edge, 1e-3, relative=1e-4)[0].passed
@@ -254,7 +254,7 @@ def test_a_red_light_does_not_widen_greens_threshold(tmp_path, capsys):
     case = json.loads(out)["cases"][0]
     assert code == 1 and case["nfail"] > 0.99 * case["covered"], out
     assert case["max_at"]["channel"] == "G"
-    rule = r"0\.001 \+ bound \(median [^,]+, max [^ ]+ at \(\d+, \d+\) R\)"  # the widest bound is red's
+    rule = r"max\(0\.001, bound\) \(bound median [^,]+, max [^ ]+ at \(\d+, \d+\) R\)"  # the widest bound is red's
     assert re.search(rule, case["reasons"][0]), case["reasons"]
     code, out, err = run(capsys, "check", scene, "--frag", frag)
     assert code == 1 and re.search(rule, out)
@@ -263,9 +263,9 @@ def test_a_red_light_does_not_widen_greens_threshold(tmp_path, capsys):
 def test_the_rule_summarises_the_bound_image():
     gpu, cpu, edge = _flat(1.0, 1.0)
     assert compare.compare(gpu, cpu, edge, 1e-3, relative=1e-6, scale=(5.2e-6,) * 3)[0].rule == \
-        "0.001 + bound (median 6.2e-06, max 6.2e-06 at (0, 0) R)"
+        "max(0.001, bound) (bound median 6.2e-06, max 6.2e-06 at (0, 0) R)"
     result = compare.compare(gpu, cpu, edge, 1e-3, relative=1e-6, scale=(5.2e-3, 5.2e-6, 0.0))[0]
-    assert result.rule == "0.001 + bound (median 6.2e-06, max 0.0052 at (0, 0) R)"
+    assert result.rule == "max(0.001, bound) (bound median 6.2e-06, max 0.0052 at (0, 0) R)"
     assert result.scale_threshold == 5.2e-3
     assert compare.compare(gpu, cpu, edge, 1e-3)[0].rule == "0.001"  # no bound: the floor alone
     # Each channel's own part: 0.004 off passes in red, fails in green.

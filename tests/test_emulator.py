@@ -19,7 +19,6 @@ import numpy as np
 import pytest
 
 from phongref.cpu_ref import pipeline
-from phongref.runtime.errors import InputError
 from phongref.validate import compare
 from study import conformant, conformant_suite
 from study.conformant_ops import ARITHMETICS, INTERPOLATION, MODES, Arithmetic, Ops, ulp32
@@ -159,9 +158,6 @@ def _generated_arithmetics(index: int) -> list[Arithmetic]:
     return [Arithmetic(m, fma=fma) for m in ("up", "down", "random", worst)]
 
 
-@pytest.mark.xfail(conformant.per_pixel_bound(), raises=InputError, strict=True,
-                   reason="the reference refuses its own bound: Gouraud.bound is negative or NaN at edge "
-                          "fragments of generated scenes 60, 359 and 375 (24x24)")
 def test_no_false_failure_on_500_generated_scenes():
     failed = []
     for i, (name, scene) in enumerate(conformant_suite.generated_scenes(GENERATED, SIZE)):

@@ -1,4 +1,4 @@
-"""check's verdict per pixel and channel: a pixel fails above ``threshold + bound[y, x, c]``,
+"""check's verdict per pixel and channel: a pixel fails above ``max(threshold, bound[y, x, c])``,
 a covered pixel whose bound is wider than the output can show is unverifiable, and a case
 with such pixels and no failing rule is UNVERIFIED (exit 3 unless ``--allow-unverified``).
 
@@ -72,14 +72,22 @@ NO_EDGE = np.zeros((8, 8), bool)
 # --- the per-pixel allowance --------------------------------------------------------
 
 
-def test_a_pixel_fails_above_threshold_plus_its_own_bound():
+def test_a_pixel_fails_above_the_larger_of_the_floor_and_its_own_bound():
     gpu, cpu = _frames()
-    wrong = _off(gpu, 3, 4, 1, 4e-3)
+    wrong = _off(gpu, 3, 4, 1, 3.4e-3)
     bound = _bound(at=(3, 4, 1), value=3.5e-3)
     result = compare.compare(wrong, cpu, NO_EDGE, bound=bound)[0]
-    assert result.verdict == "PASS" and result.nfail == 0  # 4e-3 <= 1e-3 + 3.5e-3
-    result = compare.compare(_off(gpu, 3, 4, 1, 4.6e-3), cpu, NO_EDGE, bound=bound)[0]
+    assert result.verdict == "PASS" and result.nfail == 0  # 3.4e-3 <= max(1e-3, 3.5e-3)
+    result = compare.compare(_off(gpu, 3, 4, 1, 3.6e-3), cpu, NO_EDGE, bound=bound)[0]
     assert result.verdict == "FAIL" and result.nfail == 1 and (result.max_x, result.max_y) == (4, 3)
+
+
+def test_an_error_twice_the_bound_and_above_the_floor_fails():
+    # The larger of the two, not their sum: with the sum, 1.2e-3 would pass under a 0.5e-3 bound.
+    gpu, cpu = _frames()
+    bound = _bound(at=(3, 4, 1), value=0.5e-3)
+    assert compare.compare(_off(gpu, 3, 4, 1, 1.2e-3), cpu, NO_EDGE, bound=bound)[0].verdict == "FAIL"
+    assert compare.compare(_off(gpu, 3, 4, 1, 0.9e-3), cpu, NO_EDGE, bound=bound)[0].passed
 
 
 def test_the_bound_is_each_pixels_and_each_channels_own():
@@ -99,19 +107,19 @@ def test_the_floor_stays_the_smallest_allowance():
 def test_the_cpu_frames_bound_is_the_default_and_replaces_the_frame_level_parts():
     gpu, cpu = _frames()
     wrong = _off(gpu, 3, 3, 0, 3e-3)
-    assert compare.compare(wrong, cpu, NO_EDGE, scale=2.5e-3)[0].passed  # the frame-level part passes it
+    assert compare.compare(wrong, cpu, NO_EDGE, scale=3.5e-3)[0].passed  # the frame-level part passes it
     carried = BoundFrame(cpu.rgb, cpu.alpha, cpu.depth, bound=_bound())
-    result = compare.compare(wrong, carried, NO_EDGE, scale=2.5e-3)[0]
+    result = compare.compare(wrong, carried, NO_EDGE, scale=3.5e-3)[0]
     assert result.verdict == "FAIL" and result.per_pixel_bound  # the pixel's own bound (0) rules
-    carried = BoundFrame(cpu.rgb, cpu.alpha, cpu.depth, bound=_bound(at=(3, 3, 0), value=2.5e-3))
+    carried = BoundFrame(cpu.rgb, cpu.alpha, cpu.depth, bound=_bound(at=(3, 3, 0), value=3.5e-3))
     assert compare.compare(wrong, carried, NO_EDGE)[0].passed
 
 
 def test_without_a_bound_image_the_frame_level_parts_apply_as_before():
     gpu, cpu = _frames(0.5)
-    # 1e-3 + 1e-3 + 0.002 * 0.5 = 3e-3 allowed
-    assert compare.compare(_off(gpu, 3, 3, 2, 2.9e-3), cpu, NO_EDGE, relative=2e-3, scale=1e-3)[0].passed
-    result = compare.compare(_off(gpu, 3, 3, 2, 3.1e-3), cpu, NO_EDGE, relative=2e-3, scale=1e-3)[0]
+    # max(1e-3, 1e-3 + 0.002 * 0.5) = 2e-3 allowed
+    assert compare.compare(_off(gpu, 3, 3, 2, 1.9e-3), cpu, NO_EDGE, relative=2e-3, scale=1e-3)[0].passed
+    result = compare.compare(_off(gpu, 3, 3, 2, 2.1e-3), cpu, NO_EDGE, relative=2e-3, scale=1e-3)[0]
     assert result.verdict == "FAIL" and not result.per_pixel_bound
     image = compare.allowance_image(cpu.rgb, 2e-3, (1e-3, 0.0, 0.0))
     assert image[3, 3].tolist() == pytest.approx([2e-3, 1e-3, 1e-3]) and image[0, 0].tolist() == [1e-3, 0.0, 0.0]
@@ -130,13 +138,13 @@ def test_a_bound_of_the_wrong_shape_or_sign_is_refused():
 
 def test_an_edge_pixel_is_allowed_the_largest_bound_of_its_neighbourhood():
     gpu, cpu = _frames()
-    wrong = _off(gpu, 2, 2, 0, 3e-3)  # a corner pixel of the block
+    wrong = _off(gpu, 2, 2, 0, 2.4e-3)  # a corner pixel of the block
     bound = _bound(at=(3, 3, 0), value=2.5e-3)  # its inner neighbour's bound
     edge = np.zeros((8, 8), bool)
     assert compare.compare(wrong, cpu, edge, bound=bound)[0].verdict == "FAIL"  # not an edge pixel: its own (0)
     edge[2, 2] = True
     assert compare.compare(wrong, cpu, edge, bound=bound)[0].passed
-    assert compare.compare(_off(gpu, 2, 2, 0, 3.6e-3), cpu, edge, bound=bound)[0].verdict == "FAIL"
+    assert compare.compare(_off(gpu, 2, 2, 0, 2.6e-3), cpu, edge, bound=bound)[0].verdict == "FAIL"
     far = _bound(at=(5, 5, 0), value=2.5e-3)  # outside its 3x3 neighbourhood
     assert compare.compare(wrong, cpu, edge, bound=far)[0].verdict == "FAIL"
 
@@ -151,9 +159,9 @@ def test_an_edge_fragments_own_bound_widens_its_match():
     fragment = lambda bound: SimpleNamespace(rows=np.array([2]), cols=np.array([2]),  # noqa: E731
                                              rgb=np.array([[0.5 + 0.2 - 3e-3, 0.5, 0.5]]), bound=bound)
     assert compare.compare(shown, cpu, edge, bound=_bound(), fragments=fragment(None))[0].verdict == "FAIL"
-    assert compare.compare(shown, cpu, edge, bound=_bound(), fragments=fragment(np.array([[2.5e-3, 0, 0]])))[0].passed
+    assert compare.compare(shown, cpu, edge, bound=_bound(), fragments=fragment(np.array([[3.1e-3, 0, 0]])))[0].passed
     assert compare.compare(shown, cpu, edge, bound=_bound(),
-                           fragments=fragment(np.array([[1.5e-3, 0, 0]])))[0].verdict == "FAIL"
+                           fragments=fragment(np.array([[2.5e-3, 0, 0]])))[0].verdict == "FAIL"
 
 
 # --- unverifiable pixels ------------------------------------------------------------
@@ -222,7 +230,7 @@ def test_the_rule_summarises_the_bound_image_median_max_and_where():
     bound = np.where(cpu.covered[..., None], 3.1e-6, 0.0) * np.ones(3)
     bound[3, 4, 0] = 5.2e-4
     result = compare.compare(gpu, cpu, NO_EDGE, bound=bound)[0]
-    assert result.rule == "0.001 + bound (median 3.1e-06, max 0.00052 at (4, 3) R)"
+    assert result.rule == "max(0.001, bound) (bound median 3.1e-06, max 0.00052 at (4, 3) R)"
     assert result.bound_median == pytest.approx(3.1e-6)
     assert (result.bound_max.x, result.bound_max.y, result.bound_max.channel) == (4, 3, "R")
     assert compare.compare(gpu, cpu, NO_EDGE, bound=_bound())[0].rule == "0.001"
@@ -426,7 +434,7 @@ def test_the_api_takes_a_bound_and_the_unverifiable_limit():
     gpu, cpu = _frames()
     a = np.dstack([gpu.rgb, gpu.alpha])
     b = np.dstack([cpu.rgb, cpu.alpha])
-    a[3, 4, 1] += 4e-3
+    a[3, 4, 1] += 3.4e-3
     bound = _bound(at=(3, 4, 1), value=3.5e-3)
     assert phongref.compare(a, b, bound=bound).verdict == "PASS"
     assert phongref.compare(a, b).verdict == "FAIL"

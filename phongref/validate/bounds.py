@@ -2,7 +2,7 @@
 
 A pixel and channel fails when
 
-    |GPU - CPU| > threshold + scale_threshold + relative_threshold * |CPU|
+    |GPU - CPU| > max(threshold, scale_threshold + relative_threshold * |CPU|)
 
 ``threshold`` is the absolute floor (1e-3); the two other parts bound what
 float32 rounding in the GPU's lighting equation can do to a value the CPU

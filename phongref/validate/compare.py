@@ -1,9 +1,11 @@
 """Pixel-by-pixel comparison of a GPU frame against the CPU reference.
 
 Every rule applies to all three channels, R, G and B: a pixel fails when any
-channel c differs by more than ``threshold + bound[y, x, c]``: the floor
-(``--threshold``, 1e-3 by default, the smallest allowance) plus the float32
-bound of that pixel and channel.  The bound image is the CPU frame's own
+channel c differs by more than ``max(threshold, bound[y, x, c])``: the
+float32 bound of that pixel and channel, or the floor (``--threshold``, 1e-3 by
+default, the smallest allowance) where the bound is narrower.  The larger of
+the two, not their sum: an error twice the pixel's bound and above the floor
+fails.  The bound image is the CPU frame's own
 (``Frame.bound``, from the terms that contribute there) when it carries one;
 else it is made from the frame-level parts (:func:`allowance_image`: the
 scale part per channel plus the relative part times |CPU value|); ``--relative
@@ -161,13 +163,13 @@ class Comparison:
     max_channel: str | None = None  # alpha, or whose alpha is not finite); None when no pixel is covered by both
     min_coverage: int = DEFAULT_MIN_COVERAGE  # fewer covered pixels fail the case; 0: no such rule
     # The frame-level parts (phongref.validate.bounds) as given: where no bound image is (per_pixel_bound
-    # False), a pixel and channel c fails above threshold + scale_threshold_rgb[c] + relative_threshold *
-    # |CPU value|; 0s: absolute only.  Where a bound image is, they are what made it (or nothing).
+    # False), a pixel and channel c fails above max(threshold, scale_threshold_rgb[c] + relative_threshold *
+    # |CPU value|); 0s: absolute only.  Where a bound image is, they are what made it (or nothing).
     relative_threshold: float = 0.0
     scale_threshold_rgb: tuple[float, float, float] = (0.0, 0.0, 0.0)
     fault: str | None = None  # why the case could not be rendered (its worker died, timed out); it fails
     alpha_mismatch: int = 0  # pixels both cover whose alpha differs by more than the threshold's floor
-    # The bound image (threshold + bound[y, x, c] is the allowance) over the pixels the CPU covers:
+    # The bound image (max(threshold, bound[y, x, c]) is the allowance) over the pixels the CPU covers:
     bound_median: float = 0.0  # its median over those pixels and R, G, B
     bound_max: PixelBound | None = None  # its largest value, where; None when no pixel is covered
     per_pixel_bound: bool = False  # the CPU frame's own (or one given); False: made from the frame-level parts
@@ -191,11 +193,11 @@ class Comparison:
     @property
     def rule(self) -> str:
         """The threshold in words: the floor and a summary of the bound image, e.g.
-        ``0.001 + bound (median 3.1e-06, max 0.00052 at (120, 88) R)``, or ``0.001`` where the
+        ``max(0.001, bound) (bound median 3.1e-06, max 0.00052 at (120, 88) R)``, or ``0.001`` where the
         bound is 0 everywhere."""
         if self.bound_max is None or not self.bound_max.bound > 0:
             return f"{self.threshold:g}"
-        return (f"{self.threshold:g} + bound (median {self.bound_median:.2g}, max {self.bound_max.bound:.2g} "
+        return (f"max({self.threshold:g}, bound) (bound median {self.bound_median:.2g}, max {self.bound_max.bound:.2g} "
                 f"at {self.bound_max})")
 
     @property
@@ -329,7 +331,7 @@ def _fragment_match(g: np.ndarray, gc: np.ndarray, c: np.ndarray, cc: np.ndarray
 
     g, c : (H, W, 3) float; gc, cc : (H, W) bool; floor : (N, 3) per edge pixel and channel,
     (3,) per channel, or one number; fragments : EdgeFragments (rows, cols, rgb, and
-    optionally bound, (F, 3): a fragment's own bound, ``threshold`` + it is allowed when wider)
+    optionally bound, (F, 3): a fragment's own bound, max(``threshold``, it) allowed when wider)
     """
     def close(value, reference, allowed):
         reference = np.where(np.isfinite(reference), reference, 0.0)
@@ -344,7 +346,7 @@ def _fragment_match(g: np.ndarray, gc: np.ndarray, c: np.ndarray, cc: np.ndarray
     allowed = np.asarray(floor)[np.maximum(k, 0)] if np.ndim(floor) == 2 else floor
     own = getattr(fragments, "bound", None)
     if own is not None:
-        allowed = np.maximum(allowed, threshold + np.asarray(own, np.float64))
+        allowed = np.maximum(allowed, np.maximum(threshold, np.asarray(own, np.float64)))
     hit = (k >= 0) & close(g[fragments.rows, fragments.cols], np.asarray(fragments.rgb, np.float64), allowed)
     match[k[hit]] = True
     return match
@@ -369,7 +371,7 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
     scale : float or (R, G, B)
         the frame-level parts (:mod:`phongref.validate.bounds`), used where
         there is no bound image (``bound`` None and no ``cpu.bound``): channel c
-        fails above threshold + scale[c] + relative * |cpu value|; one number:
+        fails above max(threshold, scale[c] + relative * |cpu value|); one number:
         the same for the three; 0, 0: absolute only
     fragments : EdgeFragments, optional
         the CPU reference's edge fragments (``render_with_geometry(...,
@@ -431,7 +433,7 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
         verdict = verdict_rules(allowance, cc[at], c_rgb, unverifiable, (y0, x0))
         rules = _rules(np.asarray(gpu.rgb[at], np.float64), np.asarray(gpu.alpha[at], np.float64), gc[at],
                        c_rgb, np.asarray(cpu.alpha[at], np.float64), cc[at],
-                       nonfinite[at], edge[at], threshold + allowance, 0.0, _fragments_within(fragments, box),
+                       nonfinite[at], edge[at], np.maximum(threshold, allowance), 0.0, _fragments_within(fragments, box),
                        alpha_floor=threshold)
         rules = _coverage_rule(rules, gc[at], cc[at], silhouette[at])
         diff[at] = rules.diff
@@ -706,7 +708,7 @@ def _rules(g: np.ndarray, ga: np.ndarray, gc: np.ndarray, c: np.ndarray, ca: np.
     """The per-pixel rules.
 
     g, c : (h, w, 3) float64; ga, ca : (h, w) float64 alpha; gc, cc, nonfinite, edge : (h, w) bool;
-    floor : (3,) threshold + scale, for R, G, B, each channel its own; alpha_floor : the threshold
+    floor : the allowance, max(threshold, bound), per pixel and channel; alpha_floor : the threshold
     alone, for A (the lighting's float32 bound has no part in a value the shader writes as a constant)
     """
     both = gc & cc
