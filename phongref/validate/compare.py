@@ -8,8 +8,8 @@ the two, not their sum: an error twice the pixel's bound and above the floor
 fails.  The bound image is the CPU frame's own
 (``Frame.bound``, from the terms that contribute there) when it carries one;
 else it is made from the frame-level parts (:func:`allowance_image`: the
-scale part per channel plus the relative part times |CPU value|); ``--relative
-R`` replaces it by R * |CPU value|.  See :func:`verdict_rules` for the
+scale part per channel plus the relative part times ``|CPU value|``);
+``--relative R`` replaces it by ``R * |CPU value|``.  See :func:`verdict_rules` for the
 unverifiable pixels and the three verdicts.  Metrics come from
 OpenImageIO's ``ImageBufAlgo.compare`` on the three channels of the pixels
 both images cover (mean and RMS per channel and pixel, the maximum over
