@@ -11,7 +11,9 @@
     assert result.passed, result
 
 The command line (``phongref render``) and the pytest plugin render through
-:func:`render`; :func:`compare` applies the rules of ``phongref check``.
+:func:`render`; :func:`compare` applies the rules of ``phongref check``, with
+check's own code: against a CPU render (which carries its bound image) it
+gives check's verdict and counts.
 
 Arguments of the wrong type, shape or dtype raise ``ValueError`` naming the
 argument; an unusable scene, mesh or shader raises
@@ -72,6 +74,16 @@ class Image:
         CPU renders: the pixels within the same margin of a silhouette edge
         (``WindowGeometry.silhouette_pixels``), the only ones where
         :func:`compare` lets the other image's coverage differ.
+    bound : (H, W, 3) float64 or None
+        CPU renders (``render(..., bound=True)``, the default): per pixel and
+        channel, the bound on what float32 rounding on a GLSL-conformant GPU
+        can do to the value (``Frame.bound``, 0 on the background): the
+        allowance :func:`compare` gives on top of the 1e-3 floor, and what
+        makes a pixel unverifiable, as ``phongref check``.
+    depth_bound : (H, W) float or None
+        CPU renders: check's allowance on ``|GPU depth - CPU depth|`` per pixel
+        (:func:`phongref.validate.depth.scene_depth_bound`, each pixel's own
+        plane's gradient included).
     """
 
     rgba: np.ndarray
@@ -83,6 +95,8 @@ class Image:
     edges: np.ndarray | None = field(default=None, repr=False)
     edge_fragments: Any = field(default=None, repr=False)
     silhouette: np.ndarray | None = field(default=None, repr=False)
+    bound: np.ndarray | None = field(default=None, repr=False)
+    depth_bound: np.ndarray | None = field(default=None, repr=False)
     _made_with: dict[str, Any] = field(default_factory=dict, repr=False)  # options or shaders, for provenance
 
     @property
@@ -187,7 +201,8 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
            vert: str | Path | None = None, frag: str | Path | None = None,
            size: tuple[int, int] | None = None, mesh: Mesh | Any | None = None,
            precision: str = "float64", primitive: str = "triangles", evaluation: str = "direct",
-           threads: int | None = None, gl: str | None = None, subpixel_bits: int | None = None) -> Image:
+           threads: int | None = None, gl: str | None = None, subpixel_bits: int | None = None,
+           bound: bool = True) -> Image:
     """Render a scene on the GPU (GLSL, headless) or the CPU reference.
 
     Parameters
@@ -222,6 +237,13 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
         The sub-pixel bits the CPU reference snaps vertices to (1 to 10):
         the GL_SUBPIXEL_BITS of the driver whose coverage it is to predict;
         default llvmpipe's 8.
+    bound : bool
+        CPU renders: carry the float32 bound image (``Image.bound``), so that
+        :func:`compare` applies check's rules to this image as the reference
+        (check's depth allowance, ``Image.depth_bound``, comes either way);
+        False skips it: a plain frame, about 4x faster on the seed's scene
+        (docs/api.md), and :func:`compare` falls back to the scene's wider
+        frame-level bound.
 
     Returns
     -------
@@ -263,14 +285,17 @@ def render(scene: Scene | str | Path | Mapping[str, Any], backend: str = "gpu", 
 
         if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
             raise ValueError(f"render: threads must be an integer >= 1, got {threads!r}")
+        from phongref.validate.cases import cpu_render
         from phongref.validate.compare import edge_margin
 
-        margin = edge_margin(options.snap_bits)
+        target = _raster_target()
         with render_threads(threads=threads):
-            frame, geometry = pipeline.render_frame(prepared, options, target=_raster_target(), edge_margin=margin)
-        return _image(frame, "cpu", CPU_RENDERER, scene, geometry.edge_pixels(*frame.alpha.shape, margin),
-                      {"options": options}, geometry.edge_fragments,
-                      geometry.silhouette_pixels(*frame.alpha.shape, margin))
+            frame, geometry = pipeline.render_frame(prepared, options, target=target,
+                                                    edge_margin=edge_margin(options.snap_bits), bound=bound)
+        # check's CPU render (edge pixels, silhouette, depth allowance), read before the target is reused
+        cpu = cpu_render(prepared, options, frame, geometry, target)
+        return _image(frame, "cpu", CPU_RENDERER, scene, cpu.edge, {"options": options}, cpu.fragments,
+                      cpu.silhouette, frame.bound, cpu.depth_bound)
     from phongref.gpu import context
     from phongref.gpu import render as gpu_render
 
@@ -330,7 +355,7 @@ def _raster_target():
 
 
 def _image(frame, backend: str, renderer: str, scene: Scene, edges, made_with: dict[str, Any],
-           edge_fragments=None, silhouette=None) -> Image:
+           edge_fragments=None, silhouette=None, bound=None, depth_bound=None) -> Image:
     """An Image from a pipeline Frame: contiguous RGBA, depth and coverage."""
     import numpy as np
 
@@ -340,14 +365,14 @@ def _image(frame, backend: str, renderer: str, scene: Scene, edges, made_with: d
     rgba[..., 3] = frame.alpha
     return Image(rgba, np.ascontiguousarray(frame.depth, dtype=np.float32), rgba[..., 3] > 0.5,
                  backend, renderer, scene, edges, edge_fragments=edge_fragments, silhouette=silhouette,
-                 _made_with=made_with)
+                 bound=bound, depth_bound=depth_bound, _made_with=made_with)
 
 
 def _frame(image: Image):
     """The pipeline Frame of an Image (views), for the writers and the comparison rules."""
     from phongref.cpu_ref.output import Frame
 
-    return Frame(rgb=image.rgb, alpha=image.rgba[..., 3], depth=image.depth)
+    return Frame(rgb=image.rgb, alpha=image.rgba[..., 3], depth=image.depth, bound=image.bound)
 
 
 # --- comparing --------------------------------------------------------------
@@ -370,12 +395,15 @@ def compare(a: Image | np.ndarray, b: Image | np.ndarray, *, threshold: float | 
         ``relative``, the threshold is absolute only.
     relative : float, optional
         A channel may also differ by ``relative * |b|`` (b is the reference);
-        0: absolute only.  When neither is given and a scene is known
-        (``scene=``, or the scene an Image was rendered from), the default is
-        ``check``'s: 1e-3 plus the scene's float32 rounding bound
-        (:mod:`phongref.validate.bounds`); with no scene, 1e-3 alone.  Depth
-        is compared where both cover a pixel, within
-        :mod:`phongref.validate.depth`'s bound (the scene's when one is known).
+        0: absolute only.  When neither is given, the default is ``check``'s,
+        through its code (:func:`phongref.validate.cases.case_allowance`): 1e-3
+        plus ``b``'s own bound image where ``b`` carries one (a CPU Image,
+        ``Image.bound``), else, when a scene is known (``scene=``, or the scene
+        an Image was rendered from), the scene's frame-level float32 rounding
+        bound (:mod:`phongref.validate.bounds`); with neither, 1e-3 alone.
+        Depth is compared where both cover a pixel, within
+        :mod:`phongref.validate.depth`'s bound (``b``'s ``depth_bound`` where it
+        is a CPU Image of the scene, else the scene's when one is known).
     edges : (H, W) bool, optional
         Pixels given the edge allowance (they pass when they match a pixel of
         the other image's 3x3 neighbourhood, both ways).  Default: the CPU
@@ -424,27 +452,31 @@ def compare(a: Image | np.ndarray, b: Image | np.ndarray, *, threshold: float | 
                              f"got {edges.dtype} {edges.shape}")
     else:
         edges, fragments, silhouette = _find_edges(a, b, scene, fa, fb)
-    scale = 0.0
     known = _known_scene(a, b, scene)
-    if derive and known is not None:
-        from phongref.validate import bounds
+    if derive and known is None:  # b's own bound image where it carries one, else the floor alone
+        allowance = {}
+    else:  # check's rule (validate.cases): b's bound image, else the scene's frame-level bound; a number replaces it
+        from phongref.validate.cases import case_allowance
 
-        derived = bounds.derived(known)
-        relative, scale = derived.relative, derived.scale
+        allowance = case_allowance(known, fb, None if derive else relative)
+    if bound is not None:
+        allowance = {**allowance, "bound": bound}
     unverifiable = rules.UNVERIFIABLE if unverifiable_above is None else _threshold(unverifiable_above,
                                                                                      "unverifiable_above")
-    if bound is None and not derive:  # a number given: it replaces the bound image too, as check's --relative
-        bound = rules.allowance_image(fb.rgb, relative, scale)
-    return rules.compare(fa, fb, edges, threshold, relative=relative, scale=scale, fragments=fragments,
-                         bound=bound, unverifiable=unverifiable, allow_unverified=allow_unverified,
-                         depth_bound=_depth_bound(known, fb), silhouette=silhouette)[0]
+    return rules.compare(fa, fb, edges, threshold, fragments=fragments, unverifiable=unverifiable,
+                         allow_unverified=allow_unverified, depth_bound=_depth_bound(known, b, fb),
+                         silhouette=silhouette, **allowance)[0]
 
 
-def _depth_bound(scene: Scene | None, reference) -> np.ndarray | None:
-    """The depth allowance at the reference's pixels (phongref.validate.depth): the scene's
-    depth mode and corners when one is known, else None (the scene-free one)."""
+def _depth_bound(scene: Scene | None, b, reference) -> np.ndarray | None:
+    """The depth allowance at the reference's pixels (phongref.validate.depth): check's own when
+    ``b`` is a CPU render of the scene that carries it (``Image.depth_bound``), else from the
+    scene's depth mode and corners when one is known, else None (the scene-free one)."""
     if scene is None:
         return None
+    if isinstance(b, Image) and b.depth_bound is not None and b.scene == scene \
+            and b.depth_bound.shape == reference.alpha.shape:
+        return b.depth_bound
     from phongref.cpu_ref import pipeline
     from phongref.validate import depth
 
@@ -500,7 +532,8 @@ def _find_edges(a, b, scene, fa, fb) -> tuple[np.ndarray, Any, np.ndarray | None
         stored = next((x for x in (a, b) if isinstance(x, Image) and x.edges is not None and x.scene == scene
                        and x.edges.shape == (H, W)), None)
         if stored is None:
-            stored = render(scene.with_overrides(image={"width": W, "height": H}), "cpu")
+            # the geometry only: the allowance is b's own bound image or the scene's frame-level one
+            stored = render(scene.with_overrides(image={"width": W, "height": H}), "cpu", bound=False)
         return stored.edges, stored.edge_fragments, stored.silhouette
     covered = np.stack([fa.covered, fb.covered])
     padded = np.pad(covered, ((0, 0), (1, 1), (1, 1)), mode="edge")

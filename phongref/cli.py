@@ -300,7 +300,8 @@ def cmd_render(args: argparse.Namespace) -> int:
                              f"declares none; the CPU reference would ignore {'it' if one else 'them'}")
     options = cpu_options(args)
     image = api.render(scene, args.backend, vert=args.vert, frag=args.frag, precision=options.precision,
-                       primitive=options.primitive, evaluation=options.evaluation, gl=args.gl)
+                       primitive=options.primitive, evaluation=options.evaluation, gl=args.gl,
+                       bound=False)  # the EXR carries no bound layer: not computed
     image.save(args.output)
     return EXIT_OK
 

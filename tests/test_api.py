@@ -120,7 +120,10 @@ def test_compare_finds_the_edge_pixels_of_the_scene_an_image_came_from(scene_fil
     # Found, the silhouettes come with the edges: fewer pixels may change coverage.
     assert dataclasses.replace(given, covered_slack=found.covered_slack) == found
     assert found.covered_slack[0] <= given.covered_slack[0]
-    assert phongref.compare(gpu.rgba, cpu.rgba, scene=scene) == found
+    # arrays carry no bound image: given the CPU render's, the same comparison (recording the
+    # scene's frame-level parts, which b's own bound image leaves at 0)
+    arrays = phongref.compare(gpu.rgba, cpu.rgba, scene=scene, bound=cpu.bound)
+    assert dataclasses.replace(arrays, relative_threshold=0.0, scale_threshold_rgb=(0.0, 0.0, 0.0)) == found
 
 
 @pytest.mark.parametrize("a, b, message", [

@@ -87,6 +87,17 @@ def render_cpu(prepared: pipeline.PreparedScene, options: pipeline.CpuOptions,
     else:
         (frame, geometry), ms = _timed_ms(pipeline.render_with_geometry, prepared, options, target=target,
                                           edge_margin=margin, bound=True)
+    return cpu_render(prepared, options, frame, geometry, target, ms)
+
+
+def cpu_render(prepared: pipeline.PreparedScene, options: pipeline.CpuOptions, frame: Frame,
+               geometry: pipeline.WindowGeometry, target: pipeline.RasterTarget, ms: float = 0.0) -> CpuRender:
+    """The :class:`CpuRender` of a frame just drawn into ``target`` by ``render_with_geometry(prepared,
+    options, target=target, edge_margin=compare.edge_margin(options.snap_bits), bound=True)``: its
+    edge pixels, silhouette pixels and depth allowance (read from ``target.prim_id``, so before the
+    target draws another frame).  :func:`render_cpu` makes check's this way, and so does the API's
+    CPU render (``phongref.render(..., "cpu")``), so that both compare by the same rules."""
+    margin = compare.edge_margin(options.snap_bits)
     H, W = frame.alpha.shape
     return CpuRender(frame, geometry.edge_pixels(H, W, margin), ms, options, geometry.edge_fragments,
                      depth.scene_depth_bound(prepared, frame.depth, geometry, target.prim_id, options.snap_bits),

@@ -288,23 +288,23 @@ def measure(case: Case, model: str, specular_eval: str = "stable") -> Measured:
         value = case.expected(source)
         vs_expected = float(np.abs(cpu_rgb - value).max())
         tol = ANALYTIC_ABS + ANALYTIC_REL * float(np.abs(value).max()) + case.expected_extra
-    within, unverifiable = _per_pixel(source, gpu, reference)
-    return Measured(int(reference.coverage.sum()), float(result.max_abs),
-                    result.threshold + result.scale_threshold + result.relative_threshold * top, result.passed,
+    within, unverifiable = _per_pixel(gpu, reference)
+    # the largest allowance: the floor plus the bound image's largest value (the CPU render's own,
+    # as check's), or the frame-level parts where there is none
+    widest = result.bound_max.bound if result.per_pixel_bound and result.bound_max is not None \
+        else result.scale_threshold + result.relative_threshold * top
+    return Measured(int(reference.coverage.sum()), float(result.max_abs), result.threshold + widest, result.passed,
                     nonfinite, int(mismatch.sum()), int((mismatch & ~reference.edges).sum()), vs_expected, tol,
                     within, unverifiable, result.verdict)
 
 
-def _per_pixel(source: dict, gpu, reference) -> tuple[bool, int]:
-    """(GPU within 1e-3 + the CPU reference's bound image wherever both cover, the count of
-    unverifiable pixels: a bound above 1/256 in some channel)."""
-    from phongref.cpu_ref import pipeline
-
-    frame, _ = pipeline.render_with_geometry(pipeline.prepare(phongref.load_scene(source)), bound=True)
+def _per_pixel(gpu, reference) -> tuple[bool, int]:
+    """(GPU within 1e-3 + the CPU reference's bound image (``reference.bound``) wherever both
+    cover, the count of pixels whose bound is above 1/256 in some channel)."""
     both = gpu.coverage & reference.coverage
     diff = np.abs(gpu.rgba[..., :3].astype(np.float64) - reference.rgba[..., :3].astype(np.float64))[both]
-    bound = frame.bound[both]
-    return bool(np.all(diff <= 1e-3 + bound)), int(np.count_nonzero((frame.bound > 1 / 256).any(axis=-1)))
+    bound = reference.bound[both]
+    return bool(np.all(diff <= 1e-3 + bound)), int(np.count_nonzero((reference.bound > 1 / 256).any(axis=-1)))
 
 
 def refusal(case: Case, model: str, folder) -> dict:
