@@ -31,12 +31,13 @@ options=None, unverifiable_above=None, allow_unverified=False, **overrides) -> C
   reference written then says so in its metadata
   (``phongref:checked_against``, :mod:`cpu_ref.provenance`).
 - ``threshold``, ``relative``: as ``phongref check --threshold T --relative R``.
-  By default a channel fails above
-  :data:`phongref.validate.compare.DEFAULT_THRESHOLD` (1e-3) plus the scene's
-  float32 rounding bound (:mod:`phongref.validate.bounds`); ``threshold``
-  alone is an absolute threshold, ``relative`` adds ``relative * |CPU value|``
-  instead of the derived bound.  ``options``: the CPU reference's
-  :class:`cpu_ref.pipeline.CpuOptions`.
+  The check against the CPU reference is check's own
+  (:func:`phongref.validate.cases.compare_case`): by default a channel fails
+  above :data:`phongref.validate.compare.DEFAULT_THRESHOLD` (1e-3) plus the
+  CPU frame's float32 bound at that pixel and channel (its bound image,
+  ``phongref.render(..., "cpu").bound``); ``threshold`` alone is an absolute
+  threshold, ``relative`` adds ``relative * |CPU value|`` instead of the
+  bound.  ``options``: the CPU reference's :class:`cpu_ref.pipeline.CpuOptions`.
 - ``min_coverage``: the check fails when the CPU reference covers fewer
   pixels (default 1, as ``phongref check --min-coverage``): an empty frame,
   the model off-screen or behind the eye, proves nothing.  ``allow_empty=True``
@@ -123,6 +124,7 @@ if TYPE_CHECKING:
     from phongref.cpu_ref.output import Frame
     from phongref.cpu_ref.pipeline import CpuOptions
     from phongref.cpu_ref.scene import Scene
+    from phongref.validate.cases import CpuRender
     from phongref.validate.compare import Comparison
     from phongref.validate.references import Location, ReferenceResult
 
@@ -219,28 +221,26 @@ class Checked:
     reference: ReferenceResult | None
 
 
-def _depth_bound(scene: Scene, cpu: Frame):
-    """check's depth allowance at the CPU frame's pixels (phongref.validate.depth), from the scene."""
-    from phongref.cpu_ref import pipeline
-    from phongref.validate import depth
-
-    return depth.depth_bound(cpu.depth, scene.camera.depth == "reversed", depth.corner_errors(pipeline.prepare(scene)))
-
-
 @dataclass(frozen=True)
 class _Rendered:
-    """One check's renders: both frames, the edge pixels, GL_RENDERER, times (ms), provenance."""
+    """One check's renders: the GPU frame, the CPU reference's render as check's cases make it
+    (:class:`phongref.validate.cases.CpuRender`: its frame with the bound image, edge pixels, edge
+    fragments, silhouette, depth allowance), GL_RENDERER, the GPU frame's time (ms), provenance."""
 
     gpu: Frame
-    cpu: Frame
-    edge: object  # (H, W) bool
-    fragments: object  # the CPU reference's EdgeFragments
+    reference: CpuRender
     renderer: str
     gpu_ms: float
-    cpu_ms: float
     gpu_attributes: dict
     cpu_attributes: dict
-    silhouette: object = None  # (H, W) bool: the only pixels whose coverage may differ
+
+    @property
+    def cpu(self) -> Frame:
+        return self.reference.frame
+
+    @property
+    def edge(self):
+        return self.reference.edge
 
 
 def check_environment() -> None:
@@ -350,7 +350,7 @@ class Phongref:
         from phongref.cpu_ref.pipeline import CpuOptions
 
         from phongref.gpu.context import get_context
-        from phongref.validate.cases import driver_options
+        from phongref.validate.cases import CpuRender, driver_options
 
         # The CPU reference snaps to the sub-pixel grid of the context the GPU frame comes from.
         options = driver_options(options or CpuOptions(), get_context())
@@ -361,38 +361,35 @@ class Phongref:
         cpu = api.render(scene, "cpu", precision=options.precision, primitive=options.primitive,
                          evaluation=options.evaluation, subpixel_bits=options.subpixel_bits)
         end = time.perf_counter()
-        return _Rendered(gpu.frame, cpu.frame, cpu.edges, cpu.edge_fragments, gpu.renderer, (middle - start) * 1e3,
-                         (end - middle) * 1e3, gpu.provenance(), cpu.provenance(), cpu.silhouette)
+        reference = CpuRender(cpu.frame, cpu.edges, (end - middle) * 1e3, options, cpu.edge_fragments,
+                              cpu.depth_bound, cpu.silhouette)
+        return _Rendered(gpu.frame, reference, gpu.renderer, (middle - start) * 1e3, gpu.provenance(),
+                         cpu.provenance())
 
     def _against_cpu(self, label: str, scene: Scene, r: _Rendered, threshold: float, min_coverage: int,
                      vert, frag, verdict: dict):
         """The Comparison, and the failure's line (None when it passed); kept for the report.
 
-        ``verdict``: ``relative`` (None: the bound image), ``unverifiable``, ``allow_unverified``."""
-        from phongref.cpu_ref.programs import model_label
+        The case is check's (:func:`phongref.validate.cases.compare_case`, the same rules, bound
+        image and allowances); ``verdict``: ``relative`` (None: the bound image), ``unverifiable``,
+        ``allow_unverified``."""
+        import dataclasses
+
         from phongref.cpu_ref.provenance import difference_attributes
-        from phongref.validate.cases import case_allowance
-        from phongref.validate.results import Case, CaseResult, cpu_peak
-        from phongref.validate.compare import compare, unverifiable_pixels
+        from phongref.validate.cases import compare_case
         from phongref.validate.references import format_metrics
+        from phongref.validate.results import CaseResult
 
-        from phongref.validate import suspect
-
-        allowance = case_allowance(scene, r.cpu, verdict["relative"])
-        result, diff = compare(r.gpu, r.cpu, r.edge, threshold, min_coverage, fragments=r.fragments,
-                               silhouette=r.silhouette,
-                               unverifiable=verdict["unverifiable"], allow_unverified=verdict["allow_unverified"],
-                               depth_bound=_depth_bound(scene, r.cpu), **allowance)
-        mask = unverifiable_pixels(r.cpu, verdict["unverifiable"], **allowance) if result.unverified else None
-        worst = suspect.worst_pixel(scene, r.gpu, r.cpu, result.max_x, result.max_y, result.max_channel) \
-            if result.failed else None
-        s = scene.shading
-        case = Case(scene=str(scene.source), shading=model_label(s.model), interpolation=s.interpolation, renderer=r.renderer,
-                    comparison=result, gpu_ms=r.gpu_ms, cpu_ms=r.cpu_ms, specular=s.specular,
-                    vert=None if vert is None else str(vert), frag=None if frag is None else str(frag),
-                    cpu_peak=cpu_peak(r.cpu), worst=worst)
+        checked = compare_case(Path(str(scene.source)), scene, r.renderer, r.gpu, r.gpu_ms, r.reference, threshold,
+                               min_coverage, self._path(vert), self._path(frag), verdict["relative"],
+                               verdict["unverifiable"], verdict["allow_unverified"])
+        # the case names the shaders as the test gave them (the provenance read the resolved files)
+        case = dataclasses.replace(checked.case, scene=str(scene.source), vert=None if vert is None else str(vert),
+                                   frag=None if frag is None else str(frag))
+        result, diff, worst = case.comparison, checked.diff, case.worst
         self._request.config.stash[_RESULTS].append(
-            CaseResult(case, r.gpu, r.cpu, diff, r.edge, r.gpu_attributes, r.cpu_attributes, unverified=mask))
+            CaseResult(case, r.gpu, r.cpu, diff, r.edge, r.gpu_attributes, r.cpu_attributes,
+                       unverified=checked.unverified))
         notes = [f"{label}: {note}" for note in case.notes]
         self._request.node.user_properties.extend((NOTE_PROPERTY, note) for note in notes)
         if result.passed:

@@ -212,9 +212,11 @@ def test_the_fixture_takes_checks_scale_aware_rule(suite):
         from phongref.validate.compare import DEFAULT_THRESHOLD
 
         def test_derived_bound(phongref):
-            # (the frame-level bound leaves the dim pixels unverifiable at Ip = 1000: allowed here)
+            # check's: the CPU frame's bound image (the frame-level parts 0), which leaves the pixels
+            # the bright light grazes unverifiable at Ip = 1000: allowed here
             checked = phongref.check("bright.toml", allow_unverified=True)
-            assert checked.cpu.relative_threshold > 0 and checked.cpu.scale_threshold > 0
+            assert checked.cpu.per_pixel_bound and checked.cpu.bound_max.bound > 0
+            assert checked.cpu.relative_threshold == 0 and checked.cpu.scale_threshold == 0
             assert checked.cpu.max_abs > DEFAULT_THRESHOLD
 
         def test_threshold_alone_is_absolute(phongref):
