@@ -78,8 +78,8 @@ class Image:
         CPU renders (``render(..., bound=True)``, the default): per pixel and
         channel, the bound on what float32 rounding on a GLSL-conformant GPU
         can do to the value (``Frame.bound``, 0 on the background): the
-        allowance :func:`compare` gives on top of the 1e-3 floor, and what
-        makes a pixel unverifiable, as ``phongref check``.
+        allowance :func:`compare` gives where it exceeds the 1e-3 floor, and
+        what makes a pixel unverifiable, as ``phongref check``.
     depth_bound : (H, W) float or None
         CPU renders: check's allowance on ``|GPU depth - CPU depth|`` per pixel
         (:func:`phongref.validate.depth.scene_depth_bound`, each pixel's own
@@ -396,9 +396,9 @@ def compare(a: Image | np.ndarray, b: Image | np.ndarray, *, threshold: float | 
     relative : float, optional
         A channel may also differ by ``relative * |b|`` (b is the reference);
         0: absolute only.  When neither is given, the default is ``check``'s,
-        through its code (:func:`phongref.validate.cases.case_allowance`): 1e-3
-        plus ``b``'s own bound image where ``b`` carries one (a CPU Image,
-        ``Image.bound``), else, when a scene is known (``scene=``, or the scene
+        through its code (:func:`phongref.validate.cases.case_allowance`): the
+        larger of 1e-3 and ``b``'s own bound image where ``b`` carries one (a
+        CPU Image, ``Image.bound``), else, when a scene is known (``scene=``, or the scene
         an Image was rendered from), the scene's frame-level float32 rounding
         bound (:mod:`phongref.validate.bounds`); with neither, 1e-3 alone.
         Depth is compared where both cover a pixel, within
@@ -418,7 +418,7 @@ def compare(a: Image | np.ndarray, b: Image | np.ndarray, *, threshold: float | 
         (silhouettes only).  Given ``edges``, and for plain arrays, every edge
         pixel may change coverage.
     bound : (H, W, 3) float, optional
-        The allowance on top of ``threshold`` per pixel and channel (b's
+        The allowance per pixel and channel where it exceeds ``threshold`` (b's
         float32 bound, >= 0), replacing the default (the frame's own bound
         image where ``b`` carries one, else the scene's derived frame-level
         bound or ``relative``).

@@ -33,8 +33,8 @@ options=None, unverifiable_above=None, allow_unverified=False, **overrides) -> C
 - ``threshold``, ``relative``: as ``phongref check --threshold T --relative R``.
   The check against the CPU reference is check's own
   (:func:`phongref.validate.cases.compare_case`): by default a channel fails
-  above :data:`phongref.validate.compare.DEFAULT_THRESHOLD` (1e-3) plus the
-  CPU frame's float32 bound at that pixel and channel (its bound image,
+  above the larger of :data:`phongref.validate.compare.DEFAULT_THRESHOLD`
+  (1e-3) and the CPU frame's float32 bound at that pixel and channel (its bound image,
   ``phongref.render(..., "cpu").bound``); ``threshold`` alone is an absolute
   threshold, ``relative`` adds ``relative * |CPU value|`` instead of the
   bound.  ``options``: the CPU reference's :class:`cpu_ref.pipeline.CpuOptions`.

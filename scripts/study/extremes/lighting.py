@@ -289,11 +289,11 @@ def measure(case: Case, model: str, specular_eval: str = "stable") -> Measured:
         vs_expected = float(np.abs(cpu_rgb - value).max())
         tol = ANALYTIC_ABS + ANALYTIC_REL * float(np.abs(value).max()) + case.expected_extra
     within, unverifiable = _per_pixel(gpu, reference)
-    # the largest allowance: the floor plus the bound image's largest value (the CPU render's own,
+    # the largest allowance: the floor or, where larger, the bound image's largest value (the CPU render's own,
     # as check's), or the frame-level parts where there is none
     widest = result.bound_max.bound if result.per_pixel_bound and result.bound_max is not None \
         else result.scale_threshold + result.relative_threshold * top
-    return Measured(int(reference.coverage.sum()), float(result.max_abs), result.threshold + widest, result.passed,
+    return Measured(int(reference.coverage.sum()), float(result.max_abs), max(result.threshold, widest), result.passed,
                     nonfinite, int(mismatch.sum()), int((mismatch & ~reference.edges).sum()), vs_expected, tol,
                     within, unverifiable, result.verdict)
 
