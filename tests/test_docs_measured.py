@@ -19,6 +19,7 @@ DOCS = Path(__file__).resolve().parent.parent / "docs"
 sys.path.insert(0, str(DOCS / "_ext"))
 
 import measured_data  # noqa: E402
+import measured_verdict  # noqa: E402,F401  (registers the verdict studies' views)
 import measured_views  # noqa: E402,F401  (registers the views)
 from measured_data import MeasuredError, Run  # noqa: E402
 from phongref.seed import suite  # noqa: E402
@@ -161,3 +162,75 @@ def test_a_page_shows_the_table_and_numbers_and_a_missing_key_fails_the_build(tm
     assert "load average 1.50 at the start and 2.50 at the end" in html
     status, warnings = _build(_site(tmp_path / "bad", TABLE % "rmse"), tmp_path / "bad" / "out")
     assert status == 1 and "index.md:3: ERROR: measured-table tradeoff: no key 'rmse'" in warnings
+
+
+def _verdict_run() -> Run:
+    """Two groups of the verdict study: the demos all verifiable, the lighting half a quarter unverifiable."""
+    stats = lambda m: {"median": m / 10, "p99": m / 2, "max": m, "values": 9}  # noqa: E731
+    groups = [{"group": "demos", "cases": 2, "failed": 0, "unverified_cases": 0, "unverified": 0, "covered": 300,
+               "unverified_share": 0.0, **stats(0.06), "verifiable": stats(0.06)},
+              {"group": "extremes lighting", "cases": 2, "failed": 0, "unverified_cases": 1, "unverified": 25,
+               "covered": 100, "unverified_share": 0.25, **stats(1.0), "verifiable": stats(0.2)},
+              {"group": "extremes geometry", "cases": 1, "failed": 0, "unverified_cases": 0, "unverified": 0,
+               "covered": 100, "unverified_share": 0.0, **stats(0.5), "verifiable": stats(0.5)}]
+    records = [{"group": "extremes lighting", "case": "off_plane", "shading": "flat", "size": "24x24",
+                "verdict": "UNVERIFIED", "unverified": 25, "covered": 50, "unverified_share": 0.5, **stats(1.0)},
+               {"group": "demos", "case": "A", "shading": "phong", "size": "24x24", "verdict": "PASS",
+                "unverified": 0, "covered": 150, "unverified_share": 0.0, **stats(0.06)}]
+    return _run({"study": "verdict", "options": {"size": 24}, "groups": groups, "all": stats(1.0),
+                 "verifiable": stats(0.5), "records": records}, "verdict")
+
+
+def test_the_verdict_studys_tightness_and_unverifiable_share():
+    run = _verdict_run()
+    q = lambda name, **p: measured_data.quantity_value(run, name, p)  # noqa: E731
+    assert q("tightness") == 1.0 and q("tightness", key="median") == 0.1
+    assert q("tightness", pixels="verifiable") == 0.5
+    assert q("tightness", group="extremes lighting", pixels="verifiable") == 0.2
+    # the extreme matrix is its two halves: 25 of their 200 covered pixels
+    assert q("unverified-share", group="extremes") == 12.5 and q("unverified-share", group="demos") == 0.0
+    assert q("count", verdict="UNVERIFIED") == 1 and q("count", group="extremes", what="covered") == 50
+    with pytest.raises(MeasuredError, match="not one of median, p99, max"):
+        q("tightness", key="mean")
+    with pytest.raises(MeasuredError, match="name one, or all"):
+        q("tightness", group="extremes")
+    rows = measured_data.view_rows(run, "cases", {"verdict": "UNVERIFIED"})
+    assert [(r["case"], r["shading"]) for r in rows] == [("off_plane", "Flat")]
+    assert [r["share"] for r in measured_data.view_rows(run, "groups", {})] == [0.0, 0.25, 0.0]
+
+
+def test_the_emulators_tightness_is_the_range_over_its_gpus():
+    rows = [{"suite": "generated", "gpu": g, "false_failures": 0, "median": m, "p99": 2 * m, "max": 4 * m}
+            for g, m in (("nearest", 0.01), ("worst+", 0.1))]
+    run = _run({"study": "emulator", "records": rows}, "emulator")
+    assert measured_data.quantity_value(run, "tightness", {"key": "max"}) == (0.04, 0.4)
+    assert measured_data.quantity_value(run, "false-failures", {}) == 0
+    with pytest.raises(MeasuredError, match="no emulated GPU on suite 'far'"):
+        measured_data.quantity_value(run, "tightness", {"suite": "far"})
+
+
+def test_the_readme_quotes_the_verdict_and_emulator_studies_as_measured():
+    """The README is read on its own (GitHub shows no roles): its numbers are written out, and held here to
+    the committed runs, so that a new measurement that changes them fails until the text follows."""
+    readme = (DOCS.parent / "README.md").read_text()
+    paragraph = " ".join(readme[readme.index("How tight the bound is, measured"):].split("\n\n")[0].split())
+    verdict = measured_data.load(DOCS / "measured", "verdict")
+    emulator = measured_data.load(DOCS / "measured", "emulator")
+    def q(run, name, **p):
+        value = measured_data.quantity_value(run, name, p)
+        return measured_data.format_value(value, "d" if isinstance(value, int) else "2sig")
+
+    expected = [f"median of {q(verdict, 'tightness', key='median')}", f"percentile of {q(verdict, 'tightness', key='p99')}",
+                f"max of {q(verdict, 'tightness', key='max')}",
+                ", ".join(q(verdict, "tightness", key=k, group="demos") for k in ("median", "p99")),
+                f"{q(verdict, 'tightness', group='demos')} on the demos",
+                f"0 of {q(verdict, 'count', group='demos', what='covered')}",
+                f"{q(verdict, 'unverified-share', group='extremes')}% are",
+                f"{q(verdict, 'count', group='extremes', what='unverified')} of "
+                f"{q(verdict, 'count', group='extremes', what='covered')} covered",
+                f"{q(verdict, 'count', verdict='UNVERIFIED')} of its {q(verdict, 'count', group='extremes')} cases",
+                f"{q(verdict, 'count')} cases"]
+    expected += [f"{k} of {q(emulator, 'tightness', key=key)}" for k, key in
+                 (("median", "median"), ("percentile", "p99"), ("max", "max"))]
+    for text in expected:
+        assert text in paragraph, text

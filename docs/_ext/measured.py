@@ -48,6 +48,7 @@ from sphinx.util.docutils import SphinxDirective, SphinxRole
 
 from measured_data import (CELLS, MeasuredError, MissingValue, Run, format_value, load, parse_params,
                            parse_reference, path_rows, quantity_value, view_rows, where)
+import measured_verdict  # noqa: F401  (registers the verdict studies' views and quantities)
 import measured_views  # noqa: F401  (registers the views and quantities)
 
 
