@@ -4,9 +4,10 @@
 
 Each case of the matrix (study/extremes/lighting.py, which tests/test_extremes_lighting.py
 holds to check's rules; 48x48) on each shading model it applies to:
-what the renderers do (render, or refuse with exit 2), max |GPU - CPU float64| over the
-pixels both cover with check's derived bound at the worst CPU value (floor + scale +
-relative * max |CPU|), the CPU reference against the value worked by hand where the frame is
+what the renderers do (render, or refuse with exit 2) and check's verdict (pass,
+UNVERIFIED where float32 cannot show an error, FAIL), max |GPU - CPU float64| over the
+pixels both cover with check's allowance at its widest pixel (the larger of the floor and
+the bound image's largest value), the CPU reference against the value worked by hand where the frame is
 one value, the coverage mismatches (all at edge pixels, or the row says so) and, where the
 specular form matters, the same GPU measurement with ``specular_eval = "naive"`` (the seed's
 pow(R.V, n), the "before"), still against the stable float64 reference.
@@ -27,6 +28,11 @@ LETTER = {"phong": "P", "gouraud": "G", "flat": "F"}
 
 def cell(values: list[str]) -> str:
     return " / ".join(values) if len(set(values)) > 1 else values[0]
+
+
+def _naive_mark(verdict: str) -> str:
+    """What the "before" column adds to a naive GPU measurement: " fails", " unverified", or nothing."""
+    return {"FAIL": " fails", "UNVERIFIED": " unverified"}.get(verdict, "")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,7 +66,8 @@ def main(argv: list[str] | None = None) -> int:
         naive = {m: matrix.measure(case, m, "naive") for m in case.models} if case.naive else {}
         records.append({"case": case.name, "measured": {m: vars(x) for m, x in ms.items()},
                         "naive": {m: vars(x) for m, x in naive.items()}})
-        ok = all(x.passed and x.nonfinite == 0 and x.off_edge_mismatch == 0 for x in ms.values())
+        # UNVERIFIED is check's verdict where float32 cannot show an error: not a failure of the case
+        ok = all(x.verdict != "FAIL" and x.nonfinite == 0 and x.off_edge_mismatch == 0 for x in ms.values())
         hand_vals = [f"{ms[m].vs_expected:.1e} ({ms[m].expected_tol:.0e})" if ms[m].vs_expected is not None else "-"
                      for m in case.models]
         mism = [f"{x.coverage_mismatch}" + (f" ({x.off_edge_mismatch} off edges)" if x.off_edge_mismatch else "")
@@ -69,8 +76,10 @@ def main(argv: list[str] | None = None) -> int:
         if case.name == "lights_max":
             counts = ", ".join(f"{LETTER[m]} {len(case.scene(m)['lights']['points'])}" for m in case.models)
             lights = f" ({counts})"
-        what = f"{models} render{lights}, {'finite, pass' if ok else 'FAIL'}"
-        naive_cell = cell([f"{naive[m].max_abs:.1e}" + ("" if naive[m].passed else " fails") for m in case.models]) \
+        verdicts = cell([x.verdict for x in ms.values()])
+        what = f"{models} render{lights}, " + (("finite, pass" if verdicts == "PASS" else f"finite, {verdicts}")
+                                                 if ok else "FAIL")
+        naive_cell = cell([f"{naive[m].max_abs:.1e}" + _naive_mark(naive[m].verdict) for m in case.models]) \
             if naive else "-"
         print(f"| {case.name}: {case.what} | {what} | {cell([f'{x.max_abs:.1e}' for x in ms.values()])} "
               f"| {cell([f'{x.bound:.1e}' for x in ms.values()])} | {cell(hand_vals)} | {cell(mism)} | {naive_cell} |",
