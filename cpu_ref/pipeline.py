@@ -459,8 +459,11 @@ def render_frame(prepared: PreparedScene, options: CpuOptions = CpuOptions(),
     if reversed_z:
         raster_win = raster_win.copy()
         raster_win[:, 2] = -raster_win[:, 2]
-    ties = _ties(prepared, parts, depth_mode, dtype, bands) if len(parts) > 1 and options.raster_mode == raster.PLANE \
-        else None
+    # The tie rule is the float64 reference's (its rounding of two equal placements); the
+    # float32 reference renders as a GPU does, plain LESS: a band of float32's rounding would
+    # swallow depths that a reversed buffer resolves near 0 (tests/test_depth_distance.py).
+    ties = _ties(prepared, parts, depth_mode, dtype, bands) \
+        if len(parts) > 1 and options.raster_mode == raster.PLANE and dtype == np.float64 else None
     raster.rasterize(
         raster_win, np.ascontiguousarray(var), qual, prims.indices, prims.offsets,
         options.raster_mode, scene.shading.cull, depth, prim_id, out, ft, bands, options.snap_bits, ties,

@@ -52,15 +52,16 @@ MAX_INCLUDES = 256
 MAX_EXPANDED_BYTES = 4 * MiB
 
 # Width and height, each, in pixels: a 8192x8192 CPU frame peaks near
-# FRAME_BYTES_PER_PIXEL * 8192^2 = 5.8 GB.
+# FRAME_BYTES_PER_PIXEL * 8192^2 = 16 GB.
 MAX_IMAGE_SIZE = 8192
 
 # Peak memory of one frame per pixel: the growth of the resident set while the
-# seed's Phong scene renders at 1024x1024 and 2048x2048
-# (scripts study measure_frame_memory) was 85.7 and 84.7 bytes on the CPU
-# reference (float64 varyings, depth, coverage, the frame and the API's
-# RGBA copy) and 61 on the GPU path; the estimate takes the larger.
-FRAME_BYTES_PER_PIXEL = 86
+# seed's Phong scene renders at 1024x1024 and 2048x2048 was 244 and 231 bytes
+# on the CPU reference as check and the API render it, with its per-pixel
+# float32 bound image (float64 varyings, depth, coverage, the frame, the bound
+# and its temporaries, the API's RGBA copy); 98 and 102 without the bound (a
+# plain ``render``) and 61 on the GPU path; the estimate takes the largest.
+FRAME_BYTES_PER_PIXEL = 245
 
 
 def regular_file_error(info: os.stat_result) -> str | None:

@@ -16,9 +16,9 @@ from phongref.runtime import limits
 # declared here, not in the modules, so that a module run alone has it too.
 pytest_plugins = ["pytester"]
 
-# A test whose frames together need more than this (a 1728x1728 frame at
+# A test whose frames together need more than this (a 1045x1045 frame at
 # limits.FRAME_BYTES_PER_PIXEL) is memory-heavy: it holds the memory lock
-# below while it runs.  The suite's other frames are at most 1024x1024 (86 MiB
+# below while it runs.  The suite's other frames are at most 1024x1024 (245 MiB
 # each, tests/test_cpu_reference.py), most of them 512x512 or smaller.
 HEAVY_FRAME_BYTES = 256 * limits.MiB
 

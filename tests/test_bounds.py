@@ -123,7 +123,7 @@ def test_an_error_of_the_bright_scenes_size_fails_at_ip_1(tmp_path, capsys):
 def _exact_and_injected(scene, factor):
     """The CPU frame of the scene, and a copy with the brightest pixel's R off by
     factor times its allowance, max(floor, scale + relative * |value|)."""
-    cpu = phongref.render(scene, "cpu")
+    cpu = phongref.render(scene, "cpu", bound=False)  # the frame-level parts, not the bound image
     rgb = np.array(cpu.frame.rgb, np.float64)
     b = bounds.derived(scene)
     y, x = np.unravel_index(np.argmax(rgb[..., 0] * cpu.frame.covered), rgb.shape[:2])
@@ -181,7 +181,7 @@ def test_relative_and_threshold_options(tmp_path, capsys):
     case = json.loads(out)["cases"][0]
     assert code == 0 and case["threshold"] == 0.05 and case["relative_threshold"] == 1e-3
     code, out, err = run(capsys, "check", scene)
-    assert "threshold 0.001 + the scene's float32 bound" in out.splitlines()[-1]
+    assert "threshold max(0.001, each pixel's float32 bound)" in out.splitlines()[-1]
     for bad in ("-1", "nan", "x"):
         code, out, err = run(capsys, "check", scene, "--relative", bad)
         assert code == 2 and "--relative" in err and err.count("\n") == 1

@@ -100,7 +100,14 @@ def test_a_wrong_cpu_reference_shows_an_exact_value_that_agrees_with_the_gpu(sha
     def green_high(P, N, u, *args, **kwargs):  # the CPU twin of the built-in, made wrong
         return right(P, N, u, *args, **kwargs) + np.array([0.0, 0.01, 0.0], P.dtype)
 
+    right_bounded = programs.intensity_and_bound
+
+    def green_high_bounded(P, N, u, *args, **kwargs):  # the same, where the bound is asked for too
+        value, bound = right_bounded(P, N, u, *args, **kwargs)
+        return value + np.array([0.0, 0.01, 0.0], P.dtype), bound
+
     monkeypatch.setattr(programs, "intensity", green_high)
+    monkeypatch.setattr(programs, "intensity_and_bound", green_high_bounded)
     path = _scene(tmp_path)
     scene = load_scene(path).with_overrides(shading={"model": shading})
     result = cases.run_case(path, scene, gl_context, pipeline.CpuOptions(), None, None, compare.DEFAULT_THRESHOLD)

@@ -98,7 +98,8 @@ def _kernel(diffuse_on, specular_on, u_Kd=0.0, u_light_ip=1.0, N=(0.0, 0.0, 1.0)
     I = np.empty((1, 1))
     lighting._intensity_batch(P, np.array([N]), np.array([0.0, 0.0, 5.0]), np.array([[0.0, 1.0, 4.0]]),
                               np.array([[u_light_ip]]), (1.0,), (0.2,), (u_Kd,), (0.5,), 100.0, False, True,
-                              diffuse_on, specular_on, False, np.float64, I)
+                              diffuse_on, specular_on, False, np.float64, I, lighting.BAND[np.dtype(np.float64)],
+                              0.0, 0.0, None)
     return I[0, 0]
 
 
@@ -186,7 +187,7 @@ def test_the_cpu_interpolates_only_the_varyings_the_model_reads(model, case, com
 def test_a_grey_scene_carries_one_channel_and_a_colour_scene_three(model, monkeypatch):
     widths = []
     kernel = lighting._intensity_batch
-    monkeypatch.setattr(lighting, "_intensity_batch", lambda *a: (widths.append(a[-1].shape[1]), kernel(*a))[1])
+    monkeypatch.setattr(lighting, "_intensity_batch", lambda *a: (widths.append(a[16].shape[1]), kernel(*a))[1])  # a[16]: I
     grey = prepare(phongref.load_scene(_doc("seed", model)))
     frame = render(grey)
     assert grey.channels == 1 and set(widths) == {1}  # lit once per point, in R alone

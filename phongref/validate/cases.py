@@ -165,8 +165,10 @@ def compare_case(path: Path, scene: Scene, renderer: str, gpu: Frame, gpu_ms: fl
         vert=None if vert is None else str(vert),
         frag=None if frag is None else str(frag),
         cpu_peak=cpu_peak(cpu.frame),
+        # Only where a pixel fails: a case failing on its coverage count alone (an empty frame)
+        # has no pixel to suspect either side of.
         worst=suspect.worst_pixel(scene, gpu, cpu.frame, result.max_x, result.max_y, result.max_channel)
-        if result.failed else None,
+        if result.nfail or result.depth_mismatch or result.nonfinite else None,
     )
     gpu_attributes = provenance.attributes(scene, renderer, shader_sha256=programs.shader_digest(scene, vert, frag))
     return CaseResult(case, gpu, cpu.frame, diff, cpu.edge, gpu_attributes,

@@ -216,10 +216,10 @@ def worst_lines(cases: list[Case]) -> list[str]:
 
 
 def threshold_rule(threshold: float, relative: float | None) -> str:
-    """The run's threshold in words: the floor and what is added to it."""
+    """The run's threshold in words: the floor, or the pixel's bound where that is wider."""
     if relative is None:
-        return f"{threshold:g} + the scene's float32 bound"
-    return f"{threshold:g} + {relative:g} * |CPU|" if relative else f"{threshold:g}"
+        return f"max({threshold:g}, each pixel's float32 bound)"
+    return f"max({threshold:g}, {relative:g} * |CPU|)" if relative else f"{threshold:g}"
 
 
 def main(settings: CheckSettings, paths: list[Path], scenes: list[Scene]) -> int:

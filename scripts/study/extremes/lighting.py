@@ -20,7 +20,7 @@ import phongref
 from phongref.cpu_ref.mesh import load_mesh
 
 # GPU against the CPU reference in float64 is held to check's derived rule (phongref.compare with
-# the scene known: 1e-3 + the scene's float32 bound, phongref/validate/bounds.py), so no constant
+# the scene known: max(1e-3, each pixel's float32 bound), phongref/validate/compare.py), so no constant
 # is needed there.  The CPU reference against a value worked by hand in mpmath at 30 digits: the frame is stored as
 # float32, half an ULP (2^-24 relative) of the value, doubled for float64's own rounding (~1e-15
 # relative per operation, far below it), plus an absolute 1e-12 for terms that vanish in exact
@@ -265,7 +265,7 @@ class Measured:
     off_edge_mismatch: int  # of them, pixels that are not edge pixels
     vs_expected: float | None  # max |CPU float64 - hand value| over covered pixels
     expected_tol: float | None
-    # the per-pixel rule: GPU within 1e-3 + the reference's bound image at every pixel both cover
+    # the per-pixel rule: GPU within max(1e-3, the reference's bound image) at every pixel both cover
     within_bound: bool = True
     unverifiable: int = 0  # pixels whose bound exceeds an 8-bit step (1/256) in some channel
     verdict: str = ""  # phongref.compare's (the API's reference frame carries no bound image)
@@ -299,12 +299,12 @@ def measure(case: Case, model: str, specular_eval: str = "stable") -> Measured:
 
 
 def _per_pixel(gpu, reference) -> tuple[bool, int]:
-    """(GPU within 1e-3 + the CPU reference's bound image (``reference.bound``) wherever both
+    """(GPU within max(1e-3, the CPU reference's bound image (``reference.bound``)) wherever both
     cover, the count of pixels whose bound is above 1/256 in some channel)."""
     both = gpu.coverage & reference.coverage
     diff = np.abs(gpu.rgba[..., :3].astype(np.float64) - reference.rgba[..., :3].astype(np.float64))[both]
     bound = reference.bound[both]
-    return bool(np.all(diff <= 1e-3 + bound)), int(np.count_nonzero((reference.bound > 1 / 256).any(axis=-1)))
+    return bool(np.all(diff <= np.maximum(1e-3, bound))), int(np.count_nonzero((reference.bound > 1 / 256).any(axis=-1)))
 
 
 def refusal(case: Case, model: str, folder) -> dict:
