@@ -57,6 +57,7 @@ def test_random_scenes_agree_between_the_gpu_and_the_cpu_reference(gl_context, d
     gpu = phongref.render(scene, "gpu", mesh=mesh)
     cpu = phongref.render(scene, "cpu", mesh=mesh)
     assume(cpu.coverage.any())  # edge-on or culled: an empty frame proves nothing (check refuses it)
+    assume(cpu.rgba[..., :3][cpu.coverage].any())  # no light, no ambient: nor does an all-zero one
     assert np.isfinite(gpu.rgba).all() and np.isfinite(cpu.rgba).all()
     result = phongref.compare(gpu, cpu)
     assert result.passed, (result.reasons, doc, positions.tolist())
