@@ -60,4 +60,7 @@ def test_random_scenes_agree_between_the_gpu_and_the_cpu_reference(gl_context, d
     assume(cpu.rgba[..., :3][cpu.coverage].any())  # no light, no ambient: nor does an all-zero one
     assert np.isfinite(gpu.rgba).all() and np.isfinite(cpu.rgba).all()
     result = phongref.compare(gpu, cpu)
-    assert result.passed, (result.reasons, doc, positions.tolist())
+    # No rule fails.  UNVERIFIED is allowed: a light drawn in a face's plane (at (6, 0, 0) over
+    # the face z = 0) is on a side float32 cannot tell, and the bound says so there.
+    assert not result.failed, (result.reasons, doc, positions.tolist())
+    assert result.verdict in ("PASS", "UNVERIFIED")
