@@ -132,7 +132,7 @@ def case_allowance(scene: Scene, cpu: Frame, relative: float | None = None) -> d
     (``relative``, ``scale``); a number, ``bound`` = that times |CPU value| and nothing else."""
     if relative is not None:
         return {"relative": relative, "bound": compare.allowance_image(cpu.rgb, relative, 0.0)}
-    if getattr(cpu, "bound", None) is not None:
+    if cpu.bound is not None:
         return {}
     rel, scale = scene_bounds(scene)
     return {"relative": rel, "scale": scale}

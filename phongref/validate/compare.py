@@ -415,7 +415,7 @@ def compare(gpu: Frame, cpu: Frame, edge: np.ndarray, threshold: float = DEFAULT
     edge, silhouette = _silhouette(edge, silhouette)
     scale = per_channel(scale)
     if bound is None:
-        bound = getattr(cpu, "bound", None)
+        bound = cpu.bound
     per_pixel = bound is not None  # the image replaces the frame-level parts (recorded as given)
     if per_pixel:
         bound = _checked_bound(bound, (H, W))
@@ -512,7 +512,7 @@ def unverifiable_pixels(cpu: Frame, unverifiable: float | None = UNVERIFIABLE, b
     if unverifiable is None:
         return np.zeros((H, W), bool)
     if bound is None:
-        bound = getattr(cpu, "bound", None)
+        bound = cpu.bound
     rgb = np.asarray(cpu.rgb, np.float64)
     bound = allowance_image(rgb, relative, scale) if bound is None else _checked_bound(bound, (H, W))
     limit = _unverifiable_limit(rgb, unverifiable)
